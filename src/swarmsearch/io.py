@@ -75,6 +75,8 @@ def trace_arrays(res: EpisodeResult) -> dict[str, np.ndarray]:
     out["carries"] = m.carries.copy()
     out["found_by_step"] = sim.found_series.copy()
     out["first_found_step"] = sim.first_found.copy()
+    out["detected_by_step"] = sim.detected_series.copy()
+    out["first_detected_step"] = sim.first_detected.copy()
     out["reports_km"] = sim.reports.copy()
     out["plan_ms"] = res.plan_ms.copy()
     out["evaluations"] = res.evaluations.copy()

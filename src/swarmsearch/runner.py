@@ -121,6 +121,8 @@ def episode_summary(res: EpisodeResult) -> dict[str, Any]:
         "target_class": [CLASSES[c] for c in sim.targets.cls],
         "found_by_step": sim.found_series.tolist(),
         "first_found_step": first,
+        "detected_by_step": sim.detected_series.tolist(),
+        "first_detected_step": [int(s) if s >= 0 else None for s in sim.first_detected],
         "all_found_step": (max(first) if all(s is not None for s in first) else None),
         "false_contacts": int(sim.false_contacts),
         "duplicate_contacts": int(sim.duplicate_contacts),

@@ -87,6 +87,9 @@ class Simulator:
         self._handoff: list[tuple[int, int, int]] = []
         k = len(self.targets.cls)
         self.first_found = np.full(k, -1, dtype=np.int64)
+        # first true detection: a detection reading of a target's class on the cell it is in
+        # (the paper's likely count; a declared contact implies one, see _declare)
+        self.first_detected = np.full(k, -1, dtype=np.int64)
         self.t = 0
         tp = sc.tpm
         speed = tp.diffusion_speed_kmh
@@ -104,6 +107,7 @@ class Simulator:
         self.path_km = np.zeros(m.n_uavs)
         self.min_separation = np.inf
         self.found_series = np.zeros(self.steps + 1, dtype=np.int64)
+        self.detected_series = np.zeros(self.steps + 1, dtype=np.int64)
         self.false_series = np.zeros(self.steps + 1, dtype=np.int64)
         self.rule_events: list[dict] = []
         self._update_separation()
@@ -147,6 +151,10 @@ class Simulator:
     @property
     def n_found(self) -> int:
         return int((self.first_found >= 0).sum())
+
+    @property
+    def n_detected(self) -> int:
+        return int((self.first_detected >= 0).sum())
 
     @property
     def all_found(self) -> bool:
@@ -255,6 +263,7 @@ class Simulator:
         readings = draw_readings(m, cells, occ, uniforms)
         post = bayes_update_sparse(pred, cells, readings, m.pd, m.pf)
         self.tpm = post
+        self._note_detections(cells, readings, t + 1)
 
         # declare contacts on sensed cells that crossed the threshold
         thr = sc.tpm.confirm_threshold
@@ -285,6 +294,7 @@ class Simulator:
 
         self.t = t + 1
         self.found_series[self.t] = self.n_found
+        self.detected_series[self.t] = self.n_detected
         self.false_series[self.t] = self.false_contacts
         if self.record:
             r = self.rec
@@ -296,6 +306,19 @@ class Simulator:
             r["action"][t] = acts
             self._record_state(self.t)
         return info
+
+    def _note_detections(self, cells: np.ndarray, readings: np.ndarray, step: int) -> None:
+        """Mark targets first detected this step: a detection reading (1) of the target's class
+        on the cell that holds it, from any UAV."""
+        todo = np.flatnonzero(self.first_detected < 0)
+        if not todo.size:
+            return
+        tc = self.targets_cells()
+        for k in todo:
+            c = int(self.targets.cls[k])
+            hit = (cells[..., 0] == tc[k, 0]) & (cells[..., 1] == tc[k, 1])
+            if (hit & (readings[..., c] == 1)).any():
+                self.first_detected[k] = step
 
     def _hand_off(self, pred: np.ndarray) -> None:
         """Contacts declared last step leave the search map: their cell and its neighbours drop
@@ -324,6 +347,9 @@ class Simulator:
                 d = np.hypot(*(self.targets.xy[unfound] - np.array(centre)).T)
                 target = int(unfound[np.argmin(d)])
                 self.first_found[target] = step
+                if self.first_detected[target] < 0:
+                    # declared from a neighbour's readings: found implies detected
+                    self.first_detected[target] = step
                 kind = "true"
             else:
                 kind = "duplicate"
