@@ -9,7 +9,7 @@ STAMP  := $(VENV)/.installed
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e ".[test,rl,dask,dev]"
+	$(BIN)/python -m pip install --quiet -e ".[test,view-test,rl,dask,dev]"
 	touch $(STAMP)
 
 ## run: set up and run the main job

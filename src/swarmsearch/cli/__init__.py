@@ -29,6 +29,7 @@ from . import bench as _bench  # noqa: E402
 from . import run as _run  # noqa: E402
 from . import scenarios as _scenarios  # noqa: E402
 from . import sweep as _sweep  # noqa: E402
+from . import view as _view  # noqa: E402
 
 main.add_command(_scenarios.scenarios)
 main.add_command(_scenarios.show)
@@ -36,6 +37,7 @@ main.add_command(_scenarios.validate)
 main.add_command(_scenarios.planners)
 main.add_command(_run.run)
 main.add_command(_bench.bench)
+main.add_command(_view.view)
 _sweep.register(main)  # sweep, report, reproduce
 
 

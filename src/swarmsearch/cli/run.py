@@ -12,7 +12,7 @@ from ..planners import get_planner_class
 from ..runner import run_episode
 from .common import BadInput, resolve_scenario
 
-OUTPUTS = ("summary.json", "trace.npz", "map.png", "search.gif")
+OUTPUTS = ("summary.json", "trace.npz", "map.png", "search.gif", "replay.html")
 
 
 @click.command()
@@ -22,6 +22,7 @@ OUTPUTS = ("summary.json", "trace.npz", "map.png", "search.gif")
 @click.option("--steps", type=click.IntRange(min=1), help="override the scenario's steps")
 @click.option("--out", "out", type=click.Path(file_okay=False), help="output directory")
 @click.option("--animate", is_flag=True, help="also write search.gif")
+@click.option("--view", "view", is_flag=True, help="also write replay.html (swarmsearch view)")
 @click.option("--no-rules", is_flag=True, help="switch the association rules off")
 @click.option(
     "--set",
@@ -39,6 +40,7 @@ def run(
     steps: int | None,
     out: str | None,
     animate: bool,
+    view: bool,
     no_rules: bool,
     sets: tuple[str, ...],
     force: bool,
@@ -46,8 +48,8 @@ def run(
 ) -> None:
     """Fly PLANNER through SCENARIO (a built-in name or a TOML path) and write the results.
 
-    Writes summary.json, trace.npz and map.png (and search.gif with --animate) into --out
-    (default runs/<scenario>-<planner>-seed<seed>).
+    Writes summary.json, trace.npz and map.png (and search.gif with --animate, replay.html with
+    --view) into --out (default runs/<scenario>-<planner>-seed<seed>).
     """
     sc = resolve_scenario(scenario, sets, no_rules, steps)
     get_planner_class(planner)  # unknown planner -> exit 2 before anything is written
@@ -83,6 +85,10 @@ def run(
     save_map(trace, out_dir / "map.png", title)
     if animate:
         save_gif(trace, out_dir / "search.gif", f"{sc.name} · {planner}")
+    if view:
+        from ..viewer import write_replay
+
+        write_replay([out_dir], out_dir / "replay.html")
     if not quiet:
         click.echo(
             f"{sc.name} {planner} seed {seed}: {found}/{summary['n_targets']} targets found, "
