@@ -245,9 +245,7 @@ def pack_run(trace: dict[str, np.ndarray], summary: dict[str, Any], label: str =
     params = summary.get("params") or {}
     area = params.get("area") or {}
     air = trace.get("airspace_km")
-    airspace = (
-        [float(x) for x in air] if air is not None else [0.0, nx * cell, 0.0, ny * cell]
-    )
+    airspace = [float(x) for x in air] if air is not None else [0.0, nx * cell, 0.0, ny * cell]
     contacts = contacts_of(trace)
     th = params.get("threats") or {}
     th_classes = [CLASSES.index(c) for c in th.get("classes", []) if c in CLASSES]
@@ -282,7 +280,10 @@ def pack_run(trace: dict[str, np.ndarray], summary: dict[str, Any], label: str =
         "nx": nx,
         "ny": ny,
         "cell_km": cell,
-        "area_km": [float(area.get("width_km", nx * cell)), float(area.get("height_km", ny * cell))],
+        "area_km": [
+            float(area.get("width_km", nx * cell)),
+            float(area.get("height_km", ny * cell)),
+        ],
         "airspace_km": airspace,
         "dt_s": dt_s,
         "n_uavs": n_uavs,
@@ -405,7 +406,9 @@ def pack(run_dirs: list[str | Path]) -> dict[str, Any]:
     if not 1 <= len(run_dirs) <= 2:
         raise RunDirError(f"RUN_DIR: expected one or two run directories, got {len(run_dirs)}")
     loaded = [load_run(d) for d in run_dirs]
-    runs = [pack_run(t, s, run_label(s, Path(d))) for (t, s), d in zip(loaded, run_dirs, strict=True)]
+    runs = [
+        pack_run(t, s, run_label(s, Path(d))) for (t, s), d in zip(loaded, run_dirs, strict=True)
+    ]
     for r, d in zip(runs, run_dirs, strict=True):
         r["dir"] = str(d)
     world = None
