@@ -202,6 +202,14 @@ def test_view_command_writes_and_compares(run_dir, tmp_path):
     assert len(data["runs"]) == 2 and data["world"]["same"]
 
 
+def test_view_open_hands_the_file_to_the_browser(run_dir, tmp_path, monkeypatch):
+    opened = []
+    monkeypatch.setattr("webbrowser.open", lambda url: opened.append(url) or True)
+    r = cli("view", str(run_dir), "--out", str(tmp_path / "o.html"), "--open", "-q")
+    assert r.exit_code == 0
+    assert opened == [(tmp_path / "o.html").resolve().as_uri()]
+
+
 def test_two_worlds_are_flagged(run_dir, tmp_path):
     from swarmsearch.config import scenario_from_dict
     from tests.conftest import small_dict

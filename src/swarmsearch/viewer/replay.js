@@ -330,7 +330,7 @@
     for (let n = 0; n < r.n_uavs; n++) {
       const [x, y] = r.uav_xy[k][n];
       const hd = ((90 - r.uav_heading[k][n] * 180 / Math.PI) % 360 + 360) % 360;  // compass, clockwise from north
-      const turn = r.turn_deg && k < r.steps ? r.turn_deg[k][n] : null;
+      const turn = r.turn_deg && k < r.steps && r.uav_alive[k][n] ? r.turn_deg[k][n] : null;
       const tt = turn === null ? "—" : (turn === 0 ? "straight" : (turn > 0 ? `left ${turn.toFixed(0)}°` : `right ${(-turn).toFixed(0)}°`));
       html += `<tr><td><span class="dot" style="background:${UAV_COLOURS[n % UAV_COLOURS.length]}"></span> ${n + 1}</td>` +
         `<td>${x.toFixed(2)}, ${y.toFixed(2)}</td><td>${hd.toFixed(0)}°</td><td>${tt}</td>` +
