@@ -92,6 +92,7 @@ def browser():
             args=[
                 "--no-sandbox",  # CI runs as root
                 "--disable-gpu",
+                "--disable-dev-shm-usage",  # containers often have a tiny /dev/shm
                 "--disable-background-networking",
                 "--disable-component-update",
                 "--disable-sync",
