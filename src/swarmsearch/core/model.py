@@ -64,6 +64,11 @@ class SearchModel:
     tau_hp: float = 1.0
     """Rule factors of the hp / lp regions (eq 8-9), read by the utility's rule terms (eq 17)."""
     tau_lp: float = 0.5
+    confirm_threshold: float = 0.9
+    """Posterior at which a sensed cell is declared a contact (read by the declare objective)."""
+    target_speed_kmh: float = 0.0
+    """Speed the TPM's motion model assumes for the targets (how far a declared contact can
+    have moved since; read by the declare objective)."""
 
     @property
     def n_classes(self) -> int:
@@ -124,6 +129,12 @@ class SearchModel:
             comm_range_km=f.comm_range_km,
             tau_hp=sc.association.tau_hp,
             tau_lp=sc.association.tau_lp,
+            confirm_threshold=sc.tpm.confirm_threshold,
+            target_speed_kmh=(
+                sc.tpm.diffusion_speed_kmh
+                if sc.tpm.diffusion_speed_kmh is not None
+                else max((fm.speed_kmh for fm in sc.formations), default=0.0)
+            ),
         )
 
     @classmethod
@@ -150,6 +161,8 @@ class SearchModel:
         comm_range_km: float,
         tau_hp: float,
         tau_lp: float,
+        confirm_threshold: float = 0.9,
+        target_speed_kmh: float = 0.0,
     ) -> SearchModel:
         """The one place the derived arrays are made: the time step (the fastest UAV flies one
         cell, dt = cell / v_max), each UAV's step length, the airspace box, the discrete turns
@@ -181,6 +194,8 @@ class SearchModel:
             comm_range_km=comm_range_km,
             tau_hp=tau_hp,
             tau_lp=tau_lp,
+            confirm_threshold=confirm_threshold,
+            target_speed_kmh=target_speed_kmh,
         )
 
 

@@ -43,6 +43,7 @@ from .state import Observation
 
 FOOT_CELL, FOOT_SWATH = 0, 1
 THREAT_HINGE, THREAT_PAPER = 0, 1
+OBJ_PAPER, OBJ_DECLARE = 0, 1
 
 
 class Context(NamedTuple):
@@ -103,6 +104,11 @@ class Context(NamedTuple):
     threats: np.ndarray  # [M, 3] x, y, L_safe
     threat_form: int
     w_threat: float
+    objective: int  # OBJ_PAPER or OBJ_DECLARE
+    vtab: np.ndarray  # [C, ncell, L+1] declare: value of n looks at a cell (n >= L: L)
+    n_looks: int  # L
+    cost_scale: float
+    occ_len: int  # ncell·(1 + C): centre-cell counts, then looks per class
 
 
 # --------------------------------------------------------------------------- building
@@ -196,6 +202,200 @@ def heading_tables(
     return np.cos(ang), np.sin(ang), joff
 
 
+# --------------------------------------------------------------------------- declare objective
+@njit(cache=True)
+def crossing_probs_nb(l0, a, b, thr, pd, pf, n_looks, out_pres, out_abs):
+    """P(the log-odds crosses ``thr`` within n looks) for n = 0..L, given a target present
+    (readings Bernoulli(pd)) and absent (Bernoulli(pf)), starting from log-odds ``l0``.
+
+    A detection adds ``a`` = log(pd/pf), a miss ``b`` = log((1-pd)/(1-pf)); the first look after
+    which the posterior reaches the threshold declares the contact (absorbing).  The readings are
+    exchangeable given the state, so only the number of looks matters, not their order or time.
+    """
+    alive_p = np.zeros(n_looks + 1)
+    alive_a = np.zeros(n_looks + 1)
+    nxt_p = np.zeros(n_looks + 1)
+    nxt_a = np.zeros(n_looks + 1)
+    alive_p[0] = 1.0
+    alive_a[0] = 1.0
+    out_pres[0] = 0.0
+    out_abs[0] = 0.0
+    for j in range(n_looks):
+        cp = 0.0
+        ca = 0.0
+        for d in range(j + 2):
+            nxt_p[d] = 0.0
+            nxt_a[d] = 0.0
+        for d in range(j + 1):
+            mp = alive_p[d]
+            ma = alive_a[d]
+            if mp == 0.0 and ma == 0.0:
+                continue
+            up = l0 + (d + 1) * a + (j - d) * b >= thr
+            dn = l0 + d * a + (j - d + 1) * b >= thr
+            if up:
+                cp += mp * pd
+                ca += ma * pf
+            else:
+                nxt_p[d + 1] += mp * pd
+                nxt_a[d + 1] += ma * pf
+            if dn:
+                cp += mp * (1.0 - pd)
+                ca += ma * (1.0 - pf)
+            else:
+                nxt_p[d] += mp * (1.0 - pd)
+                nxt_a[d] += ma * (1.0 - pf)
+        for d in range(j + 2):
+            alive_p[d] = nxt_p[d]
+            alive_a[d] = nxt_a[d]
+        out_pres[j + 1] = out_pres[j] + cp
+        out_abs[j + 1] = out_abs[j] + ca
+
+
+@njit(cache=True)
+def declare_table_nb(p, mask, pd, pf, thr, n_looks, w_decl, w_det, w_false):
+    """[C, ncell, L+1]: the value of n looks at each cell under the declare objective.
+
+    V(n) = w_decl·(p·A(n) - w_false·(1 - p)·B(n)) + w_det·p·(1 - (1 - pd)^n), with A and B of
+    :func:`crossing_probs_nb`; zero where the search mask is off (explained by a contact).
+    """
+    ncls, ncell = p.shape
+    out = np.zeros((ncls, ncell, n_looks + 1))
+    ap = np.zeros(n_looks + 1)
+    aa = np.zeros(n_looks + 1)
+    lthr = math.log(thr / (1.0 - thr))
+    for k in range(ncls):
+        a = math.log(pd[k] / pf[k])
+        b = math.log((1.0 - pd[k]) / (1.0 - pf[k]))
+        for c in range(ncell):
+            if not mask[k, c]:
+                continue
+            q = min(max(p[k, c], 1e-12), 1.0 - 1e-12)
+            if q <= 1e-12:
+                continue
+            crossing_probs_nb(math.log(q / (1.0 - q)), a, b, lthr, pd[k], pf[k], n_looks, ap, aa)
+            miss = 1.0
+            for n in range(n_looks + 1):
+                out[k, c, n] = (
+                    w_decl * (q * ap[n] - w_false * (1.0 - q) * aa[n]) + w_det * q * (1.0 - miss)
+                )
+                miss *= 1.0 - pd[k]
+    return out
+
+
+def declare_table_np(
+    p: np.ndarray,
+    mask: np.ndarray,
+    pd: np.ndarray,
+    pf: np.ndarray,
+    thr: float,
+    n_looks: int,
+    w_decl: float,
+    w_det: float,
+    w_false: float,
+) -> np.ndarray:
+    """NumPy reference of :func:`declare_table_nb`, vectorised over cells (for the tests)."""
+    ncls, ncell = p.shape
+    out = np.zeros((ncls, ncell, n_looks + 1))
+    lthr = math.log(thr / (1.0 - thr))
+    for k in range(ncls):
+        q = np.clip(p[k], 1e-12, 1.0 - 1e-12)
+        l0 = np.log(q / (1.0 - q))
+        a = math.log(pd[k] / pf[k])
+        b = math.log((1.0 - pd[k]) / (1.0 - pf[k]))
+        alive_p = np.zeros((ncell, n_looks + 1))
+        alive_a = np.zeros((ncell, n_looks + 1))
+        alive_p[:, 0] = alive_a[:, 0] = 1.0
+        big_a = np.zeros((ncell, n_looks + 1))
+        big_b = np.zeros((ncell, n_looks + 1))
+        for j in range(n_looks):
+            nxt_p = np.zeros_like(alive_p)
+            nxt_a = np.zeros_like(alive_a)
+            cp = np.zeros(ncell)
+            ca = np.zeros(ncell)
+            for d in range(j + 1):
+                up = l0 + (d + 1) * a + (j - d) * b >= lthr
+                dn = l0 + d * a + (j - d + 1) * b >= lthr
+                mp, ma = alive_p[:, d], alive_a[:, d]
+                cp += np.where(up, mp * pd[k], 0.0) + np.where(dn, mp * (1 - pd[k]), 0.0)
+                ca += np.where(up, ma * pf[k], 0.0) + np.where(dn, ma * (1 - pf[k]), 0.0)
+                nxt_p[:, d + 1] += np.where(up, 0.0, mp * pd[k])
+                nxt_a[:, d + 1] += np.where(up, 0.0, ma * pf[k])
+                nxt_p[:, d] += np.where(dn, 0.0, mp * (1 - pd[k]))
+                nxt_a[:, d] += np.where(dn, 0.0, ma * (1 - pf[k]))
+            alive_p, alive_a = nxt_p, nxt_a
+            big_a[:, j + 1] = big_a[:, j] + cp
+            big_b[:, j + 1] = big_b[:, j] + ca
+        det = 1.0 - (1.0 - pd[k]) ** np.arange(n_looks + 1)
+        v = w_decl * (q[:, None] * big_a - w_false * (1 - q)[:, None] * big_b)
+        v = v + w_det * q[:, None] * det[None, :]
+        ok = mask[k] & (q > 1e-12)
+        out[k] = np.where(ok[:, None], v, 0.0)
+    return out
+
+
+def declare_tail(
+    vtab: np.ndarray,
+    carries: np.ndarray,
+    xy: np.ndarray,
+    alive: np.ndarray,
+    nx: int,
+    ny: int,
+    cell_km: float,
+    spec: UtilitySpec,
+) -> np.ndarray:
+    """[N, ncell] the declare objective's value beyond the horizon, read at a plan's end.
+
+    After the horizon each UAV is taken to serve the cells nearer to it than to any other living
+    UAV (a Voronoi partition by the current positions, so the fleet's tails do not all claim the
+    same cells) and to collect the best of them: ``tail_weight`` x the value of ``tail_looks``
+    looks at a cell, discounted by exp(-L1 distance / tail_scale_km) from the plan's end.  In
+    targets, like the rest of J_p.
+    """
+    n = xy.shape[0]
+    out = np.zeros((n, nx * ny))
+    if spec.tail_weight == 0.0 or n == 0:
+        return out
+    looks = min(spec.tail_looks, vtab.shape[2] - 1)
+    cx = (np.arange(nx) + 0.5) * cell_km
+    cy = (np.arange(ny) + 0.5) * cell_km
+    d2 = (cx[None, :, None] - xy[:, 0, None, None]) ** 2 + (cy[None, None, :] - xy[:, 1, None, None]) ** 2
+    d2 = np.where(alive[:, None, None], d2, np.inf).reshape(n, -1)
+    owner = np.argmin(d2, axis=0)
+    for i in range(n):
+        if not alive[i]:
+            continue
+        g = np.maximum((carries[i][:, None].astype(float) * vtab[:, :, looks]).sum(0), 0.0)
+        if spec.tail_partition:
+            g = np.where(owner == i, g, 0.0)
+        g2 = g.reshape(nx, ny)
+        far = spec.tail_far_share
+        sm = (1.0 - far) * smooth_value(g2, cell_km, spec.tail_scale_km, spec.tail_kernel)
+        if far > 0.0:
+            sm = sm + far * smooth_value(g2, cell_km, spec.tail_far_km, spec.tail_kernel)
+        out[i] = spec.tail_weight * sm.reshape(-1)
+    return out
+
+
+def explained_cells(
+    model: SearchModel, obs: Observation, radius_km: float, ncls: int, nx: int, ny: int
+) -> np.ndarray:
+    """[C, nx, ny] cells a declared contact of that class explains: within ``radius_km`` plus
+    the distance its target can have covered since the declaration (from the declared position
+    and time only, never the truth)."""
+    out = np.zeros((ncls, nx, ny), dtype=bool)
+    cx = (np.arange(nx) + 0.5) * model.cell_km
+    cy = (np.arange(ny) + 0.5) * model.cell_km
+    for ct in obs.contacts:
+        if ct.cls >= ncls:
+            continue
+        moved = model.target_speed_kmh * max(0, obs.step - ct.step) * model.dt_s / 3600.0
+        r = radius_km + moved
+        d2 = (cx[:, None] - ct.xy[0]) ** 2 + (cy[None, :] - ct.xy[1]) ** 2
+        out[ct.cls] |= d2 <= r * r
+    return out
+
+
 def build_context(
     model: SearchModel,
     obs: Observation,
@@ -214,6 +414,8 @@ def build_context(
     c, nx, ny = tpm.shape
     mask = np.asarray(obs.search_mask, dtype=bool)
     regions = np.asarray(obs.regions)
+    if spec.objective == "declare" and spec.explain_radius_km > 0 and obs.contacts:
+        mask = mask & ~explained_cells(model, obs, spec.explain_radius_km, c, nx, ny)
     val = look_values(model, tpm, mask, regions, spec, tau_hp, tau_lp)
     carries = np.asarray(model.carries, dtype=bool)[:, :c]
     vflat = val.reshape(c, -1)
@@ -223,13 +425,48 @@ def build_context(
     if model.footprint_kind == "cell":
         cells_across = np.ones(n)
     vnorm = horizon * cells_across * np.maximum(vmax, 1e-12)
-    phi = np.zeros((n, nx * ny))
-    cache: dict[bytes, np.ndarray] = {}
-    for i in range(n):
-        key = carries[i].tobytes()
-        if key not in cache:
-            cache[key] = value_to_go(vsum[i].reshape(nx, ny), model.cell_km, spec).reshape(-1)
-        phi[i] = cache[key]
+    declare = spec.objective == "declare"
+    n_looks = int(spec.max_looks) if declare else 1
+    if declare:
+        pd_c = np.asarray(model.pd, dtype=float)[:c]
+        pf_c = np.asarray(model.pf, dtype=float)[:c]
+        k_follow = int(spec.follow_looks)
+        v_now = declare_table_nb(
+            np.ascontiguousarray(tpm.reshape(c, -1)),
+            np.ascontiguousarray(mask.reshape(c, -1)),
+            pd_c,
+            pf_c,
+            float(model.confirm_threshold),
+            n_looks + max(k_follow, spec.tail_looks),
+            float(spec.declare_weight),
+            float(spec.detect_weight),
+            float(spec.false_weight),
+        )
+        share = float(spec.follow_share) if k_follow > 0 else 0.0
+        vtab = (1.0 - share) * v_now[:, :, : n_looks + 1] + share * v_now[
+            :, :, k_follow : k_follow + n_looks + 1
+        ]
+    else:
+        vtab = np.zeros((c, 1, 1))
+    if declare:
+        phi = declare_tail(
+            v_now,
+            carries,
+            np.asarray(obs.uav_xy, dtype=float),
+            np.asarray(obs.uav_alive, dtype=bool),
+            nx,
+            ny,
+            model.cell_km,
+            spec,
+        )
+    else:
+        phi = np.zeros((n, nx * ny))
+        cache: dict[bytes, np.ndarray] = {}
+        for i in range(n):
+            key = carries[i].tobytes()
+            if key not in cache:
+                cache[key] = value_to_go(vsum[i].reshape(nx, ny), model.cell_km, spec).reshape(-1)
+            phi[i] = cache[key]
     pd = np.asarray(model.pd, dtype=float)[:c]
     looks = horizon * model.footprint_size + 1
     disc_pow = (1.0 - pd)[:, None] ** np.arange(looks)[None, :]
@@ -299,12 +536,28 @@ def build_context(
         threats=np.ascontiguousarray(th),
         threat_form=THREAT_HINGE if spec.threat_form == "hinge" else THREAT_PAPER,
         w_threat=float(spec.threat_coef),
+        objective=OBJ_DECLARE if declare else OBJ_PAPER,
+        vtab=np.ascontiguousarray(vtab),
+        n_looks=n_looks,
+        cost_scale=float(spec.cost_scale),
+        occ_len=nx * ny * (1 + c),
     )
 
 
 def utility_floor(ctx: Context) -> float:
     """The lowest utility any plan can have (every cost at its normalised maximum)."""
+    if ctx.objective == OBJ_DECLARE:
+        looks = ctx.horizon * max(1, ctx.foot_size) * ctx.val.shape[0]
+        costs = ctx.omega2 + ctx.omega3 * ctx.c_sep + ctx.omega4 * ctx.w_threat
+        return ctx.omega1 * looks * min(0.0, _min_step(ctx)) - ctx.cost_scale * costs
     return -(ctx.omega2 + ctx.omega3 * (ctx.c_coll + ctx.c_sep) + ctx.omega4 * ctx.w_threat)
+
+
+def _min_step(ctx: Context) -> float:
+    """The most negative value one more look at a cell can add (a false-contact risk)."""
+    if ctx.vtab.shape[2] < 2:
+        return 0.0
+    return float(np.diff(ctx.vtab, axis=2).min(initial=0.0))
 
 
 # --------------------------------------------------------------------------- compiled kernel
@@ -391,12 +644,18 @@ def utility_many_nb(ctx, i, pos, hid, acts, occ, opos, oon, vis, buf, out_j, out
     th = ctx.threats
     nth = th.shape[0]
     hinge = ctx.threat_form == THREAT_HINGE
+    declare = ctx.objective == OBJ_DECLARE
+    vtab = ctx.vtab
+    nl = ctx.n_looks
+    ncell = nx * ny
     n_oth = 0
     for j in range(oon.shape[0]):
         if oon[j]:
             n_oth += 1
     for q in range(n_p):
-        # J_p, eq 17: revenue of every sensed cell, discounted by earlier looks within the plan
+        # J_p: eq 17's revenue of every sensed cell, discounted by earlier looks within the plan;
+        # declare: the change in expected declarations (and first detections) this plan's looks
+        # make on top of the other UAVs' planned looks at the same cells
         rev = 0.0
         for h in range(h_len):
             x = pos[q, h, 0]
@@ -414,7 +673,11 @@ def utility_many_nb(ctx, i, pos, hid, acts, occ, opos, oon, vis, buf, out_j, out
                 nlook = vis[c]
                 for k in range(ncls):
                     if carr[k]:
-                        rev += val[k, c] * disc[k, nlook]
+                        if declare:
+                            n0 = occ[(1 + k) * ncell + c] + nlook
+                            rev += vtab[k, c, min(n0 + 1, nl)] - vtab[k, c, min(n0, nl)]
+                        else:
+                            rev += val[k, c] * disc[k, nlook]
                 vis[c] = nlook + 1
         for h in range(h_len):  # leave the scratch clean for the next plan
             x = pos[q, h, 0]
@@ -428,7 +691,10 @@ def utility_many_nb(ctx, i, pos, hid, acts, occ, opos, oon, vis, buf, out_j, out
                 if c >= 0:
                     vis[c] = 0
         tail = phi[clamped_at(pos[q, h_len - 1, 0], pos[q, h_len - 1, 1], cell, nx, ny)]
-        jp = (1.0 - zeta) * rev / vnorm + zeta * tail
+        if declare:
+            jp = rev + tail
+        else:
+            jp = (1.0 - zeta) * rev / vnorm + zeta * tail
         # E_c, eq 18: flight time (constant at constant speed) and turning
         turn = 0.0
         for h in range(h_len):
@@ -438,10 +704,11 @@ def utility_many_nb(ctx, i, pos, hid, acts, occ, opos, oon, vis, buf, out_j, out
             ec += ctx.turn_share * turn / (h_len * ctx.max_turn)
         # C_c, eq 19: cells the others also plan to visit; separation / comm range (eq 15)
         nov = 0
-        for h in range(h_len):
-            c = cell_at(pos[q, h, 0], pos[q, h, 1], cell, nx, ny)
-            if c >= 0 and ovmask[c] and occ[c] > 0:
-                nov += 1
+        if not declare:  # declare: coordination is in J_p, through the others' looks
+            for h in range(h_len):
+                c = cell_at(pos[q, h, 0], pos[q, h, 1], cell, nx, ny)
+                if c >= 0 and ovmask[c] and occ[c] > 0:
+                    nov += 1
         nsep = 0
         for j in range(opos.shape[0]):
             if not oon[j]:
@@ -474,7 +741,11 @@ def utility_many_nb(ctx, i, pos, hid, acts, occ, opos, oon, vis, buf, out_j, out
         out_t[q, 1] = ec
         out_t[q, 2] = cc
         out_t[q, 3] = wc
-        out_j[q] = ctx.omega1 * jp - ctx.omega2 * ec - ctx.omega3 * cc - ctx.omega4 * wc
+        if declare:
+            cost = ctx.omega2 * ec + ctx.omega3 * cc + ctx.omega4 * wc
+            out_j[q] = ctx.omega1 * jp - ctx.cost_scale * cost
+        else:
+            out_j[q] = ctx.omega1 * jp - ctx.omega2 * ec - ctx.omega3 * cc - ctx.omega4 * wc
 
 
 @njit(cache=True)
@@ -544,6 +815,8 @@ def utility_batch_np(
     """
     p, h_len = pos.shape[0], pos.shape[1]
     ar = np.arange(p)
+    declare = ctx.objective == OBJ_DECLARE
+    ncell = ctx.nx * ctx.ny
     ncls = ctx.val.shape[0]
     counts = np.zeros((p, ctx.nx * ctx.ny), dtype=np.int64)
     rev = np.zeros(p)
@@ -556,12 +829,21 @@ def utility_batch_np(
             nlook = counts[ar, cs]
             for k in range(ncls):
                 if ctx.carries[i, k]:
-                    rev = rev + np.where(ok, ctx.val[k, cs] * ctx.disc_pow[k, nlook], 0.0)
+                    if declare:
+                        n0 = occ[(1 + k) * ncell + cs] + nlook
+                        hi = ctx.vtab[k, cs, np.minimum(n0 + 1, ctx.n_looks)]
+                        lo = ctx.vtab[k, cs, np.minimum(n0, ctx.n_looks)]
+                        rev = rev + np.where(ok, hi - lo, 0.0)
+                    else:
+                        rev = rev + np.where(ok, ctx.val[k, cs] * ctx.disc_pow[k, nlook], 0.0)
             counts[ar[ok], cs[ok]] += 1
     m = np.clip(np.floor(pos[:, -1, 0] / ctx.cell).astype(np.int64), 0, ctx.nx - 1)
     n = np.clip(np.floor(pos[:, -1, 1] / ctx.cell).astype(np.int64), 0, ctx.ny - 1)
     tail = ctx.phi[i, m * ctx.ny + n]
-    jp = (1.0 - ctx.zeta) * rev / ctx.vnorm[i] + ctx.zeta * tail
+    if declare:
+        jp = rev + tail
+    else:
+        jp = (1.0 - ctx.zeta) * rev / ctx.vnorm[i] + ctx.zeta * tail
     turn = np.zeros(p)
     for h in range(h_len):
         turn = turn + ctx.turn_abs[acts[:, h]]
@@ -569,7 +851,7 @@ def utility_batch_np(
     if ctx.max_turn > 0.0:
         ec = ec + ctx.turn_share * turn / (h_len * ctx.max_turn)
     nov = np.zeros(p, dtype=np.int64)
-    for h in range(h_len):
+    for h in range(0 if declare else h_len):
         c = cells_np(ctx, pos[:, h, 0], pos[:, h, 1])
         cs = np.where(c >= 0, c, 0)
         nov += ((c >= 0) & ctx.ovmask[cs] & (occ[cs] > 0)).astype(np.int64)
@@ -601,5 +883,8 @@ def utility_batch_np(
                     s = np.maximum(s, ls / (dist + ls))
             wsum = wsum + np.minimum(s, 1.0)
     wc = ctx.w_threat * wsum / h_len
-    j_val = ctx.omega1 * jp - ctx.omega2 * ec - ctx.omega3 * cc - ctx.omega4 * wc
+    if declare:
+        j_val = ctx.omega1 * jp - ctx.cost_scale * (ctx.omega2 * ec + ctx.omega3 * cc + ctx.omega4 * wc)
+    else:
+        j_val = ctx.omega1 * jp - ctx.omega2 * ec - ctx.omega3 * cc - ctx.omega4 * wc
     return j_val, np.stack([jp, ec, cc, wc], axis=1)

@@ -334,7 +334,7 @@ def aco_search_nb(ctx, cfg, maps, tau, warm, unif):
                 acts[i, :] = a_acts[best]
                 pos[i, :, :] = a_pos[best]
                 hid[i, :] = a_hid[best]
-            occ_update_nb(ctx, occ, pos[i], 1)
+            occ_update_nb(ctx, occ, pos, hid, i, 1)
             update_pheromone_nb(ctx, cfg, maps, tau, i, a_cells, a_j, rho[i])
             if cfg.rho_adaptive:
                 s = 0
@@ -489,7 +489,7 @@ def aco_search_np(ctx: Context, cfg: AcoConfig, maps: AcoMaps, tau, warm, unif):
                 b = int(better[np.argmax(a_j[better])])
                 inc_j[i] = a_j[b]
                 acts[i], pos[i], hid[i] = a_acts[b], a_pos[b], a_hid[b]
-            occ_update_np(ctx, occ, pos[i], 1)
+            occ_update_np(ctx, occ, pos, hid, i, 1)
             update_pheromone_np(ctx, cfg, maps, tau, i, a_cells, a_j, rho[i])
             if cfg.rho_adaptive:
                 vis = a_cells[a_cells >= 0]

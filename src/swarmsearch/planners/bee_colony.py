@@ -116,7 +116,7 @@ def abc_search_nb(ctx, cfg, warm_u, init_u, emp_u, emp_z, onl_u, onl_z, scout_u,
             for h in range(h_len):
                 x[i, s, h] = warm_u[i, h] if s == 0 else -1.0 + 2.0 * init_u[i, s, h]
                 c_in[s, h] = to_action_nb(x[i, s, h], kk)
-        occ_update_nb(ctx, occ, pos[i], -1)
+        occ_update_nb(ctx, occ, pos, hid, i, -1)
         decode_many_nb(ctx, i, c_in, c_acts, c_pos, c_hid)
         utility_many_nb(
             ctx, i, c_pos, c_hid, c_acts, occ, pos, others_mask_nb(ctx, i), vis, buf, cj, ct
@@ -132,7 +132,7 @@ def abc_search_nb(ctx, cfg, warm_u, init_u, emp_u, emp_z, onl_u, onl_z, scout_u,
         acts[i, :] = c_acts[best]
         pos[i, :, :] = c_pos[best]
         hid[i, :] = c_hid[best]
-        occ_update_nb(ctx, occ, pos[i], 1)
+        occ_update_nb(ctx, occ, pos, hid, i, 1)
     for t in range(cfg.iters):
         for i in range(n):
             if not ctx.alive[i]:
@@ -220,7 +220,7 @@ def abc_search_nb(ctx, cfg, warm_u, init_u, emp_u, emp_z, onl_u, onl_z, scout_u,
                     acts[i, :] = c_acts[0]
                     pos[i, :, :] = c_pos[0]
                     hid[i, :] = c_hid[0]
-            occ_update_nb(ctx, occ, pos[i], 1)
+            occ_update_nb(ctx, occ, pos, hid, i, 1)
         tot = 0.0
         for i in range(n):
             if ctx.alive[i]:
@@ -264,14 +264,14 @@ def abc_search_np(
     for i in alive:
         x[i] = -1.0 + 2.0 * init_u[i]
         x[i, 0] = warm_u[i]
-        occ_update_np(ctx, occ, pos[i], -1)
+        occ_update_np(ctx, occ, pos, hid, i, -1)
         ca, cp, ch, cj = score(i, x[i])
         evals += sn
         fit[i] = cj
         b = int(np.argmax(cj))
         g[i], gj[i] = x[i, b], cj[b]
         acts[i], pos[i], hid[i] = ca[b], cp[b], ch[b]
-        occ_update_np(ctx, occ, pos[i], 1)
+        occ_update_np(ctx, occ, pos, hid, i, 1)
     for t in range(cfg.iters):
         for i in alive:
             gj[i], _ = score_one_np(ctx, i, acts, pos, hid, occ)
@@ -316,7 +316,7 @@ def abc_search_np(
                 fit[i, worst] = cj[0]
                 trials[i, worst] = 0
                 take_best(i, x[i, worst : worst + 1], ca, cp, ch, cj)
-            occ_update_np(ctx, occ, pos[i], 1)
+            occ_update_np(ctx, occ, pos, hid, i, 1)
         tot = 0.0
         for i in alive:
             tot += gj[i]

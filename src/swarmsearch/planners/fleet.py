@@ -12,16 +12,51 @@ import numpy as np
 from numba import njit
 
 from ..core.paths import decode_many_nb, decode_np
-from ..core.utility import Context, cell_at, cells_np, utility_batch_np, utility_many_nb
+from ..core.utility import (
+    FOOT_SWATH,
+    OBJ_DECLARE,
+    Context,
+    cell_at,
+    cells_np,
+    footprints_np,
+    swath_cells,
+    utility_batch_np,
+    utility_many_nb,
+)
 
 
 @njit(cache=True)
-def occ_update_nb(ctx, occ, pos, sign):
-    """Add (sign=+1) or remove (-1) one plan's cells [H, 2] from the occupancy grid."""
-    for h in range(pos.shape[0]):
-        c = cell_at(pos[h, 0], pos[h, 1], ctx.cell, ctx.nx, ctx.ny)
+def occ_update_nb(ctx, occ, pos, hid, i, sign):
+    """Add (sign=+1) or remove (-1) UAV i's plan (pos[i] [H, 2]) from the occupancy grid.
+
+    ``occ[:ncell]`` counts the plan's cells (eq 19's overlap); for the declare objective
+    ``occ[(1 + k)·ncell + c]`` counts the looks at cell c for class k (every footprint cell, for
+    the classes UAV i carries)."""
+    ncell = ctx.nx * ctx.ny
+    declare = ctx.objective == OBJ_DECLARE
+    buf = np.empty(max(1, ctx.foot_size), dtype=np.int64)
+    for h in range(pos.shape[1]):
+        x = pos[i, h, 0]
+        y = pos[i, h, 1]
+        c = cell_at(x, y, ctx.cell, ctx.nx, ctx.ny)
         if c >= 0:
             occ[c] += sign
+        if not declare:
+            continue
+        if ctx.foot_kind == FOOT_SWATH:
+            nf = swath_cells(
+                x, y, ctx.cos_t[i, hid[i, h]], ctx.sin_t[i, hid[i, h]], ctx.cell, ctx.nx, ctx.ny,
+                ctx.foot_r, ctx.half_swath[i], buf,
+            )
+        else:
+            nf = 0
+            if c >= 0:
+                buf[0] = c
+                nf = 1
+        for f in range(nf):
+            for k in range(ctx.carries.shape[1]):
+                if ctx.carries[i, k]:
+                    occ[(1 + k) * ncell + buf[f]] += sign
 
 
 @njit(cache=True)
@@ -31,14 +66,14 @@ def init_incumbents_nb(ctx, warm):
     acts = warm.copy()
     pos = np.zeros((n, h_len, 2))
     hid = np.full((n, h_len), ctx.joff, dtype=np.int64)
-    occ = np.zeros(ctx.nx * ctx.ny, dtype=np.int64)
+    occ = np.zeros(ctx.occ_len, dtype=np.int64)
     for i in range(n):
         for h in range(h_len):
             pos[i, h, 0] = ctx.xy0[i, 0]
             pos[i, h, 1] = ctx.xy0[i, 1]
         if ctx.alive[i]:
             decode_many_nb(ctx, i, warm[i : i + 1], acts[i : i + 1], pos[i : i + 1], hid[i : i + 1])
-            occ_update_nb(ctx, occ, pos[i], 1)
+            occ_update_nb(ctx, occ, pos, hid, i, 1)
     return acts, pos, hid, occ
 
 
@@ -53,7 +88,7 @@ def others_mask_nb(ctx, i):
 @njit(cache=True)
 def rescore_nb(ctx, i, acts, pos, hid, occ, vis, buf, one_j, one_t):
     """Take UAV i's incumbent out of ``occ`` and score it against the others (caller re-adds)."""
-    occ_update_nb(ctx, occ, pos[i], -1)
+    occ_update_nb(ctx, occ, pos, hid, i, -1)
     utility_many_nb(
         ctx,
         i,
@@ -84,7 +119,7 @@ def final_pass_nb(ctx, acts, pos, hid, occ, vis, buf):
             continue
         util[i] = rescore_nb(ctx, i, acts, pos, hid, occ, vis, buf, one_j, one_t)
         terms[i, :] = one_t[0]
-        occ_update_nb(ctx, occ, pos[i], 1)
+        occ_update_nb(ctx, occ, pos, hid, i, 1)
     return util, terms
 
 
@@ -103,9 +138,19 @@ def score_warm_nb(ctx, warm, final):
 
 
 # --------------------------------------------------------------------------- NumPy twins
-def occ_update_np(ctx: Context, occ: np.ndarray, pos: np.ndarray, sign: int) -> None:
-    c = cells_np(ctx, pos[:, 0], pos[:, 1])
+def occ_update_np(
+    ctx: Context, occ: np.ndarray, pos: np.ndarray, hid: np.ndarray, i: int, sign: int
+) -> None:
+    c = cells_np(ctx, pos[i, :, 0], pos[i, :, 1])
     np.add.at(occ, c[c >= 0], sign)
+    if ctx.objective != OBJ_DECLARE:
+        return
+    ncell = ctx.nx * ctx.ny
+    cells = footprints_np(ctx, i, pos[i, :, 0], pos[i, :, 1], hid[i]).reshape(-1)
+    cells = cells[cells >= 0]
+    for k in range(ctx.carries.shape[1]):
+        if ctx.carries[i, k]:
+            np.add.at(occ, (1 + k) * ncell + cells, sign)
 
 
 def init_incumbents_np(ctx: Context, warm: np.ndarray):
@@ -113,12 +158,12 @@ def init_incumbents_np(ctx: Context, warm: np.ndarray):
     acts = warm.copy()
     pos = np.broadcast_to(ctx.xy0[:, None, :], (n, h_len, 2)).copy()
     hid = np.full((n, h_len), ctx.joff, dtype=np.int64)
-    occ = np.zeros(ctx.nx * ctx.ny, dtype=np.int64)
+    occ = np.zeros(ctx.occ_len, dtype=np.int64)
     for i in range(n):
         if ctx.alive[i]:
             a, p, hh = decode_np(ctx, i, warm[i : i + 1])
             acts[i], pos[i], hid[i] = a[0], p[0], hh[0]
-            occ_update_np(ctx, occ, pos[i], 1)
+            occ_update_np(ctx, occ, pos, hid, i, 1)
     return acts, pos, hid, occ
 
 
@@ -130,7 +175,7 @@ def others_mask_np(ctx: Context, i: int) -> np.ndarray:
 
 def score_one_np(ctx, i, acts, pos, hid, occ):
     """Re-score UAV i's incumbent (taking it out of ``occ`` first; the caller puts it back)."""
-    occ_update_np(ctx, occ, pos[i], -1)
+    occ_update_np(ctx, occ, pos, hid, i, -1)
     j, t = utility_batch_np(
         ctx, i, pos[i : i + 1], hid[i : i + 1], acts[i : i + 1], occ, pos, others_mask_np(ctx, i)
     )
@@ -145,7 +190,7 @@ def final_pass_np(ctx: Context, acts, pos, hid, occ):
         if not ctx.alive[i]:
             continue
         util[i], terms[i] = score_one_np(ctx, i, acts, pos, hid, occ)
-        occ_update_np(ctx, occ, pos[i], 1)
+        occ_update_np(ctx, occ, pos, hid, i, 1)
     return util, terms
 
 

@@ -110,7 +110,7 @@ def pso_search_nb(ctx, cfg, warm_u, init_u, r1, r2, warm):
             for h in range(h_len):
                 x[i, s, h] = warm_u[i, h] if s == 0 else -1.0 + 2.0 * init_u[i, s, h]
                 c_in[s, h] = to_action_nb(x[i, s, h], kk)
-        occ_update_nb(ctx, occ, pos[i], -1)
+        occ_update_nb(ctx, occ, pos, hid, i, -1)
         decode_many_nb(ctx, i, c_in, c_acts, c_pos, c_hid)
         utility_many_nb(
             ctx, i, c_pos, c_hid, c_acts, occ, pos, others_mask_nb(ctx, i), vis, buf, cj, ct
@@ -127,7 +127,7 @@ def pso_search_nb(ctx, cfg, warm_u, init_u, r1, r2, warm):
         acts[i, :] = c_acts[best]
         pos[i, :, :] = c_pos[best]
         hid[i, :] = c_hid[best]
-        occ_update_nb(ctx, occ, pos[i], 1)
+        occ_update_nb(ctx, occ, pos, hid, i, 1)
     w = cfg.w
     for t in range(cfg.iters):
         for i in range(n):
@@ -164,7 +164,7 @@ def pso_search_nb(ctx, cfg, warm_u, init_u, r1, r2, warm):
                 acts[i, :] = c_acts[best]
                 pos[i, :, :] = c_pos[best]
                 hid[i, :] = c_hid[best]
-            occ_update_nb(ctx, occ, pos[i], 1)
+            occ_update_nb(ctx, occ, pos, hid, i, 1)
         w = w * cfg.w_damp
         tot = 0.0
         for i in range(n):
@@ -200,14 +200,14 @@ def pso_search_np(ctx: Context, cfg: PsoConfig, warm_u, init_u, r1, r2, warm):
     for i in alive:
         x[i] = -1.0 + 2.0 * init_u[i]
         x[i, 0] = warm_u[i]
-        occ_update_np(ctx, occ, pos[i], -1)
+        occ_update_np(ctx, occ, pos, hid, i, -1)
         ca, cp, ch, cj = score(i)
         evals += s_n
         pb[i], pbj[i] = x[i], cj
         b = int(np.argmax(cj))
         g[i], gj[i] = x[i, b], cj[b]
         acts[i], pos[i], hid[i] = ca[b], cp[b], ch[b]
-        occ_update_np(ctx, occ, pos[i], 1)
+        occ_update_np(ctx, occ, pos, hid, i, 1)
     w = cfg.w
     for t in range(cfg.iters):
         for i in alive:
@@ -230,7 +230,7 @@ def pso_search_np(ctx: Context, cfg: PsoConfig, warm_u, init_u, r1, r2, warm):
                 b = int(better[np.argmax(cj[better])])
                 g[i], gj[i] = x[i, b], cj[b]
                 acts[i], pos[i], hid[i] = ca[b], cp[b], ch[b]
-            occ_update_np(ctx, occ, pos[i], 1)
+            occ_update_np(ctx, occ, pos, hid, i, 1)
         w = w * cfg.w_damp
         tot = 0.0
         for i in alive:
