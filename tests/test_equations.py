@@ -10,7 +10,13 @@ import pytest
 from swarmsearch.config import AssociationSpec, RuleSpec, load_scenario, scenario_from_dict
 from swarmsearch.core import kinematics as kin
 from swarmsearch.core.model import SearchModel
-from swarmsearch.core.rules import Contact, apply_rule, rule_regions, select_rule
+from swarmsearch.core.rules import (
+    Contact,
+    apply_rule,
+    merge_codes,
+    rule_regions,
+    select_rules,
+)
 from swarmsearch.core.sensing import bayes_update, cell_of, footprints
 from swarmsearch.core.tpm import diffusion_rate, gaussian_blob, predict_diffusion, predict_paper
 
@@ -238,15 +244,37 @@ def _c(cls, step):
     return Contact(cls, (0, 0), (0.25, 0.25), step, 0.95, -1, "false")
 
 
-def test_eq3_one_rule_selected():
+def test_eq3_selection_never_masks_a_specific_rule():
     sc = load_scenario("paper-s2")
-    rules = sc.association.rules
+    rules = sc.association.rules  # 0 guard-ring (surface), 1 line-bisector (any, any; prio 2)
     a = _c(0, 1)
-    assert select_rule(rules, [a], a) == (0, None)  # first contact: guard ring
-    b = _c(1, 2)
-    idx, partner = select_rule(rules, [a, b], b)
-    assert idx == 1 and partner is a  # second: line-bisector (priority 2) wins
-    assert select_rule(rules[:1], [a, b], b) is None  # a submarine does not fire the ring
+    assert select_rules(rules, [a], a) == [(0, None)]  # first contact: guard ring alone
+    b = _c(0, 2)
+    # a second warship: its guard ring AND the line to the first, the higher priority last
+    assert select_rules(rules, [a, b], b) == [(0, None), (1, a)]
+    s = _c(1, 3)
+    assert select_rules(rules, [a, b, s], s) == [(1, b)]  # a submarine: the line only
+    assert select_rules(rules[:1], [a, s], s) == []  # ... and never the ring
+
+
+def test_eq3_one_hot_per_arity_specific_first():
+    base = {"regions": [{"kind": "hp", "layer": "subsurface", "shape": "disk"}]}
+    generic = RuleSpec.model_validate({**base, "name": "g", "trigger": ["any"], "priority": 9})
+    specific = RuleSpec.model_validate({**base, "name": "s", "trigger": ["surface"]})
+    other = RuleSpec.model_validate({**base, "name": "o", "trigger": ["surface"], "priority": 1})
+    a = _c(0, 1)
+    assert select_rules((generic, specific), [a], a) == [(1, None)]  # specificity beats priority
+    assert select_rules((generic, specific, other), [a], a) == [(2, None)]  # then priority
+    assert select_rules((specific, RuleSpec.model_validate({**base, "name": "t",
+                                                            "trigger": ["surface"]})),
+                        [a], a) == [(0, None)]  # then the first listed
+    assert select_rules((generic, specific), [_c(1, 1)], _c(1, 1)) == [(0, None)]
+
+
+def test_merge_codes_precedence():
+    a = np.array([0, 1, 2, 3, 3, 0], dtype=np.int8)
+    b = np.array([2, 3, 3, 1, 0, 0], dtype=np.int8)
+    assert merge_codes(a, b).tolist() == [2, 1, 2, 1, 3, 0]
 
 
 def test_sparse_bayes_matches_dense():

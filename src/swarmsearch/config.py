@@ -196,6 +196,14 @@ class PriorSpec(_Frozen):
     per axis, drawn per episode) each spread as a blob per class on a low background.
     ``uniform``: the background alone.  ``file``: a ``.npy`` array [C, nx, ny] (relative paths are
     resolved against the scenario file).
+
+    ``subsurface_source`` (``reports`` only) says where the submarine layer comes from:
+    ``reports``: a ``subsurface`` blob around each warship report (the intelligence is about the
+    submarines too); ``rules``: eq 4's c₀(S): with the association rules on, the rules applied
+    to each reported warship (the guard ring, carrying τ_hp·min(1, surface.mass) expected
+    submarines, averaged over the report's position error); with the rules off, a diffuse layer
+    that knows nothing of the warships (``subsurface.mass`` per report spread evenly over the
+    area).  See docs/model.md, "The prior map".
     """
 
     kind: Literal["reports", "uniform", "file"] = "reports"
@@ -204,11 +212,17 @@ class PriorSpec(_Frozen):
     surface: BlobSpec = BlobSpec(mass=0.9, sigma_km=0.75)
     subsurface: BlobSpec = BlobSpec(mass=0.9, sigma_km=1.5)
     path: str | None = None
+    subsurface_source: Literal["reports", "rules"] = "reports"
 
     @model_validator(mode="after")
     def _file_needs_path(self) -> PriorSpec:
         if self.kind == "file" and not self.path:
             raise ValueError("kind = 'file' needs 'path' to a .npy array of shape [2, nx, ny]")
+        if self.subsurface_source == "rules" and self.kind != "reports":
+            raise ValueError(
+                f"subsurface_source = 'rules' needs kind = 'reports' (got kind = {self.kind!r}): "
+                "the rules act on reported warships"
+            )
         return self
 
 

@@ -1,10 +1,15 @@
 """Association rules (Sec. 2.2, eq 2-3, eq 8-10, Fig. 2) as data, applied to the TPM.
 
 A rule fires on declared contacts (never on ground truth).  When a contact is declared, the rules
-whose trigger it completes are candidates and exactly one is selected (eq 3's one-hot ε): the
-highest ``priority``, then the longest trigger, then the first listed.  Its regions (hp, lp, mp)
-are drawn around the contact (and its partner, for a two-contact trigger) and the TPM is updated
-once, at that step, per eq 8-10 in the chosen reading (docs/model.md):
+whose trigger it completes are candidates; :func:`select_rules` picks which of them apply (eq 3's
+ε, one-hot per trigger arity): among the one-contact candidates exactly one, among the
+two-contact candidates exactly one, each chosen by *specificity first* (how many trigger entries
+name a class rather than ``any``), then ``priority``, then the first listed.  A rule that names a
+class is therefore never masked by a generic one, and a one-contact rule (the guard ring around
+a new warship) and a two-contact rule (the line between the last two contacts) both apply when
+both are completed, lower priority first.  Each selected rule's regions (hp, lp, mp) are drawn
+around the contact (and its partner, for a two-contact trigger) and the TPM is updated once, at
+that step, per eq 8-10 in the chosen reading (docs/model.md):
 
 * ``paper`` (literal): hp cells p <- tau_hp·p_c, lp cells p <- tau_lp·p_c, mp cells
   p <- tau2·p_c, where p_c is the posterior of the triggering contact's cell (eq 8's average of
@@ -14,8 +19,11 @@ once, at that step, per eq 8-10 in the chosen reading (docs/model.md):
   p <- p + (1-p)·min(1, D/s_hp), so mass the map already holds there is not counted twice;
   lp p <- tau_lp·p; mp p <- tau2·p (eq 10 read with the cell's own value, as in eq 6).
 
-The selected rule's regions stay as the active region map (0 none, 1 hp, 2 lp, 3 mp per layer)
-that the utility's hp/lp terms use (eq 17) until another rule is selected.
+The selected rules' regions, merged (hp over lp over mp), stay as the active region map (0 none,
+1 hp, 2 lp, 3 mp per layer) that the utility's hp/lp terms use (eq 17) until a rule fires again.
+
+:func:`initial_rule_map` is eq 4's c₀(S): the rule base applied to the prior at the start, once
+per reported warship, averaged over where the report says the warship may be.
 """
 
 from __future__ import annotations
@@ -52,15 +60,25 @@ def _matches(selector: str, cls: int) -> bool:
     return selector == "any" or CLASSES.index(selector) == cls
 
 
-def select_rule(
+def specificity(rule: RuleSpec) -> int:
+    """How many of a rule's trigger entries name a class (``any`` names none)."""
+    return sum(1 for t in rule.trigger if t != "any")
+
+
+def select_rules(
     rules: tuple[RuleSpec, ...], contacts: list[Contact], new: Contact
-) -> tuple[int, Contact | None] | None:
-    """The one rule selected by a new contact, and its partner contact for two-contact rules.
+) -> list[tuple[int, Contact | None]]:
+    """The rules a new contact fires and their partner contacts (eq 3's ε), in application order.
+
+    One rule per trigger arity (one-contact, two-contact): the candidate with the highest
+    (specificity, priority, -index).  The selected rules are returned lowest priority first, so
+    the highest-priority rule is applied last.  A two-contact rule's partner is the most recent
+    earlier contact matching its first trigger entry.
 
     Returns:
-        ``(rule_index, partner)`` or ``None`` when no rule's trigger is completed.
+        ``[(rule_index, partner), ...]``, empty when no rule's trigger is completed.
     """
-    best: tuple[tuple[int, int, int], int, Contact | None] | None = None
+    best: dict[int, tuple[tuple[int, int, int], int, Contact | None]] = {}
     for i, r in enumerate(rules):
         if not _matches(r.trigger[-1], new.cls):
             continue
@@ -72,10 +90,18 @@ def select_rule(
             )
             if partner is None:
                 continue
-        key = (r.priority, len(r.trigger), -i)
-        if best is None or key > best[0]:
-            best = (key, i, partner)
-    return None if best is None else (best[1], best[2])
+        key = (specificity(r), r.priority, -i)
+        arity = len(r.trigger)
+        if arity not in best or key > best[arity][0]:
+            best[arity] = (key, i, partner)
+    chosen = sorted(best.values(), key=lambda b: (rules[b[1]].priority, len(rules[b[1]].trigger)))
+    return [(i, partner) for _, i, partner in chosen]
+
+
+def merge_codes(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Two region maps merged cell by cell with the precedence hp over lp over mp over none."""
+    rank = np.array([0, 3, 2, 1], dtype=np.int8)  # by code: none, hp, lp, mp
+    return np.where(rank[b] > rank[a], b, a).astype(np.int8)
 
 
 def cell_centres(nx: int, ny: int, cell_km: float) -> tuple[np.ndarray, np.ndarray]:
@@ -158,4 +184,82 @@ def apply_rule(
             out[sel] = p[sel] + (1.0 - p[sel]) * min(1.0, deficit / s)
         else:
             out[sel] = f * p[sel]
+    return np.clip(out, 0.0, 1.0)
+
+
+def initial_rule_map(
+    p: np.ndarray,
+    rule: RuleSpec,
+    spec: AssociationSpec,
+    where: np.ndarray,
+    p_c: float,
+    cell_km: float,
+) -> np.ndarray:
+    """Eq 4's c₀(S) for one report: the expected map after ``rule`` fires on a contact whose
+    position is uncertain, distributed as ``where`` (the report's warship position).
+
+    For an anchor cell a (the contact at a's centre) the rule would give
+    ``apply_rule(p, rule, regions around a, p_c)``; this returns its expectation over a ~
+    ``where``.  With P_k(y) the chance that cell y lies in the rule's region of kind k:
+
+    * ``paper``: p'(y) = p(y)·(1 - P_hp - P_lp - P_mp) + p_c·(τ_hp P_hp + τ_lp P_lp + τ₂ P_mp);
+    * ``mass``: p'(y) = p(y)·(1 - (1-τ_lp)P_lp - (1-τ₂)P_mp)
+      + (1 - p(y))·Σ_a where(a)·[y ∈ hp(a)]·min(1, D(a)/s(a)), with s(a) the hp cells inside the
+      area around a and D(a) = max(0, τ_hp·p_c - the mass p already holds on them).
+
+    Only single-contact rules with ring/disk regions can fire on a report.  A ``where`` that is
+    one cell gives :func:`apply_rule` exactly (tested).
+
+    Args:
+        p: [C, nx, ny] the map so far.  rule: a one-contact rule.  where: [nx, ny] weights of
+        the warship's position (normalised here).  p_c: confidence in the warship (the role of
+        the contact's posterior).  cell_km: cell size.
+    """
+    from scipy.ndimage import convolve
+
+    c, nx, ny = p.shape
+    w = np.asarray(where, dtype=float)
+    total = float(w.sum())
+    if total <= 0.0:
+        return p.copy()
+    w = w / total
+    reach = max(r.outer_km for r in rule.regions)
+    half = int(np.ceil(reach / cell_km)) + 1
+    k = 2 * half + 1
+    centre = np.array([(half + 0.5) * cell_km, (half + 0.5) * cell_km])
+    kern = rule_regions(rule, centre, None, k, k, cell_km)  # [C, k, k] codes around the centre
+    factors = {reg.kind: _factor(reg, spec) for reg in rule.regions}
+    ones = np.ones((nx, ny))
+
+    def conv(a: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        # out(y) = sum_a a(a)·mask(y - a): the kernels are point-symmetric about the centre
+        return np.clip(convolve(a, mask.astype(float), mode="constant", cval=0.0), 0.0, None)
+
+    out = p.copy()
+    for layer in range(c):
+        codes = kern[layer]
+        if not codes.any():
+            continue
+        q = p[layer]
+        prob = {kind: conv(w, codes == code) if kind in factors else np.zeros_like(q)
+                for kind, code in KIND_CODE.items()}
+        if spec.mode == "paper":
+            keep = 1.0 - prob["hp"] - prob["lp"] - prob["mp"]
+            add = p_c * sum(factors.get(kd, 0.0) * prob[kd] for kd in KIND_CODE)
+            out[layer] = q * np.clip(keep, 0.0, 1.0) + add
+            continue
+        scale = 1.0
+        if "lp" in factors:
+            scale = scale - (1.0 - factors["lp"]) * prob["lp"]
+        if "mp" in factors:
+            scale = scale - (1.0 - factors["mp"]) * prob["mp"]
+        new = q * scale
+        if "hp" in factors:
+            hp = codes == KIND_CODE["hp"]
+            s = conv(ones, hp)
+            held = conv(q, hp)
+            deficit = np.maximum(0.0, factors["hp"] * p_c - held)
+            alpha = np.where(s > 0, np.minimum(1.0, deficit / np.maximum(s, 1e-300)), 0.0)
+            new = new + (1.0 - q) * conv(w * alpha, hp)
+        out[layer] = new
     return np.clip(out, 0.0, 1.0)

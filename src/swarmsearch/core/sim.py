@@ -16,7 +16,7 @@ from .. import rng as rngmod
 from ..config import CLASSES, Scenario
 from . import kinematics as kin
 from .model import SearchModel
-from .rules import Contact, apply_rule, rule_regions, select_rule
+from .rules import Contact, apply_rule, merge_codes, rule_regions, select_rules
 from .sensing import bayes_update_sparse, draw_readings, footprints
 from .state import Observation, Truth, readonly
 from .targets import init_targets, member_cells, move_targets, occupancy
@@ -29,6 +29,9 @@ class StepInfo:
 
     new_contacts: list[Contact] = field(default_factory=list)
     rule: int = -1
+    """The last (highest-priority) rule fired this step, -1 if none."""
+    rules: list[int] = field(default_factory=list)
+    """Every rule fired this step, in the order applied."""
     rule_update: bool = False
     lost: list[int] = field(default_factory=list)
 
@@ -367,24 +370,30 @@ class Simulator:
         return member_cells(self.targets, m.cell_km, m.nx, m.ny)
 
     def _apply_rules(self, contact: Contact, info: StepInfo) -> None:
+        """Fire the rules the new contact completes (eq 3's selection, see
+        :func:`~swarmsearch.core.rules.select_rules`), lowest priority first; their regions
+        merge into the active region map."""
         spec = self.scenario.association
-        sel = select_rule(spec.rules, self.contacts, contact)
-        if sel is None:
+        chosen = select_rules(spec.rules, self.contacts, contact)
+        if not chosen:
             return
-        idx, partner = sel
-        rule = spec.rules[idx]
         m = self.model
         anchor = np.array(contact.xy)
-        pxy = None if partner is None else np.array(partner.xy)
-        codes = rule_regions(rule, anchor, pxy, m.nx, m.ny, m.cell_km)
-        p_c = contact.p if partner is None else 0.5 * (contact.p + partner.p)
-        self.tpm = apply_rule(self.tpm, rule, codes, p_c, spec)
-        self.regions = codes
-        self.active_rule = idx
-        info.rule, info.rule_update = idx, True
-        self.rule_events.append(
-            {"step": contact.step, "rule": rule.name, "contact": len(self.contacts) - 1}
-        )
+        merged = np.zeros_like(self.regions)
+        for idx, partner in chosen:
+            rule = spec.rules[idx]
+            pxy = None if partner is None else np.array(partner.xy)
+            codes = rule_regions(rule, anchor, pxy, m.nx, m.ny, m.cell_km)
+            p_c = contact.p if partner is None else 0.5 * (contact.p + partner.p)
+            self.tpm = apply_rule(self.tpm, rule, codes, p_c, spec)
+            merged = merge_codes(merged, codes)
+            self.active_rule = idx
+            info.rule, info.rule_update = idx, True
+            info.rules.append(idx)
+            self.rule_events.append(
+                {"step": contact.step, "rule": rule.name, "contact": len(self.contacts) - 1}
+            )
+        self.regions = merged
 
     def _update_separation(self) -> None:
         m = self.model

@@ -9,6 +9,7 @@ from scipy.special import erf
 
 from ..config import CLASSES, Scenario
 from .model import SearchModel
+from .rules import Contact, initial_rule_map, select_rules
 
 
 def predict_paper(p: np.ndarray, sensed: np.ndarray, tau1: float) -> np.ndarray:
@@ -66,11 +67,19 @@ def build_prior(
     surface_xy: np.ndarray,
     rng: np.random.Generator,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """The prior TPM [C, nx, ny] and the intelligence reports used [R, 2].
+    """The prior TPM [C, nx, ny] and the intelligence reports used [R, 2] (eq 4).
 
     ``reports``: each formation's surface member is reported at its true start plus Gaussian
     noise (σ = report_noise_km per axis, drawn from the prior stream); each report adds a surface
-    blob and a wider subsurface blob (the guard is somewhere around the warship).
+    blob.  The subsurface layer (``prior.subsurface_source``):
+
+    * ``reports``: a wider subsurface blob per report (the guard is somewhere around the warship);
+    * ``rules``: eq 4's c₀(S).  Rules on: the background, then for each report every one-contact
+      rule a surface contact would fire (:func:`~swarmsearch.core.rules.select_rules`) applied
+      by :func:`~swarmsearch.core.rules.initial_rule_map`, the warship's position distributed as
+      the report's surface blob and p_c = min(1, surface.mass).  Rules off: the background plus
+      ``subsurface.mass`` per report spread evenly (the same expected number of submarines, no
+      idea where).  Only the reports (what the searcher is told) are used, never the truth.
     """
     pr = sc.prior
     c = len(CLASSES)
@@ -90,5 +99,34 @@ def build_prior(
         reports[:, 1] = np.clip(reports[:, 1], 0.0, model.height_km)
         for r in reports:
             p[0] += gaussian_blob(model, r, pr.surface.mass, pr.surface.sigma_km)
-            p[1] += gaussian_blob(model, r, pr.subsurface.mass, pr.subsurface.sigma_km)
+            if pr.subsurface_source == "reports":
+                p[1] += gaussian_blob(model, r, pr.subsurface.mass, pr.subsurface.sigma_km)
+        if pr.subsurface_source == "rules":
+            p = np.clip(p, 0.0, 1.0)
+            if sc.association.enabled:
+                p = rule_prior(sc, model, p, reports)
+            else:
+                p[1] += len(reports) * pr.subsurface.mass / (model.nx * model.ny)
     return np.clip(p, 0.0, 1.0), reports
+
+
+def rule_prior(
+    sc: Scenario, model: SearchModel, p: np.ndarray, reports: np.ndarray
+) -> np.ndarray:
+    """Eq 4's c₀(S): the map ``p`` after the rule base fires on each reported warship.
+
+    Each report is treated as a surface contact of confidence p_c = min(1, surface.mass) whose
+    position is distributed as the report's surface blob; the one-contact rules it would fire
+    (eq 3's selection, :func:`~swarmsearch.core.rules.select_rules`) are applied in expectation
+    over that position (:func:`~swarmsearch.core.rules.initial_rule_map`), report by report.
+    """
+    spec = sc.association
+    pr = sc.prior
+    p_c = min(1.0, pr.surface.mass)
+    out = p.copy()
+    for r in reports:
+        probe = Contact(0, (-1, -1), (float(r[0]), float(r[1])), 0, p_c, -1, "report")
+        where = gaussian_blob(model, r, 1.0, pr.surface.sigma_km)
+        for idx, _ in select_rules(spec.rules, [], probe):
+            out = initial_rule_map(out, spec.rules[idx], spec, where, p_c, model.cell_km)
+    return out
