@@ -3,7 +3,8 @@
 A sweep turns every (scenario, planner, episode) into rows of three tables (see
 docs/experiments.md for every column):
 
-* ``steps``: one row per step t = 1..T: targets found and false contacts after step t, the
+* ``steps``: one row per step t = 1..T: targets found (a declared true contact) and first
+  detected (a true detection reading on the target's cell) and false contacts after step t, the
   utility (fitness) of the decision taken before it, evaluations spent on it;
 * ``episodes``: one row per episode with its totals;
 * ``convergence``: one row per optimiser iteration of the episode's mean convergence curve (only
@@ -37,6 +38,7 @@ STEPS_SCHEMA = pa.schema(
         ("episode", pa.int64()),
         ("step", pa.int64()),
         ("found", pa.int64()),
+        ("detected", pa.int64()),
         ("false_contacts", pa.int64()),
         ("fitness", pa.float64()),
         ("evaluations", pa.int64()),
@@ -56,6 +58,10 @@ EPISODES_SCHEMA = pa.schema(
         ("first_found_step", pa.list_(pa.int64())),
         ("first_target_step", pa.int64()),
         ("all_found_step", pa.int64()),
+        ("detected", pa.int64()),
+        *[(f"detected_{c}", pa.int64()) for c in CLASSES],
+        ("first_detected_step", pa.list_(pa.int64())),
+        ("all_detected_step", pa.int64()),
         ("false_contacts", pa.int64()),
         ("duplicate_contacts", pa.int64()),
         ("contacts", pa.int64()),
@@ -148,6 +154,7 @@ def episode_rows(res: EpisodeResult, scenario: str) -> dict[str, dict[str, list[
         "episode": [ep] * n,
         "step": list(range(1, n + 1)),
         "found": sim.found_series[1:].astype(np.int64).tolist(),
+        "detected": sim.detected_series[1:].astype(np.int64).tolist(),
         "false_contacts": sim.false_series[1:].astype(np.int64).tolist(),
         "fitness": np.asarray(res.utility, dtype=float).tolist(),
         "evaluations": np.asarray(res.evaluations, dtype=np.int64).tolist(),
@@ -156,6 +163,8 @@ def episode_rows(res: EpisodeResult, scenario: str) -> dict[str, dict[str, list[
     fin = util[np.isfinite(util)]
     cls = np.asarray(sim.targets.cls)
     found_mask = first >= 0
+    first_det = np.asarray(sim.first_detected, dtype=np.int64)
+    det_mask = first_det >= 0
     kinds = [c.kind for c in sim.contacts]
     viol = int(sim.separation_violations + sim.comm_violations + sim.airspace_violations)
     plan_ms = np.asarray(res.plan_ms, dtype=float)
@@ -171,6 +180,10 @@ def episode_rows(res: EpisodeResult, scenario: str) -> dict[str, dict[str, list[
         "first_found_step": first.tolist(),
         "first_target_step": int(first[found_mask].min()) if found_mask.any() else -1,
         "all_found_step": int(first.max()) if found_mask.all() and len(first) else -1,
+        "detected": int(det_mask.sum()),
+        **{f"detected_{c}": int((det_mask & (cls == k)).sum()) for k, c in enumerate(CLASSES)},
+        "first_detected_step": first_det.tolist(),
+        "all_detected_step": int(first_det.max()) if det_mask.all() and len(first_det) else -1,
         "false_contacts": int(sim.false_contacts),
         "duplicate_contacts": int(sim.duplicate_contacts),
         "contacts": int(len(kinds)),

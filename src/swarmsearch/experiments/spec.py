@@ -22,7 +22,7 @@ from ..config import Scenario, ScenarioError, scenario_from_dict
 from ..planners import get_planner_class
 
 FORMAT = "swarmsearch-store"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 
 _SAFE = re.compile(r"[^A-Za-z0-9._-]+")
 
@@ -240,6 +240,11 @@ def describe_differences(stored: Mapping[str, Any], new: SweepSpec, limit: int =
     """Human-readable differences between a store's ``run.json`` and a new spec."""
     out: list[str] = []
     new_json = new.to_json()
+    if stored.get("format_version") != FORMAT_VERSION:
+        out.append(
+            f"store format version: {stored.get('format_version')!r} -> {FORMAT_VERSION} "
+            "(its tables lack columns this version writes, e.g. `detected`)"
+        )
     if stored.get("seed") != new.seed:
         out.append(f"seed: {stored.get('seed')} -> {new.seed}")
     sv = stored.get("versions", {}).get("swarmsearch")
