@@ -49,11 +49,20 @@ def found_at(first: list[int], t: int) -> int:
     return sum(1 for s in first if 0 <= s <= t)
 
 
+LEAD = 3
+"""A found target's first true detection comes LEAD steps before it is declared (step >= 1)."""
+
+
+def detected_of(first: list[int]) -> list[int]:
+    return [max(1, s - LEAD) if s >= 0 else NEVER for s in first]
+
+
 def episode_columns(s: str, p: str, e: int, first: list[int]) -> dict[str, dict[str, list]]:
     fit = FITNESS[s][e] if p == "ri-mac" else math.nan
     steps = {"scenario": [s] * T, "planner": [p] * T, "episode": [e] * T,
              "step": list(range(1, T + 1)),
              "found": [found_at(first, t) for t in range(1, T + 1)],
+             "detected": [found_at(detected_of(first), t) for t in range(1, T + 1)],
              "false_contacts": [t // 10 for t in range(1, T + 1)],
              "fitness": [fit] * T, "evaluations": [600 if p == "ri-mac" else 0] * T}
     f = [x for x in first if x >= 0]
@@ -63,6 +72,8 @@ def episode_columns(s: str, p: str, e: int, first: list[int]) -> dict[str, dict[
         "found": len(f), **{f"found_{c}": 0 for c in CLASSES},
         "first_found_step": first, "first_target_step": min(f) if f else -1,
         "all_found_step": max(first) if len(f) == 4 else -1,
+        "detected": len(f), "first_detected_step": detected_of(first),
+        "all_detected_step": max(detected_of(first)) if len(f) == 4 else -1,
         "false_contacts": 4, "path_km": 80.0, "min_separation_km": 0.1, "budget": 600,
         "horizon": 6, "evaluations_mean": 0.0, "fitness_mean": fit, "fitness_final": fit,
         "violations": e, "plan_ms_mean": 1.0, "plan_ms_median": 1.0, "plan_ms_max": 2.0,
@@ -170,6 +181,48 @@ def test_paired_tests_numbers(hand_report):
         sps.wilcoxon(a, b, zero_method="wilcox").pvalue)
 
 
+def test_detected_tables(hand_report):
+    d = pd.read_csv(hand_report / "tables" / "discovery_detected_paper-s1.csv")
+    for p in ("ri-mac", "greedy", "random", "oracle"):
+        for t in (20, 40):
+            vals = [found_at(detected_of(f), t) for f in FIRST[("paper-s1", p)]]
+            row = d[(d.planner == p) & (d.step == t)].iloc[0]
+            assert row["mean"] == pytest.approx(np.mean(vals))
+    rm = d[d.planner == "ri-mac"].set_index("step")
+    # ri-mac s1 detections [2, 9, 27, -], [5, 17, 22, 35], [-]*4, [12, 12, 36, -]
+    assert rm.loc[20, "mean"] == pytest.approx((2 + 2 + 0 + 2) / 4)
+    assert rm.loc[20, "paper"] == 0.0369
+    c = pd.read_csv(hand_report / "tables" / "discovery_curves_detected.csv")
+    assert len(c) == len(FIRST) * T
+    t = pd.read_csv(hand_report / "tables" / "time_to_all.csv").set_index(
+        ["scenario", "planner"])
+    assert t.loc[("paper-s1", "oracle"), "median_detect_steps"] == 5  # 8 - LEAD
+    assert t.loc[("paper-s1", "ri-mac"), "all_detected"] == 0.25
+
+
+def test_rules_effect_is_paired(hand_report):
+    e = pd.read_csv(hand_report / "tables" / "rules_effect.csv")
+    assert set(e["count"]) == {"declared", "detected"}
+    assert sorted(e.step.unique()) == [20, 40]
+    for count, shift in (("declared", False), ("detected", True)):
+        row = e[(e.planner == "ri-mac") & (e["count"] == count) & (e.step == 20)].iloc[0]
+        conv = detected_of if shift else (lambda f: f)
+        on = [found_at(conv(f), 20) for f in FIRST[("paper-s2", "ri-mac")]]
+        off = [found_at(conv(f), 20) for f in FIRST[("paper-s1", "ri-mac")]]
+        d = np.array(on) - np.array(off)
+        half = sps.t.ppf(0.975, 3) * np.std(d, ddof=1) / 2
+        assert row.n == 4 and row["diff"] == pytest.approx(d.mean())
+        assert row.ci_low == pytest.approx(d.mean() - half)
+        assert row.ci_high == pytest.approx(d.mean() + half)
+        assert row.mean_on == pytest.approx(np.mean(on))
+    # the oracle flies the same either way: zero effect, zero-width interval
+    o = e[(e.planner == "oracle") & (e["count"] == "declared")]
+    assert (o["diff"] == 0).all() and (o.ci_low == 0).all()
+    b = pd.read_csv(hand_report / "tables" / "bounds.csv")
+    assert set(b.planner) == {"oracle"} and sorted(b.step.unique()) == [40]
+    assert (b["mean"] == 4).all() and (b.all_by_step == 1.0).all()
+
+
 def test_rules_and_convergence(hand_report):
     r = pd.read_csv(hand_report / "tables" / "rules.csv")
     assert set(zip(r.off, r.on, strict=True)) == {("paper-s1", "paper-s2")}
@@ -188,7 +241,11 @@ def test_rules_and_convergence(hand_report):
 def test_report_markdown_and_figures(hand_report):
     md = (hand_report / "report.md").read_text()
     for needle in ("Table 4 analogue", "Table 5 analogue", "Table 6 analogue",
-                   "| ri-mac | 1.50 [", "| RI-MAC (paper) | 0.0369 | 0.2161 |",
+                   "| ri-mac (declared) | 1.50 [", "| ri-mac (detected) | 1.50 [",
+                   "| RI-MAC (paper) | 0.0369 | 0.2161 |",
+                   "## The rules' effect: rules on minus off, paired",
+                   "## Bounds: what a searcher that knows the targets achieves",
+                   "count matches the paper's curves more closely",
                    "0.3300 ± 0.0258 (paper 0.3618 ± 0.0016)",
                    "## Paired significance tests", "## Time to find all targets",
                    "## Where we differ from the paper", "Fig. 8 analogue",

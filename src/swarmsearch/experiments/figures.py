@@ -110,15 +110,23 @@ def _band(ax, x, mean, lo, hi, colour, label, ls="-") -> None:
 
 def discovery_curves(curves: pd.DataFrame, planners: Sequence[str], colours: Mapping[str, str],
                      title: str, n_targets: int,
-                     paper: Mapping[str, Sequence[tuple[int, float]]] | None = None) -> bytes:
+                     paper: Mapping[str, Sequence[tuple[int, float]]] | None = None,
+                     detected: pd.DataFrame | None = None) -> bytes:
     """Fig. 7 analogue: mean targets found against step with 95 % CI bands, one line per
-    planner; the paper's table values as markers where it has them."""
+    planner (solid: declared contacts; dotted: first true detections, when ``detected`` is
+    given); the paper's table values as markers where it has them."""
     fig, ax = plt.subplots(figsize=(7.5, 4.6), constrained_layout=True)
     for p in planners:
         g = curves[curves["planner"] == p].sort_values("step")
         if g.empty:
             continue
-        _band(ax, g["step"], g["mean"], g["ci_low"], g["ci_high"], colours[p], p)
+        _band(ax, g["step"], g["mean"], g["ci_low"], g["ci_high"], colours[p],
+              f"{p} (declared)" if detected is not None else p)
+        if detected is not None:
+            h = detected[detected["planner"] == p].sort_values("step")
+            if len(h):
+                _band(ax, h["step"], h["mean"], h["ci_low"], h["ci_high"], colours[p],
+                      f"{p} (detected)", ":")
         if paper and paper.get(p):
             xs, ys = zip(*paper[p], strict=True)
             ax.plot(xs, ys, "o", color=colours[p], mfc="white", ms=5, label=f"{p} (paper)")
@@ -151,27 +159,32 @@ def convergence_curves(curves: pd.DataFrame, planners: Sequence[str],
 
 def rules_on_off(curves: pd.DataFrame, off: str, on: str, planners: Sequence[str],
                  colours: Mapping[str, str], n_targets: int, title: str,
-                 paper: Mapping[str, Mapping[int, float]] | None = None) -> bytes:
-    """Fig. 9 analogue: targets found with the rules on (solid) and off (dashed) per planner."""
-    fig, ax = plt.subplots(figsize=(7.5, 4.6), constrained_layout=True)
-    for p in planners:
-        for sc, ls, tag in ((on, "-", "rules on"), (off, "--", "rules off")):
-            g = curves[(curves["scenario"] == sc) & (curves["planner"] == p)].sort_values("step")
-            if g.empty:
-                continue
-            _band(ax, g["step"], g["mean"], g["ci_low"], g["ci_high"], colours[p],
-                  f"{p} ({tag})", ls)
-    if paper:
-        for sc, mk, tag in ((on, "o", "rules on"), (off, "s", "rules off")):
-            pts = paper.get(sc)
-            if pts:
-                ax.plot(list(pts), list(pts.values()), mk, color="k", mfc="white", ms=6,
-                        label=f"paper, RI-MAC ({tag})")
-    ax.axhline(n_targets, color="0.6", lw=0.8, ls=":")
-    ax.set_xlabel("step")
-    ax.set_ylabel("targets found (mean, 95% CI)")
-    ax.set_ylim(bottom=0)
-    ax.legend(fontsize=7, loc="upper left")
-    ax.set_title(title, fontsize=10)
-    ax.grid(alpha=0.3)
+                 paper: Mapping[str, Mapping[int, float]] | None = None,
+                 detected: pd.DataFrame | None = None) -> bytes:
+    """Fig. 9 analogue: targets found with the rules on (solid) and off (dashed) per planner;
+    with ``detected``, a second panel counts first true detections."""
+    panels = [("declared", curves)] + ([("detected", detected)] if detected is not None else [])
+    fig, axes = plt.subplots(1, len(panels), figsize=(7.5 * len(panels), 4.6),
+                             constrained_layout=True, squeeze=False)
+    for ax, (count, frame) in zip(axes[0], panels, strict=True):
+        for p in planners:
+            for sc, ls, tag in ((on, "-", "rules on"), (off, "--", "rules off")):
+                g = frame[(frame["scenario"] == sc) & (frame["planner"] == p)].sort_values("step")
+                if g.empty:
+                    continue
+                _band(ax, g["step"], g["mean"], g["ci_low"], g["ci_high"], colours[p],
+                      f"{p} ({tag})", ls)
+        if paper:
+            for sc, mk, tag in ((on, "o", "rules on"), (off, "s", "rules off")):
+                pts = paper.get(sc)
+                if pts:
+                    ax.plot(list(pts), list(pts.values()), mk, color="k", mfc="white", ms=6,
+                            label=f"paper, RI-MAC ({tag})")
+        ax.axhline(n_targets, color="0.6", lw=0.8, ls=":")
+        ax.set_xlabel("step")
+        ax.set_ylabel(f"targets {count} (mean, 95% CI)")
+        ax.set_ylim(bottom=0)
+        ax.legend(fontsize=7, loc="upper left")
+        ax.set_title(f"{title} ({count})" if len(panels) > 1 else title, fontsize=10)
+        ax.grid(alpha=0.3)
     return _png(fig)

@@ -44,6 +44,17 @@ TOTALS: dict[str, str] = {
 """Episode totals summarised per planner (mean ± std over episodes)."""
 
 
+COUNTS: dict[str, str] = {"declared": "found", "detected": "detected"}
+"""The two ways of counting a target as found, and their steps-table columns: at its first
+declared true contact (``found``), or at its first true detection reading (``detected``)."""
+
+EFFECT_STEPS: tuple[int, ...] = (40, 80, 120, 180)
+"""Steps of the rules-effect table in report.md (every 20 steps in ``tables/rules_effect.csv``)."""
+
+BOUND_STEPS: tuple[int, ...] = (40, 80, 120, 160, 200)
+"""Steps of the bounds table (the oracle's curve)."""
+
+
 # ---------------------------------------------------------------------- pure: tables
 def table_steps(steps: int) -> list[int]:
     """The steps of the discovery tables: the paper's 20..180 that fit, and the last step."""
@@ -67,6 +78,13 @@ class ReportTables:
     rules: pd.DataFrame
     rules_tests: pd.DataFrame
     rules_pairs: list[tuple[str, str]] = field(default_factory=list)
+    discovery_detected: dict[str, pd.DataFrame] = field(default_factory=dict)
+    """Tables 4-5 analogues counting first true detections (``discovery`` counts declarations)."""
+    curves_detected: pd.DataFrame = field(default_factory=pd.DataFrame)
+    rules_effect: pd.DataFrame = field(default_factory=pd.DataFrame)
+    """Rules on minus off, paired per episode, with 95 % CIs, per pair, planner, count, step."""
+    bounds: pd.DataFrame = field(default_factory=pd.DataFrame)
+    """The bound planners' (oracle's) curves at :data:`BOUND_STEPS`, both counts."""
 
 
 def _ordered(df: pd.DataFrame, order: Sequence[str], key: str = "planner") -> pd.DataFrame:
@@ -88,22 +106,14 @@ def compute_tables(
     order = spec.planners
     bound = {c.planner for c in spec.cells if c.bound}
 
-    discovery: dict[str, pd.DataFrame] = {}
-    for name, sc in spec.scenarios.items():
-        at = table_steps(sc.steps)
-        d = stats.discovery(steps[steps["scenario"] == name], at)
-        ptab = P.DISCOVERY_TABLES.get(name, (None, {}))[1]
-        pv = []
-        for p, s in zip(d["planner"], d["step"], strict=True):
-            vals = ptab.get(p)
-            pv.append(vals[P.TABLE_STEPS.index(s)] if vals and s in P.TABLE_STEPS else math.nan)
-        d["paper"] = pv
-        d["diff"] = d["mean"] - d["paper"]
-        inside = (d["paper"] >= d["ci_low"]) & (d["paper"] <= d["ci_high"])
-        d["paper_in_ci"] = inside.astype(object).where(d["paper"].notna(), None)
-        discovery[name] = _ordered(d, order)
+    discovery = {name: _ordered(_discovery_table(steps, name, sc.steps, "found"), order)
+                 for name, sc in spec.scenarios.items()}
+    discovery_detected = {
+        name: _ordered(_discovery_table(steps, name, sc.steps, "detected"), order)
+        for name, sc in spec.scenarios.items()}
 
     curves = _ordered(stats.discovery(steps), order)
+    curves_detected = _ordered(stats.discovery(steps, column="detected"), order)
 
     fit = stats.per_episode(episodes, "fitness_mean")
     fit["paper_mean"] = [P.TABLE6.get(s, {}).get(p, (math.nan, math.nan))[0]
@@ -183,8 +193,80 @@ def compute_tables(
     rules_tests = pd.DataFrame(test_rows, columns=[
         "off", "on", "planner", "metric", "n", "mean_off", "mean_on", "statistic", "p",
         "p_holm", "significant"])
+    effect_rows = []
+    for off, on in pairs:
+        T = min(spec.scenarios[off].steps, spec.scenarios[on].steps)
+        at = sorted({*range(20, T + 1, 20), *[s for s in EFFECT_STEPS if s <= T], T})
+        for p in [q for q in spec.planners_of(on) if q in spec.planners_of(off)]:
+            for count, col in COUNTS.items():
+                d = stats.paired_difference(steps, on, off, p, at, col)
+                for r in d.itertuples():
+                    effect_rows.append({
+                        "off": off, "on": on, "planner": p, "count": count, "step": r.step,
+                        "n": r.n, "mean_off": r.mean_b, "mean_on": r.mean_a, "diff": r.diff,
+                        "ci_low": r.ci_low, "ci_high": r.ci_high})
+    rules_effect = pd.DataFrame(effect_rows, columns=[
+        "off", "on", "planner", "count", "step", "n", "mean_off", "mean_on", "diff", "ci_low",
+        "ci_high"])
+
+    bound_rows = []
+    for name, sc in spec.scenarios.items():
+        at = [s for s in BOUND_STEPS if s <= sc.steps]
+        for p in [q for q in spec.planners_of(name) if q in bound]:
+            for count, frame in (("declared", curves), ("detected", curves_detected)):
+                g = frame[(frame["scenario"] == name) & (frame["planner"] == p)]
+                g = g[g["step"].isin(at)]
+                col = COUNTS[count]
+                sel = steps[(steps["scenario"] == name) & (steps["planner"] == p)]
+                for r in g.itertuples():
+                    at_s = sel[sel["step"] == r.step][col].to_numpy()
+                    bound_rows.append({
+                        "scenario": name, "planner": p, "count": count, "step": int(r.step),
+                        "n": int(r.n), "mean": r.mean, "ci_low": r.ci_low,
+                        "ci_high": r.ci_high, "n_targets": sc.n_targets,
+                        "all_by_step": float((at_s >= sc.n_targets).mean())
+                        if len(at_s) else math.nan})
+    bounds = pd.DataFrame(bound_rows, columns=[
+        "scenario", "planner", "count", "step", "n", "mean", "ci_low", "ci_high", "n_targets",
+        "all_by_step"])
     return ReportTables(discovery, curves, fitness, time_to_all, totals, paired, convergence,
-                        rules, rules_tests, pairs)
+                        rules, rules_tests, pairs, discovery_detected, curves_detected,
+                        rules_effect, bounds)
+
+
+def _discovery_table(steps: pd.DataFrame, name: str, n_steps: int, column: str) -> pd.DataFrame:
+    """One scenario's discovery table (mean, CI at the table steps) with the paper's values."""
+    at = table_steps(n_steps)
+    d = stats.discovery(steps[steps["scenario"] == name], at, column=column)
+    ptab = P.DISCOVERY_TABLES.get(name, (None, {}))[1]
+    pv = []
+    for p, s in zip(d["planner"], d["step"], strict=True):
+        vals = ptab.get(p)
+        pv.append(vals[P.TABLE_STEPS.index(s)] if vals and s in P.TABLE_STEPS else math.nan)
+    d["paper"] = pv
+    d["diff"] = d["mean"] - d["paper"]
+    inside = (d["paper"] >= d["ci_low"]) & (d["paper"] <= d["ci_high"])
+    d["paper_in_ci"] = inside.astype(object).where(d["paper"].notna(), None)
+    return d
+
+
+def paper_match(tables: ReportTables) -> dict[str, tuple[float, int, int]]:
+    """How close each count comes to the paper's Tables 4-5.
+
+    Returns:
+        count -> (mean |ours - paper| over the (scenario, planner, step) cells where the paper
+        has a value, the number of those cells, how many hold the paper's value in our 95 % CI).
+    """
+    out = {}
+    for count, disc in (("declared", tables.discovery), ("detected", tables.discovery_detected)):
+        parts = [d[np.isfinite(d["paper"])] for d in disc.values() if len(d)]
+        parts = [d for d in parts if len(d)]
+        if not parts:
+            continue
+        d = pd.concat(parts, ignore_index=True)
+        out[count] = (float(np.abs(d["diff"]).mean()), int(len(d)),
+                      int(d["paper_in_ci"].astype(bool).sum()))
+    return out
 
 
 # ---------------------------------------------------------------------- pure: markdown
@@ -231,6 +313,88 @@ def md_table(headers: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
     out = ["| " + " | ".join(headers) + " |", "|" + "|".join(["---"] * len(headers)) + "|"]
     out += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
     return "\n".join(out)
+
+
+def match_statement(tables: ReportTables) -> str:
+    """Which count comes closer to the paper's Tables 4-5 (computed, '' when nothing compares)."""
+    m = paper_match(tables)
+    if not m:
+        return ""
+    parts = [f"{c}: mean |ours − paper| = {v[0]:.2f}, paper inside our 95% CI in {v[2]} of {v[1]}"
+             for c, v in m.items()]
+    text = ("Against the paper's Tables 4-5 (every planner and step the paper reports): "
+            + "; ".join(parts) + ".")
+    if len(m) == 2:
+        best = min(m, key=lambda c: m[c][0])
+        other = "detected" if best == "declared" else "declared"
+        text += (f" The **{best}** count matches the paper's curves more closely than the "
+                 f"{other} count.")
+    return text
+
+
+def effect_statements(tables: ReportTables) -> list[str]:
+    """Plain lines on the rules' effect per pair and count: where the paired CI is above 0."""
+    out = []
+    e = tables.rules_effect
+    for (off, on, count), g in e.groupby(["off", "on", "count"], sort=False):
+        T = int(g["step"].max())
+        shown = g[g["step"].isin([x for x in EFFECT_STEPS if x <= T] or [T])]
+        pos, neg, none = [], [], []
+        for p, gp in shown.groupby("planner", sort=False):
+            up = [int(x) for x in gp[gp["ci_low"] > 0]["step"]]
+            down = [int(x) for x in gp[gp["ci_high"] < 0]["step"]]
+            if up:
+                pos.append(f"{p} (steps {', '.join(map(str, up))})")
+            if down:
+                neg.append(f"{p} (steps {', '.join(map(str, down))})")
+            if not up and not down:
+                none.append(p)
+        line = f"`{on}` − `{off}`, {count}: "
+        bits = []
+        if pos:
+            bits.append("positive (95% CI above 0) for " + ", ".join(pos))
+        if neg:
+            bits.append("negative (95% CI below 0) for " + ", ".join(neg))
+        if none:
+            bits.append("not resolved at any shown step for " + ", ".join(none))
+        if not pos:
+            bits.append("no planner shows a positive effect of the rules")
+        out.append(line + "; ".join(bits) + ".")
+    return out
+
+
+def bound_statements(spec: SweepSpec, tables: ReportTables) -> list[str]:
+    """What the bound's curve means, in particular for the paper's 'all 20 by step 120'."""
+    out = []
+    b = tables.bounds
+    for (name, p), g in b.groupby(["scenario", "planner"], sort=False):
+        n_t = int(g["n_targets"].iloc[0])
+        step = 120 if (g["step"] == 120).any() else int(g["step"].max())
+        vals = {}
+        for count in COUNTS:
+            r = g[(g["count"] == count) & (g["step"] == step)]
+            if len(r):
+                vals[count] = (float(r["mean"].iloc[0]), float(r["all_by_step"].iloc[0]))
+        if not vals:
+            continue
+        txt = "; ".join(f"{c} {m:.1f} of {n_t} (all {n_t} in {100 * a:.0f}% of episodes)"
+                        for c, (m, a) in vals.items())
+        line = f"`{name}`: by step {step} the bound (`{p}`) reaches {txt}."
+        complete = P.S3_COMPLETE.get(name)
+        if complete is not None and step == 120:
+            reach = {c: m >= 0.95 * n_t for c, (m, _) in vals.items()}
+            if not any(reach.values()):
+                line += (f" The paper reports all {n_t} found by step {complete} "
+                         f"({'with' if spec.scenarios[name].association.enabled else 'without'} "
+                         "the rules); in this world not even a searcher that knows where the "
+                         "targets are comes close under either count, so that figure cannot be "
+                         "reproduced here, whatever the planner.")
+            else:
+                ok = [c for c, r in reach.items() if r]
+                line += (f" The paper's all {n_t} by step {complete} is within the bound's reach "
+                         f"under the {' and '.join(ok)} count.")
+        out.append(line)
+    return out
 
 
 @dataclass
@@ -296,6 +460,9 @@ def differences(spec: SweepSpec, tables: ReportTables, status: StoreStatus) -> l
                 f"Ranking at step {last} in {name}: ours {' > '.join(ours_rank)}, {same} the "
                 f"paper's {' > '.join(paper_rank)}."
             )
+    match = match_statement(tables)
+    if match:
+        out.append(match.replace("**", ""))
     f = tables.fitness
     orders = []
     for s in P.TABLE6:
@@ -441,12 +608,16 @@ def render_markdown(
     L.append("## Targets found against step (Tables 4 and 5 analogues)")
     L.append("")
     L.append("Mean targets found after each step over the episodes, with 95% t confidence "
-             "intervals; the paper's value (500 runs) on the line below where it has one.")
+             "intervals, counted two ways: *declared* (a declared true contact: the cell's "
+             "posterior crossed the confirmation threshold) and *detected* (the target's first "
+             "true detection: a detection reading of its class on the cell it occupies). The "
+             "paper's value (500 runs) is on the line below where it has one.")
     L.append("")
     for name, d in tables.discovery.items():
         label = P.DISCOVERY_TABLES.get(name, (None, None))[0]
         sc = spec.scenarios[name]
         at = table_steps(sc.steps)
+        dd = tables.discovery_detected.get(name, d.iloc[0:0])
         title = f"### `{name}`" + (f" — {label} analogue" if label else "")
         L.append(title + f" ({sc.n_targets} targets)")
         L.append("")
@@ -454,17 +625,24 @@ def render_markdown(
         ptab = P.DISCOVERY_TABLES.get(name, (None, {}))[1]
         for p in [q for q in order if q in set(d["planner"])] + [
                 q for q in ptab if q not in set(d["planner"])]:
-            g = d[d["planner"] == p].set_index("step")
-            if len(g):
-                rows.append([p, *[_ci(g.at[s, "mean"], g.at[s, "ci_low"], g.at[s, "ci_high"], 2)
-                                  if s in g.index else "—" for s in at]])
+            for count, frame in (("declared", d), ("detected", dd)):
+                g = frame[frame["planner"] == p].set_index("step")
+                if len(g):
+                    rows.append([f"{p} ({count})",
+                                 *[_ci(g.at[s, "mean"], g.at[s, "ci_low"], g.at[s, "ci_high"], 2)
+                                   if s in g.index else "—" for s in at]])
             if p in ptab:
                 rows.append([f"{P.PLANNER_LABELS[p]} (paper)",
                              *[f"{ptab[p][P.TABLE_STEPS.index(s)]:.4f}" if s in P.TABLE_STEPS
                                else "—" for s in at]])
-        L.append(md_table(["planner", *[f"step {s}" for s in at]], rows))
+        L.append(md_table(["planner (count)", *[f"step {s}" for s in at]], rows))
         L.append("")
-        L.append(f"CSV: `tables/discovery_{safe_name(name)}.csv`.")
+        L.append(f"CSV: `tables/discovery_{safe_name(name)}.csv` (declared), "
+                 f"`tables/discovery_detected_{safe_name(name)}.csv` (detected).")
+        L.append("")
+    match = match_statement(tables)
+    if match:
+        L.append(match)
         L.append("")
 
     # ---- Table 6
@@ -555,6 +733,75 @@ def render_markdown(
         L.append("CSV: `tables/rules.csv`, `tables/rules_tests.csv`.")
         L.append("")
 
+    # ---- the rules' effect, paired
+    if len(tables.rules_effect):
+        L.append("## The rules' effect: rules on minus off, paired")
+        L.append("")
+        L.append("Per episode, targets found with the rules on minus with them off on the same "
+                 "world (the two scenarios share their targets, reports and sensor draws); mean "
+                 "over the episodes with its 95% t CI. Both counts; every 20 steps in "
+                 "`tables/rules_effect.csv`.")
+        L.append("")
+        rows = []
+        eff = tables.rules_effect
+        for (on, off, p, step), g in eff.groupby(["on", "off", "planner", "step"], sort=False):
+            T = min(spec.scenarios[on].steps, spec.scenarios[off].steps)
+            if step not in ({x for x in EFFECT_STEPS if x <= T} or {T}):
+                continue
+            row = [f"`{on}` − `{off}`", p, str(step), str(int(g["n"].iloc[0]))]
+            for count in COUNTS:
+                r = g[g["count"] == count]
+                if not len(r):
+                    row += ["—", "—"]
+                    continue
+                r = r.iloc[0]
+                mark = " ↑" if r.ci_low > 0 else " ↓" if r.ci_high < 0 else ""
+                row += [f"{_f(r.mean_on, 2)} / {_f(r.mean_off, 2)}",
+                        _ci(r["diff"], r.ci_low, r.ci_high, 2) + mark]
+            rows.append(row)
+        L.append(md_table(["pair", "planner", "step", "n", "declared on / off",
+                           "declared on − off [95% CI]", "detected on / off",
+                           "detected on − off [95% CI]"], rows))
+        L.append("")
+        L.append("↑ / ↓: the 95% CI lies above / below 0.")
+        L.append("")
+        for line in effect_statements(tables):
+            L.append(f"- {line}")
+        L.append("")
+        L.append("CSV: `tables/rules_effect.csv`.")
+        L.append("")
+
+    # ---- bounds
+    if len(tables.bounds):
+        L.append("## Bounds: what a searcher that knows the targets achieves")
+        L.append("")
+        L.append("The bound planner flies to the true targets (it still has to see them: the "
+                 "sensor's pd = 0.89 and the confirmation threshold apply). Mean targets after "
+                 "each step with 95% CIs, and the share of episodes with every target counted by "
+                 "then.")
+        L.append("")
+        rows = []
+        for (sc_name, p, step), g in tables.bounds.groupby(["scenario", "planner", "step"],
+                                                           sort=False):
+            row = [f"`{sc_name}`", p, str(step), str(int(g["n"].iloc[0]))]
+            for count in COUNTS:
+                r = g[g["count"] == count]
+                if not len(r):
+                    row += ["—", "—"]
+                    continue
+                r = r.iloc[0]
+                row += [f"{_ci(r['mean'], r.ci_low, r.ci_high, 2)} of {int(r.n_targets)}",
+                        f"{100 * r.all_by_step:.0f}%"]
+            rows.append(row)
+        L.append(md_table(["scenario", "planner", "step", "n", "declared [95% CI]",
+                           "all declared", "detected [95% CI]", "all detected"], rows))
+        L.append("")
+        for line in bound_statements(spec, tables):
+            L.append(f"- {line}")
+        L.append("")
+        L.append("CSV: `tables/bounds.csv`.")
+        L.append("")
+
     # ---- paired tests
     L.append("## Paired significance tests between planners")
     L.append("")
@@ -642,8 +889,13 @@ def render_markdown(
     L.append("## Definitions and statistics")
     L.append("")
     L.append(
-        "- *Targets found after step t*: targets with a declared true contact by the end of step "
-        "t (a contact within one cell of an unfound target of its class).\n"
+        "- *Targets found after step t* (declared): targets with a declared true contact by the "
+        "end of step t (a contact within one cell of an unfound target of its class).\n"
+        "- *Targets detected after step t*: targets that got a detection reading of their class "
+        "on the cell they occupied, from any UAV, by the end of step t (a declaration counts as "
+        "a detection, so detected ≥ declared).\n"
+        "- *Rules effect*: the per-episode difference rules on − off on paired episodes, its "
+        "mean and Student's t 95% CI.\n"
         "- *95% CI*: Student's t interval of the mean over episodes.\n"
         "- *Paired tests*: Wilcoxon signed-rank, two-sided, zero differences dropped; Holm "
         "step-down correction within each (scenario, metric) family.\n"
@@ -721,6 +973,8 @@ def _examples(spec: SweepSpec, steps: pd.DataFrame, out: Path, colours: Mapping[
                            & (steps["episode"] == 0)].sort_values("step")
             if len(stored):
                 ok = (np.array_equal(stored["found"].to_numpy(), res.sim.found_series[1:])
+                      and np.array_equal(stored["detected"].to_numpy(),
+                                         res.sim.detected_series[1:])
                       and np.array_equal(stored["false_contacts"].to_numpy(),
                                          res.sim.false_series[1:]))
                 ex.checked.append((name, p, bool(ok)))
@@ -775,9 +1029,10 @@ def write_report(store: Store, out: str | Path, *, partial: bool = False,
         paper_pts = {p: [(s, v) for s, v in zip(P.TABLE_STEPS, vals, strict=True)
                          if s <= sc.steps] for p, vals in ptab.items()}
         rel = f"figures/discovery_{safe_name(name)}.png"
+        cd = tables.curves_detected[tables.curves_detected["scenario"] == name]
         _write(out / rel, F.discovery_curves(
             c, spec.planners_of(name), colours, f"{name}: targets found ({sc.n_targets} targets)",
-            sc.n_targets, paper_pts))
+            sc.n_targets, paper_pts, detected=cd))
         figs[f"disc:discovery {name}"] = rel
         cv = tables.convergence[tables.convergence["scenario"] == name]
         if len(cv):
@@ -792,12 +1047,18 @@ def write_report(store: Store, out: str | Path, *, partial: bool = False,
         paper_pts = {k: v for k, v in P.S3_POINTS.items() if k in (on, off)}
         _write(out / rel, F.rules_on_off(
             tables.curves, off, on, common, colours, n_t,
-            f"rules on ({on}) vs off ({off}): targets found", paper_pts or None))
+            f"rules on ({on}) vs off ({off}): targets found", paper_pts or None,
+            detected=tables.curves_detected))
         figs[f"rules:rules {on} vs {off}"] = rel
     # tables
     for name, d in tables.discovery.items():
         _write(out / f"tables/discovery_{safe_name(name)}.csv", _csv(d))
+    for name, d in tables.discovery_detected.items():
+        _write(out / f"tables/discovery_detected_{safe_name(name)}.csv", _csv(d))
     _write(out / "tables/discovery_curves.csv", _csv(tables.curves))
+    _write(out / "tables/discovery_curves_detected.csv", _csv(tables.curves_detected))
+    _write(out / "tables/rules_effect.csv", _csv(tables.rules_effect))
+    _write(out / "tables/bounds.csv", _csv(tables.bounds))
     _write(out / "tables/fitness.csv", _csv(tables.fitness))
     _write(out / "tables/time_to_all.csv", _csv(tables.time_to_all))
     _write(out / "tables/totals.csv", _csv(tables.totals))

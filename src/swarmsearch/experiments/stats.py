@@ -65,7 +65,8 @@ def discovery(steps: pd.DataFrame, at_steps: Sequence[int] | None = None,
     Args:
         steps: the steps table.
         at_steps: keep only these steps (the paper's 20, 40, ..., 180); default every step.
-        column: ``found`` (Tables 4-5, Figs 7, 9) or ``false_contacts``.
+        column: ``found`` (declared; Tables 4-5, Figs 7, 9), ``detected`` (first true
+            detections) or ``false_contacts``.
 
     Returns:
         Columns scenario, planner, step, n, mean, std, ci_low, ci_high (the t interval's
@@ -78,6 +79,36 @@ def discovery(steps: pd.DataFrame, at_steps: Sequence[int] | None = None,
     out = _summary_frame(df.groupby(keys, sort=True), column, keys)
     out["ci_low"] = out["ci_low"].clip(lower=0.0)  # a count is never negative
     return out
+
+
+def paired_difference(steps: pd.DataFrame, a: str, b: str, planner: str, at: Sequence[int],
+                      column: str = "found") -> pd.DataFrame:
+    """Mean of the per-episode differences a - b of a steps-table count, with a 95 % t CI.
+
+    Episodes are paired by index: two scenarios that share their world key (e.g. rules on and
+    off) fly the same targets, reports and sensor draws in episode e, so the difference of the
+    pair is the effect of what differs between the scenarios.  Only episodes present in both
+    are used.
+
+    Returns:
+        Columns step, n, mean_a, mean_b, diff, std, ci_low, ci_high.
+    """
+    cols = ["step", "n", "mean_a", "mean_b", "diff", "std", "ci_low", "ci_high"]
+    rows = []
+    ga = steps[(steps["scenario"] == a) & (steps["planner"] == planner)]
+    gb = steps[(steps["scenario"] == b) & (steps["planner"] == planner)]
+    for s in at:
+        va = ga[ga["step"] == s].set_index("episode")[column]
+        vb = gb[gb["step"] == s].set_index("episode")[column]
+        idx = va.index.intersection(vb.index)
+        if not len(idx):
+            continue
+        d = va.loc[idx].to_numpy(dtype=float) - vb.loc[idx].to_numpy(dtype=float)
+        n, mean, std, lo, hi = mean_ci(d)
+        rows.append({"step": int(s), "n": n, "mean_a": float(va.loc[idx].mean()),
+                     "mean_b": float(vb.loc[idx].mean()), "diff": mean, "std": std,
+                     "ci_low": lo, "ci_high": hi})
+    return pd.DataFrame(rows, columns=cols)
 
 
 def per_episode(episodes: pd.DataFrame, column: str) -> pd.DataFrame:
@@ -100,15 +131,19 @@ def time_to_all(episodes: pd.DataFrame) -> pd.DataFrame:
         t = censored(g["all_found_step"])
         f = censored(g["first_target_step"])
         ok = g["all_found_step"].to_numpy() >= 0
+        d = censored(g["all_detected_step"]) if "all_detected_step" in g else np.zeros(0)
         rows.append({
             "scenario": s, "planner": p, "n": len(g),
             "all_found": float(ok.mean()) if len(g) else math.nan,
             "median_steps": float(np.median(t)) if len(t) else math.nan,
             "mean_steps_found": float(g["all_found_step"][ok].mean()) if ok.any() else math.nan,
             "first_target_median": float(np.median(f)) if len(f) else math.nan,
+            "all_detected": float(np.isfinite(d).mean()) if len(d) else math.nan,
+            "median_detect_steps": float(np.median(d)) if len(d) else math.nan,
         })
     return pd.DataFrame(rows, columns=["scenario", "planner", "n", "all_found", "median_steps",
-                                       "mean_steps_found", "first_target_median"])
+                                       "mean_steps_found", "first_target_median",
+                                       "all_detected", "median_detect_steps"])
 
 
 def censored(steps: pd.Series | np.ndarray, at: float = math.inf) -> np.ndarray:
