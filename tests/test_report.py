@@ -16,7 +16,11 @@ from scipy import stats as sps
 from swarmsearch.cli import main
 from swarmsearch.config import CLASSES, load_scenario
 from swarmsearch.experiments import open_for_sweep, open_store
-from swarmsearch.experiments.reproduce import reproduce_planners, s3_planner
+from swarmsearch.experiments.reproduce import (
+    default_s3_planners,
+    reproduce_planners,
+    s3_planner,
+)
 from swarmsearch.experiments.rows import SCHEMAS, merge_columns
 from swarmsearch.experiments.spec import Cell, SweepSpec
 from swarmsearch.experiments.stats import holm
@@ -219,7 +223,7 @@ def test_rules_effect_is_paired(hand_report):
     o = e[(e.planner == "oracle") & (e["count"] == "declared")]
     assert (o["diff"] == 0).all() and (o.ci_low == 0).all()
     b = pd.read_csv(hand_report / "tables" / "bounds.csv")
-    assert set(b.planner) == {"oracle"} and sorted(b.step.unique()) == [40]
+    assert set(b.planner) == {"oracle"} and sorted(b.step.unique()) == [40]  # T = 40
     assert (b["mean"] == 4).all() and (b.all_by_step == 1.0).all()
 
 
@@ -302,8 +306,9 @@ def test_reproduce_end_to_end_on_tiny_settings(tmp_path):
     assert status.complete
     assert status.expected == {
         **{(s, p): 30 for s in ("paper-s1", "paper-s2") for p in ("greedy", "random", "oracle")},
-        ("paper-s3", p3): 4, ("paper-s3-norules", p3): 4,
+        **{(s, p): 4 for s in ("paper-s3", "paper-s3-norules") for p in default_s3_planners()},
     }
+    assert default_s3_planners() == [p3, "oracle"]
     steps = st.read_steps()
     episodes = st.read_episodes()
     d = pd.read_csv(out / "tables" / "discovery_paper-s1.csv")
@@ -323,6 +328,13 @@ def test_reproduce_end_to_end_on_tiny_settings(tmp_path):
     md = (out / "report.md").read_text()
     assert "all reruns reproduce the stored rows exactly" in md
     assert "Scenario 3" in md and "paper 1.912" in md
+    # the bound on scenario 3 and the paired rules effect, for every planner of each pair
+    b = pd.read_csv(out / "tables" / "bounds.csv")
+    assert {"paper-s3", "paper-s3-norules"} <= set(b.scenario)
+    e = pd.read_csv(out / "tables" / "rules_effect.csv")
+    assert set(e[e.on == "paper-s2"].planner) == {"greedy", "random", "oracle"}
+    assert set(e[e.on == "paper-s3"].planner) == {p3, "oracle"}
+    assert "`paper-s3`: by step" in md
     run = json.loads((out / "store" / "run.json").read_text())
     assert run["scenarios"]["paper-s3"]["steps"] == 30
     r = CliRunner().invoke(main, [str(a) for a in args[:-1]])

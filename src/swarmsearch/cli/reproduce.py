@@ -40,7 +40,7 @@ def reproduce(runs: int | None, s3_runs: int | None, quick: bool, out: str, plan
               workers: int | None, scheduler: str | None, seed: int, steps: int | None,
               new: bool, quiet: bool) -> None:
     """Sweep paper-s1 and paper-s2 (every registered planner) and paper-s3 with its rules-off
-    twin (RI-MAC if registered, else greedy), then write OUT/report.md.
+    twin (RI-MAC if registered, else greedy, and the oracle bound), then write OUT/report.md.
 
     Rerunning resumes the store; the report is rewritten from it each time.
     """

@@ -211,7 +211,7 @@ def compute_tables(
 
     bound_rows = []
     for name, sc in spec.scenarios.items():
-        at = [s for s in BOUND_STEPS if s <= sc.steps]
+        at = sorted({s for s in BOUND_STEPS if s <= sc.steps} | {sc.steps})
         for p in [q for q in spec.planners_of(name) if q in bound]:
             for count, frame in (("declared", curves), ("detected", curves_detected)):
                 g = frame[(frame["scenario"] == name) & (frame["planner"] == p)]

@@ -3,7 +3,8 @@
 * ``paper-s1`` and ``paper-s2`` with every registered planner (the paper's RI-MAC, MAC, ABC and
   PSO when registered, and the classical references), 500 runs by default;
 * ``paper-s3`` and its rules-off twin ``paper-s3-norules`` (Fig. 9) with RI-MAC when registered,
-  else greedy, 150 runs by default.
+  else greedy, and the oracle (the bound the report sets beside the paper's "all 20 by step
+  120"), 150 runs by default.
 """
 
 from __future__ import annotations
@@ -42,6 +43,12 @@ def s3_planner(available: Sequence[str] | None = None) -> str:
     return "ri-mac" if "ri-mac" in names else "greedy"
 
 
+def default_s3_planners(available: Sequence[str] | None = None) -> list[str]:
+    """Scenario 3's planners: :func:`s3_planner` and the oracle bound when registered."""
+    names = list(available if available is not None else planner_names())
+    return [s3_planner(names)] + (["oracle"] if "oracle" in names else [])
+
+
 def missing_paper_planners(available: Sequence[str] | None = None) -> list[str]:
     names = set(available if available is not None else planner_names())
     return [p for p in PLANNER_ORDER if p not in names]
@@ -68,10 +75,10 @@ def reproduce_spec(
         seed: root seed.
         steps: shorten every episode (tests); default the scenarios' own 200.
         planners: planners for s1/s2; default :func:`reproduce_planners`.
-        s3_planners: planners for s3; default ``[s3_planner()]``.
+        s3_planners: planners for s3; default :func:`default_s3_planners`.
     """
     p12 = list(planners) if planners else reproduce_planners()
-    p3 = list(s3_planners) if s3_planners else [s3_planner()]
+    p3 = list(s3_planners) if s3_planners else default_s3_planners()
     n3 = s3_runs if s3_runs is not None else min(S3_RUNS, runs)
     blocks = [
         ([_scenario(n, steps) for n in S12], p12, runs),
