@@ -211,7 +211,9 @@ def compute_tables(
 
     bound_rows = []
     for name, sc in spec.scenarios.items():
-        at = sorted({s for s in BOUND_STEPS if s <= sc.steps} | {sc.steps})
+        complete = P.S3_COMPLETE.get(name)
+        extra = {complete} if complete is not None and complete <= sc.steps else set()
+        at = sorted({s for s in BOUND_STEPS if s <= sc.steps} | {sc.steps} | extra)
         for p in [q for q in spec.planners_of(name) if q in bound]:
             for count, frame in (("declared", curves), ("detected", curves_detected)):
                 g = frame[(frame["scenario"] == name) & (frame["planner"] == p)]
@@ -258,14 +260,28 @@ def paper_match(tables: ReportTables) -> dict[str, tuple[float, int, int]]:
         has a value, the number of those cells, how many hold the paper's value in our 95 % CI).
     """
     out = {}
+    for count, d in _paper_cells(tables).items():
+        out[count] = (float(np.abs(d["diff"]).mean()), int(len(d)),
+                      int(d["paper_in_ci"].astype(bool).sum()))
+    return out
+
+
+def paper_match_by_step(tables: ReportTables) -> dict[int, dict[str, float]]:
+    """Per step of Tables 4-5: count -> mean |ours - paper| over the planners and scenarios."""
+    out: dict[int, dict[str, float]] = {}
+    for count, d in _paper_cells(tables).items():
+        for s, g in d.groupby("step"):
+            out.setdefault(int(s), {})[count] = float(np.abs(g["diff"]).mean())
+    return dict(sorted(out.items()))
+
+
+def _paper_cells(tables: ReportTables) -> dict[str, pd.DataFrame]:
+    out = {}
     for count, disc in (("declared", tables.discovery), ("detected", tables.discovery_detected)):
         parts = [d[np.isfinite(d["paper"])] for d in disc.values() if len(d)]
         parts = [d for d in parts if len(d)]
-        if not parts:
-            continue
-        d = pd.concat(parts, ignore_index=True)
-        out[count] = (float(np.abs(d["diff"]).mean()), int(len(d)),
-                      int(d["paper_in_ci"].astype(bool).sum()))
+        if parts:
+            out[count] = pd.concat(parts, ignore_index=True)
     return out
 
 
@@ -325,10 +341,17 @@ def match_statement(tables: ReportTables) -> str:
     text = ("Against the paper's Tables 4-5 (every planner and step the paper reports): "
             + "; ".join(parts) + ".")
     if len(m) == 2:
+        by_step = paper_match_by_step(tables)
+        closer = {c: [s for s, v in by_step.items() if len(v) == 2 and v[c] < min(v.values())
+                      + 1e-12 and v[c] < max(v.values())] for c in m}
         best = min(m, key=lambda c: m[c][0])
         other = "detected" if best == "declared" else "declared"
-        text += (f" The **{best}** count matches the paper's curves more closely than the "
-                 f"{other} count.")
+        text += (f" Over all cells the **{best}** count matches the paper's curves more closely "
+                 f"than the {other} count.")
+        steps_txt = [f"the {c} count at steps {', '.join(map(str, v))}"
+                     for c, v in closer.items() if v]
+        if steps_txt:
+            text += " Step by step, the closer one is " + "; ".join(steps_txt) + "."
     return text
 
 
@@ -369,7 +392,8 @@ def bound_statements(spec: SweepSpec, tables: ReportTables) -> list[str]:
     b = tables.bounds
     for (name, p), g in b.groupby(["scenario", "planner"], sort=False):
         n_t = int(g["n_targets"].iloc[0])
-        step = 120 if (g["step"] == 120).any() else int(g["step"].max())
+        complete = P.S3_COMPLETE.get(name)
+        step = complete if (g["step"] == complete).any() else int(g["step"].max())
         vals = {}
         for count in COUNTS:
             r = g[(g["count"] == count) & (g["step"] == step)]
@@ -381,14 +405,16 @@ def bound_statements(spec: SweepSpec, tables: ReportTables) -> list[str]:
                         for c, (m, a) in vals.items())
         line = f"`{name}`: by step {step} the bound (`{p}`) reaches {txt}."
         complete = P.S3_COMPLETE.get(name)
-        if complete is not None and step == 120:
+        if complete is not None and step == complete:
             reach = {c: m >= 0.95 * n_t for c, (m, _) in vals.items()}
             if not any(reach.values()):
                 line += (f" The paper reports all {n_t} found by step {complete} "
                          f"({'with' if spec.scenarios[name].association.enabled else 'without'} "
-                         "the rules); in this world not even a searcher that knows where the "
-                         "targets are comes close under either count, so that figure cannot be "
-                         "reproduced here, whatever the planner.")
+                         "the rules); in this world even a searcher that knows where the "
+                         "targets are averages only "
+                         + " / ".join(f"{m:.1f} ({c})" for c, (m, _) in vals.items())
+                         + f" of {n_t} by then, so that figure is out of reach for any planner "
+                         "here.")
             else:
                 ok = [c for c, r in reach.items() if r]
                 line += (f" The paper's all {n_t} by step {complete} is within the bound's reach "
