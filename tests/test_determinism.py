@@ -39,7 +39,12 @@ def test_common_random_numbers_across_planners_and_rule_settings():
     ]
     for r in runs[1:]:
         np.testing.assert_array_equal(r.sim.rec["target_xy"], runs[0].sim.rec["target_xy"])
-        np.testing.assert_array_equal(r.sim.prior, runs[0].sim.prior)
+        np.testing.assert_array_equal(r.sim.reports, runs[0].sim.reports)
+        # the intelligence is the same; the submarine layer is what the rules make of it (eq 4)
+        np.testing.assert_array_equal(r.sim.prior[0], runs[0].sim.prior[0])
+    np.testing.assert_array_equal(runs[1].sim.prior, runs[0].sim.prior)
+    np.testing.assert_array_equal(runs[3].sim.prior, runs[2].sim.prior)
+    assert not np.array_equal(runs[2].sim.prior[1], runs[0].sim.prior[1])
 
 
 def test_episode_index_is_a_separate_stream():
