@@ -324,7 +324,8 @@ def test_rule_weights_follow_eq17_regions() -> None:
 
 
 def test_sparse_rewards_count_targets_and_false_contacts() -> None:
-    env = E.parallel_env("paper-s2", max_steps=150, reward="sparse", false_penalty=1.0)
+    # paper-s1: greedy finds targets sooner without the rules (docs/model.md, "Association rules")
+    env = E.parallel_env("paper-s1", max_steps=150, reward="sparse", false_penalty=1.0)
     pol = E.PlannerPolicy("greedy", env)
     total = 0.0
     for seed in range(3):
