@@ -215,7 +215,7 @@ def initial_rule_map(
         the warship's position (normalised here).  p_c: confidence in the warship (the role of
         the contact's posterior).  cell_km: cell size.
     """
-    from scipy.ndimage import convolve
+    from scipy.signal import fftconvolve
 
     c, nx, ny = p.shape
     w = np.asarray(where, dtype=float)
@@ -232,8 +232,10 @@ def initial_rule_map(
     ones = np.ones((nx, ny))
 
     def conv(a: np.ndarray, mask: np.ndarray) -> np.ndarray:
-        # out(y) = sum_a a(a)·mask(y - a): the kernels are point-symmetric about the centre
-        return np.clip(convolve(a, mask.astype(float), mode="constant", cval=0.0), 0.0, None)
+        # out(y) = sum_a a(a)·mask(y - a), zero outside the area (odd kernel: "same" is centred);
+        # FFT round-off (~1e-17) is clipped away from below
+        out = fftconvolve(a, mask.astype(float), mode="same")
+        return np.clip(np.where(np.abs(out) < 1e-13, 0.0, out), 0.0, None)
 
     out = p.copy()
     for layer in range(c):
