@@ -73,7 +73,10 @@ def episode_columns(s: str, p: str, e: int, first: list[int]) -> dict[str, dict[
     row = {c: 0 for c in SCHEMAS["episodes"].names}
     row.update({
         "scenario": s, "planner": p, "episode": e, "seed": 0, "steps": T, "n_targets": 4,
-        "found": len(f), **{f"found_{c}": 0 for c in CLASSES},
+        "found": len(f),
+        # targets in scenario order: surface, subsurface, surface, subsurface
+        **{f"{k}_{c}": sum(1 for x in first[i::2] if x >= 0)
+           for k in ("found", "detected") for i, c in enumerate(CLASSES)},
         "first_found_step": first, "first_target_step": min(f) if f else -1,
         "all_found_step": max(first) if len(f) == 4 else -1,
         "detected": len(f), "first_detected_step": detected_of(first),
@@ -222,6 +225,15 @@ def test_rules_effect_is_paired(hand_report):
     # the oracle flies the same either way: zero effect, zero-width interval
     o = e[(e.planner == "oracle") & (e["count"] == "declared")]
     assert (o["diff"] == 0).all() and (o.ci_low == 0).all()
+    c = pd.read_csv(hand_report / "tables" / "rules_by_class.csv").set_index(
+        ["planner", "count", "class"])
+    # ri-mac subsurface (targets 1 and 3) found by the end: on [2, 2, 0, 2], off [1, 2, 0, 1]
+    d = np.array([2, 2, 0, 2]) - np.array([1, 2, 0, 1])
+    row = c.loc[("ri-mac", "declared", "subsurface")]
+    assert row["diff"] == pytest.approx(d.mean())
+    assert row.ci_high == pytest.approx(d.mean() + sps.t.ppf(0.975, 3) * np.std(d, ddof=1) / 2)
+    # surface: on [2, 2, 1, 2], off [2, 2, 0, 2]
+    assert c.loc[("ri-mac", "declared", "surface"), "diff"] == pytest.approx(0.25)
     b = pd.read_csv(hand_report / "tables" / "bounds.csv")
     assert set(b.planner) == {"oracle"} and sorted(b.step.unique()) == [40]  # T = 40
     assert (b["mean"] == 4).all() and (b.all_by_step == 1.0).all()

@@ -85,6 +85,8 @@ class ReportTables:
     """Rules on minus off, paired per episode, with 95 % CIs, per pair, planner, count, step."""
     bounds: pd.DataFrame = field(default_factory=pd.DataFrame)
     """The bound planners' (oracle's) curves at :data:`BOUND_STEPS`, both counts."""
+    rules_by_class: pd.DataFrame = field(default_factory=pd.DataFrame)
+    """Rules on minus off at the last step per target class, paired, both counts."""
 
 
 def _ordered(df: pd.DataFrame, order: Sequence[str], key: str = "planner") -> pd.DataFrame:
@@ -209,6 +211,29 @@ def compute_tables(
         "off", "on", "planner", "count", "step", "n", "mean_off", "mean_on", "diff", "ci_low",
         "ci_high"])
 
+    class_rows = []
+    for off, on in pairs:
+        for p in [q for q in spec.planners_of(on) if q in spec.planners_of(off)]:
+            ea = episodes[(episodes["scenario"] == on) & (episodes["planner"] == p)]
+            eb = episodes[(episodes["scenario"] == off) & (episodes["planner"] == p)]
+            ea, eb = ea.set_index("episode"), eb.set_index("episode")
+            idx = ea.index.intersection(eb.index)
+            for count, prefix in COUNTS.items():
+                for c in CLASSES:
+                    col = f"{prefix}_{c}"
+                    if col not in ea or not len(idx):
+                        continue
+                    a = ea.loc[idx, col].to_numpy(dtype=float)
+                    b = eb.loc[idx, col].to_numpy(dtype=float)
+                    n, mean, _, lo, hi = stats.mean_ci(a - b)
+                    class_rows.append({"off": off, "on": on, "planner": p, "count": count,
+                                       "class": c, "n": n, "mean_on": float(a.mean()),
+                                       "mean_off": float(b.mean()), "diff": mean,
+                                       "ci_low": lo, "ci_high": hi})
+    rules_by_class = pd.DataFrame(class_rows, columns=[
+        "off", "on", "planner", "count", "class", "n", "mean_on", "mean_off", "diff", "ci_low",
+        "ci_high"])
+
     bound_rows = []
     for name, sc in spec.scenarios.items():
         complete = P.S3_COMPLETE.get(name)
@@ -233,7 +258,7 @@ def compute_tables(
         "all_by_step"])
     return ReportTables(discovery, curves, fitness, time_to_all, totals, paired, convergence,
                         rules, rules_tests, pairs, discovery_detected, curves_detected,
-                        rules_effect, bounds)
+                        rules_effect, bounds, rules_by_class)
 
 
 def _discovery_table(steps: pd.DataFrame, name: str, n_steps: int, column: str) -> pd.DataFrame:
@@ -794,7 +819,23 @@ def render_markdown(
         for line in effect_statements(tables):
             L.append(f"- {line}")
         L.append("")
-        L.append("CSV: `tables/rules_effect.csv`.")
+        rbc = tables.rules_by_class
+        if len(rbc):
+            L.append("By target class at the end of the episode (rules on − off, paired):")
+            L.append("")
+            rows = []
+            for (on, off, p), g in rbc.groupby(["on", "off", "planner"], sort=False):
+                row = [f"`{on}` − `{off}`", p]
+                for count in COUNTS:
+                    for c in CLASSES:
+                        r = g[(g["count"] == count) & (g["class"] == c)]
+                        row.append(_ci(r["diff"].iloc[0], r["ci_low"].iloc[0],
+                                       r["ci_high"].iloc[0], 2) if len(r) else "—")
+                rows.append(row)
+            L.append(md_table(["pair", "planner",
+                               *[f"{count} {c}" for count in COUNTS for c in CLASSES]], rows))
+            L.append("")
+        L.append("CSV: `tables/rules_effect.csv`, `tables/rules_by_class.csv`.")
         L.append("")
 
     # ---- bounds
@@ -1085,6 +1126,7 @@ def write_report(store: Store, out: str | Path, *, partial: bool = False,
     _write(out / "tables/discovery_curves_detected.csv", _csv(tables.curves_detected))
     _write(out / "tables/rules_effect.csv", _csv(tables.rules_effect))
     _write(out / "tables/bounds.csv", _csv(tables.bounds))
+    _write(out / "tables/rules_by_class.csv", _csv(tables.rules_by_class))
     _write(out / "tables/fitness.csv", _csv(tables.fitness))
     _write(out / "tables/time_to_all.csv", _csv(tables.time_to_all))
     _write(out / "tables/totals.csv", _csv(tables.totals))
