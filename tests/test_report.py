@@ -283,6 +283,8 @@ def test_examples_rerun_is_checked_against_the_store(tmp_path):
     md = (tmp_path / "out" / "report.md").read_text()
     assert "do NOT match the stored rows" in md  # hand-made rows are not what greedy does
     assert (tmp_path / "out" / "figures" / "prior_paper-s1.png").exists()
+    # rules on and off share a world but not the submarine layer (eq 4's c0(S)): two priors
+    assert (tmp_path / "out" / "figures" / "prior_paper-s2.png").exists()
     assert (tmp_path / "out" / "figures" / "trajectories_paper-s1.png").exists()
     r = invoke("report", store, "--out", tmp_path / "out")
     assert r.exit_code == 2 and "--force" in r.output

@@ -1008,16 +1008,18 @@ def _examples(spec: SweepSpec, steps: pd.DataFrame, out: Path, colours: Mapping[
     from . import figures as F
 
     ex = Examples()
-    seen_worlds: dict[int, list[str]] = {}
+    # one prior figure per distinct prior map (rules on and off share a world but, with
+    # prior.subsurface_source = "rules", not the submarine layer)
+    priors: dict[bytes, tuple[Any, list[str]]] = {}
     for name, sc in spec.scenarios.items():
-        seen_worlds.setdefault(sc.world_key(), []).append(name)
-    for names in seen_worlds.values():
-        sc = spec.scenarios[names[0]]
         try:
             sim = Simulator(sc, spec.seed, 0, record=False)
         except (ValueError, OSError) as exc:
-            ex.skipped.append(f"prior of {names[0]} ({exc})")
+            ex.skipped.append(f"prior of {name} ({exc})")
             continue
+        key = sc.world_key().to_bytes(4, "little") + sim.prior.tobytes()
+        priors.setdefault(key, (sim, []))[1].append(name)
+    for sim, names in priors.values():
         rel = f"figures/prior_{safe_name(names[0])}.png"
         _write(out / rel, F.prior_map(sim.prior, sim.model.cell_km, sim.reports,
                                       sim.targets.xy, sim.targets.cls,
