@@ -16,7 +16,11 @@ from scipy import stats as sps
 from swarmsearch.cli import main
 from swarmsearch.config import CLASSES, load_scenario
 from swarmsearch.experiments import open_for_sweep, open_store
-from swarmsearch.experiments.reproduce import reproduce_planners, s3_planner
+from swarmsearch.experiments.reproduce import (
+    default_s3_planners,
+    reproduce_planners,
+    s3_planner,
+)
 from swarmsearch.experiments.rows import SCHEMAS, merge_columns
 from swarmsearch.experiments.spec import Cell, SweepSpec
 from swarmsearch.experiments.stats import holm
@@ -49,20 +53,34 @@ def found_at(first: list[int], t: int) -> int:
     return sum(1 for s in first if 0 <= s <= t)
 
 
+LEAD = 3
+"""A found target's first true detection comes LEAD steps before it is declared (step >= 1)."""
+
+
+def detected_of(first: list[int]) -> list[int]:
+    return [max(1, s - LEAD) if s >= 0 else NEVER for s in first]
+
+
 def episode_columns(s: str, p: str, e: int, first: list[int]) -> dict[str, dict[str, list]]:
     fit = FITNESS[s][e] if p == "ri-mac" else math.nan
     steps = {"scenario": [s] * T, "planner": [p] * T, "episode": [e] * T,
              "step": list(range(1, T + 1)),
              "found": [found_at(first, t) for t in range(1, T + 1)],
+             "detected": [found_at(detected_of(first), t) for t in range(1, T + 1)],
              "false_contacts": [t // 10 for t in range(1, T + 1)],
              "fitness": [fit] * T, "evaluations": [600 if p == "ri-mac" else 0] * T}
     f = [x for x in first if x >= 0]
     row = {c: 0 for c in SCHEMAS["episodes"].names}
     row.update({
         "scenario": s, "planner": p, "episode": e, "seed": 0, "steps": T, "n_targets": 4,
-        "found": len(f), **{f"found_{c}": 0 for c in CLASSES},
+        "found": len(f),
+        # targets in scenario order: surface, subsurface, surface, subsurface
+        **{f"{k}_{c}": sum(1 for x in first[i::2] if x >= 0)
+           for k in ("found", "detected") for i, c in enumerate(CLASSES)},
         "first_found_step": first, "first_target_step": min(f) if f else -1,
         "all_found_step": max(first) if len(f) == 4 else -1,
+        "detected": len(f), "first_detected_step": detected_of(first),
+        "all_detected_step": max(detected_of(first)) if len(f) == 4 else -1,
         "false_contacts": 4, "path_km": 80.0, "min_separation_km": 0.1, "budget": 600,
         "horizon": 6, "evaluations_mean": 0.0, "fitness_mean": fit, "fitness_final": fit,
         "violations": e, "plan_ms_mean": 1.0, "plan_ms_median": 1.0, "plan_ms_max": 2.0,
@@ -170,6 +188,57 @@ def test_paired_tests_numbers(hand_report):
         sps.wilcoxon(a, b, zero_method="wilcox").pvalue)
 
 
+def test_detected_tables(hand_report):
+    d = pd.read_csv(hand_report / "tables" / "discovery_detected_paper-s1.csv")
+    for p in ("ri-mac", "greedy", "random", "oracle"):
+        for t in (20, 40):
+            vals = [found_at(detected_of(f), t) for f in FIRST[("paper-s1", p)]]
+            row = d[(d.planner == p) & (d.step == t)].iloc[0]
+            assert row["mean"] == pytest.approx(np.mean(vals))
+    rm = d[d.planner == "ri-mac"].set_index("step")
+    # ri-mac s1 detections [2, 9, 27, -], [5, 17, 22, 35], [-]*4, [12, 12, 36, -]
+    assert rm.loc[20, "mean"] == pytest.approx((2 + 2 + 0 + 2) / 4)
+    assert rm.loc[20, "paper"] == 0.0369
+    c = pd.read_csv(hand_report / "tables" / "discovery_curves_detected.csv")
+    assert len(c) == len(FIRST) * T
+    t = pd.read_csv(hand_report / "tables" / "time_to_all.csv").set_index(
+        ["scenario", "planner"])
+    assert t.loc[("paper-s1", "oracle"), "median_detect_steps"] == 5  # 8 - LEAD
+    assert t.loc[("paper-s1", "ri-mac"), "all_detected"] == 0.25
+
+
+def test_rules_effect_is_paired(hand_report):
+    e = pd.read_csv(hand_report / "tables" / "rules_effect.csv")
+    assert set(e["count"]) == {"declared", "detected"}
+    assert sorted(e.step.unique()) == [20, 40]
+    for count, shift in (("declared", False), ("detected", True)):
+        row = e[(e.planner == "ri-mac") & (e["count"] == count) & (e.step == 20)].iloc[0]
+        conv = detected_of if shift else (lambda f: f)
+        on = [found_at(conv(f), 20) for f in FIRST[("paper-s2", "ri-mac")]]
+        off = [found_at(conv(f), 20) for f in FIRST[("paper-s1", "ri-mac")]]
+        d = np.array(on) - np.array(off)
+        half = sps.t.ppf(0.975, 3) * np.std(d, ddof=1) / 2
+        assert row.n == 4 and row["diff"] == pytest.approx(d.mean())
+        assert row.ci_low == pytest.approx(d.mean() - half)
+        assert row.ci_high == pytest.approx(d.mean() + half)
+        assert row.mean_on == pytest.approx(np.mean(on))
+    # the oracle flies the same either way: zero effect, zero-width interval
+    o = e[(e.planner == "oracle") & (e["count"] == "declared")]
+    assert (o["diff"] == 0).all() and (o.ci_low == 0).all()
+    c = pd.read_csv(hand_report / "tables" / "rules_by_class.csv").set_index(
+        ["planner", "count", "class"])
+    # ri-mac subsurface (targets 1 and 3) found by the end: on [2, 2, 0, 2], off [1, 2, 0, 1]
+    d = np.array([2, 2, 0, 2]) - np.array([1, 2, 0, 1])
+    row = c.loc[("ri-mac", "declared", "subsurface")]
+    assert row["diff"] == pytest.approx(d.mean())
+    assert row.ci_high == pytest.approx(d.mean() + sps.t.ppf(0.975, 3) * np.std(d, ddof=1) / 2)
+    # surface: on [2, 2, 1, 2], off [2, 2, 0, 2]
+    assert c.loc[("ri-mac", "declared", "surface"), "diff"] == pytest.approx(0.25)
+    b = pd.read_csv(hand_report / "tables" / "bounds.csv")
+    assert set(b.planner) == {"oracle"} and sorted(b.step.unique()) == [40]  # T = 40
+    assert (b["mean"] == 4).all() and (b.all_by_step == 1.0).all()
+
+
 def test_rules_and_convergence(hand_report):
     r = pd.read_csv(hand_report / "tables" / "rules.csv")
     assert set(zip(r.off, r.on, strict=True)) == {("paper-s1", "paper-s2")}
@@ -188,7 +257,11 @@ def test_rules_and_convergence(hand_report):
 def test_report_markdown_and_figures(hand_report):
     md = (hand_report / "report.md").read_text()
     for needle in ("Table 4 analogue", "Table 5 analogue", "Table 6 analogue",
-                   "| ri-mac | 1.50 [", "| RI-MAC (paper) | 0.0369 | 0.2161 |",
+                   "| ri-mac (declared) | 1.50 [", "| ri-mac (detected) | 1.50 [",
+                   "| RI-MAC (paper) | 0.0369 | 0.2161 |",
+                   "## The rules' effect: rules on minus off, paired",
+                   "## Bounds: what a searcher that knows the targets achieves",
+                   "count matches the paper's curves more closely",
                    "0.3300 ± 0.0258 (paper 0.3618 ± 0.0016)",
                    "## Paired significance tests", "## Time to find all targets",
                    "## Where we differ from the paper", "Fig. 8 analogue",
@@ -210,6 +283,8 @@ def test_examples_rerun_is_checked_against_the_store(tmp_path):
     md = (tmp_path / "out" / "report.md").read_text()
     assert "do NOT match the stored rows" in md  # hand-made rows are not what greedy does
     assert (tmp_path / "out" / "figures" / "prior_paper-s1.png").exists()
+    # rules on and off share a world but not the submarine layer (eq 4's c0(S)): two priors
+    assert (tmp_path / "out" / "figures" / "prior_paper-s2.png").exists()
     assert (tmp_path / "out" / "figures" / "trajectories_paper-s1.png").exists()
     r = invoke("report", store, "--out", tmp_path / "out")
     assert r.exit_code == 2 and "--force" in r.output
@@ -245,8 +320,9 @@ def test_reproduce_end_to_end_on_tiny_settings(tmp_path):
     assert status.complete
     assert status.expected == {
         **{(s, p): 30 for s in ("paper-s1", "paper-s2") for p in ("greedy", "random", "oracle")},
-        ("paper-s3", p3): 4, ("paper-s3-norules", p3): 4,
+        **{(s, p): 4 for s in ("paper-s3", "paper-s3-norules") for p in default_s3_planners()},
     }
+    assert default_s3_planners() == [p3, "oracle"]
     steps = st.read_steps()
     episodes = st.read_episodes()
     d = pd.read_csv(out / "tables" / "discovery_paper-s1.csv")
@@ -266,6 +342,13 @@ def test_reproduce_end_to_end_on_tiny_settings(tmp_path):
     md = (out / "report.md").read_text()
     assert "all reruns reproduce the stored rows exactly" in md
     assert "Scenario 3" in md and "paper 1.912" in md
+    # the bound on scenario 3 and the paired rules effect, for every planner of each pair
+    b = pd.read_csv(out / "tables" / "bounds.csv")
+    assert {"paper-s3", "paper-s3-norules"} <= set(b.scenario)
+    e = pd.read_csv(out / "tables" / "rules_effect.csv")
+    assert set(e[e.on == "paper-s2"].planner) == {"greedy", "random", "oracle"}
+    assert set(e[e.on == "paper-s3"].planner) == {p3, "oracle"}
+    assert "`paper-s3`: by step" in md
     run = json.loads((out / "store" / "run.json").read_text())
     assert run["scenarios"]["paper-s3"]["steps"] == 30
     r = CliRunner().invoke(main, [str(a) for a in args[:-1]])
