@@ -359,7 +359,9 @@ def declare_tail(
     looks = min(spec.tail_looks, vtab.shape[2] - 1)
     cx = (np.arange(nx) + 0.5) * cell_km
     cy = (np.arange(ny) + 0.5) * cell_km
-    d2 = (cx[None, :, None] - xy[:, 0, None, None]) ** 2 + (cy[None, None, :] - xy[:, 1, None, None]) ** 2
+    dx = cx[None, :, None] - xy[:, 0, None, None]
+    dy = cy[None, None, :] - xy[:, 1, None, None]
+    d2 = dx**2 + dy**2
     d2 = np.where(alive[:, None, None], d2, np.inf).reshape(n, -1)
     owner = np.argmin(d2, axis=0)
     for i in range(n):
@@ -884,7 +886,8 @@ def utility_batch_np(
             wsum = wsum + np.minimum(s, 1.0)
     wc = ctx.w_threat * wsum / h_len
     if declare:
-        j_val = ctx.omega1 * jp - ctx.cost_scale * (ctx.omega2 * ec + ctx.omega3 * cc + ctx.omega4 * wc)
+        cost = ctx.omega2 * ec + ctx.omega3 * cc + ctx.omega4 * wc
+        j_val = ctx.omega1 * jp - ctx.cost_scale * cost
     else:
         j_val = ctx.omega1 * jp - ctx.omega2 * ec - ctx.omega3 * cc - ctx.omega4 * wc
     return j_val, np.stack([jp, ec, cc, wc], axis=1)
