@@ -12,17 +12,21 @@ import hashlib
 import json
 import math
 import tomllib
+import typing
 from collections.abc import Mapping
 from importlib import resources
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
+import numpy as np
 import tomli_w
 from pydantic import (
+    AfterValidator,
     BaseModel,
     ConfigDict,
     Field,
     ValidationError,
+    ValidationInfo,
     field_validator,
     model_validator,
 )
@@ -30,9 +34,61 @@ from pydantic import (
 CLASSES: tuple[str, ...] = ("surface", "subsurface")
 """Target classes, in TPM layer order (layer 0 surface, layer 1 subsurface)."""
 
-Prob = Annotated[float, Field(ge=0.0, le=1.0)]
-PosFloat = Annotated[float, Field(gt=0.0)]
-NonNeg = Annotated[float, Field(ge=0.0)]
+MAX_KM = 10_000.0
+"""Largest length anywhere in a scenario (km): beyond it the flat km frame is meaningless."""
+MAX_UAVS = 1_000
+"""Largest fleet a scenario may hold (validation is linear in the fleet; planning cost too)."""
+MAX_TARGETS = 1_000
+"""Largest number of formation members (targets) over all formations."""
+
+UNITS: dict[str, str] = {"_kmh": "km/h", "_km": "km", "_deg": "degrees", "_s": "s"}
+"""Unit of a field by the suffix of its name (the naming convention of every scenario field)."""
+
+
+def unit_of(path: str) -> str:
+    """The unit of a dotted field path by its name's suffix (``"uavs.0.speed_kmh"`` -> km/h)."""
+    name = next((p for p in reversed(path.split(".")) if not p.isdigit()), "")
+    return next((u for suffix, u in UNITS.items() if name.endswith(suffix)), "")
+
+
+def finite(
+    *,
+    ge: float | None = None,
+    gt: float | None = None,
+    le: float | None = None,
+    lt: float | None = None,
+    unit: str = "",
+) -> AfterValidator:
+    """Field metadata: a finite number in a range, with the unit in every message.
+
+    Use as ``Annotated[float, finite(gt=0, le=MAX_KM, unit="km")]``.  (Every model of this
+    module also refuses NaN and ±inf for any float, including inside tuples: ``allow_inf_nan``.)
+    """
+    u = f" {unit}" if unit else ""
+
+    def check(v: float) -> float:
+        if not math.isfinite(v):
+            raise ValueError(f"must be a finite number{u}")
+        if ge is not None and v < ge:
+            raise ValueError(f"must be >= {ge:g}{u}")
+        if gt is not None and v <= gt:
+            raise ValueError(f"must be > {gt:g}{u}")
+        if le is not None and v > le:
+            raise ValueError(f"must be <= {le:g}{u}")
+        if lt is not None and v >= lt:
+            raise ValueError(f"must be < {lt:g}{u}")
+        return v
+
+    return AfterValidator(check)
+
+
+Prob = Annotated[float, finite(ge=0.0, le=1.0)]
+PosFloat = Annotated[float, finite(gt=0.0)]
+NonNeg = Annotated[float, finite(ge=0.0)]
+Km = Annotated[float, finite(ge=0.0, le=MAX_KM, unit="km")]
+PosKm = Annotated[float, finite(gt=0.0, le=MAX_KM, unit="km")]
+Coef = Annotated[float, finite(ge=0.0, le=1e6)]
+"""A non-negative weight or factor (at most 10^6)."""
 ClassName = Literal["surface", "subsurface"]
 
 
@@ -48,8 +104,8 @@ class ScenarioError(ValueError):
         self.problems = problems
         lines = [f"{source}: {len(problems)} problem(s)"]
         for path, value, msg in problems:
-            shown = _short(value)
-            lines.append(f"  {path or '<root>'}: {msg} (got {shown})")
+            shown = "" if isinstance(value, Mapping) else f" (got {_short(value)})"
+            lines.append(f"  {path or '<root>'}: {msg}{shown}")
         super().__init__("\n".join(lines))
 
 
@@ -58,19 +114,32 @@ def _short(value: Any) -> str:
     return text if len(text) <= 80 else text[:77] + "..."
 
 
+def refuse_bool_for_numbers(cls: type[BaseModel], v: Any, info: ValidationInfo) -> Any:
+    """``true`` is not a number: pydantic would read it as 1 for an int or float field."""
+    if isinstance(v, bool) and info.field_name is not None:
+        ann = cls.model_fields[info.field_name].annotation
+        if ann is not bool and ann is not Any and bool not in typing.get_args(ann):
+            raise ValueError(f"expected a number or text, not the boolean {str(v).lower()}")
+    return v
+
+
 class _Frozen(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True)
+    # allow_inf_nan=False: every float of a scenario is finite, wherever it sits.
+    model_config = ConfigDict(
+        extra="forbid", frozen=True, populate_by_name=True, allow_inf_nan=False
+    )
+    _no_bool = field_validator("*", mode="before")(classmethod(refuse_bool_for_numbers))
 
 
 # --------------------------------------------------------------------------- area and grid
 class AreaSpec(_Frozen):
     """Search area (eq 1): an ``nx`` × ``ny`` grid of square cells over width × height km."""
 
-    width_km: PosFloat = 20.0
-    height_km: PosFloat = 20.0
+    width_km: PosKm = 20.0
+    height_km: PosKm = 20.0
     nx: Annotated[int, Field(ge=2, le=1000)] = 40
     ny: Annotated[int, Field(ge=2, le=1000)] = 40
-    margin_km: NonNeg = 1.0
+    margin_km: Km = 1.0
     """Turning margin around the area where UAVs may fly but sense nothing."""
 
     @model_validator(mode="after")
@@ -114,8 +183,8 @@ class FootprintSpec(_Frozen):
     ``swath``: cells whose centres lie within d/2 = h·tanγ/sinα of the track, one cell long."""
 
     kind: Literal["cell", "swath"] = "cell"
-    alpha_deg: Annotated[float, Field(gt=0.0, le=90.0)] = 90.0
-    gamma_deg: Annotated[float, Field(gt=0.0, lt=90.0)] = 30.0
+    alpha_deg: Annotated[float, finite(gt=0.0, le=90.0, unit="degrees")] = 90.0
+    gamma_deg: Annotated[float, finite(gt=0.0, lt=90.0, unit="degrees")] = 30.0
 
 
 # --------------------------------------------------------------------------- fleet
@@ -123,20 +192,37 @@ class UAVSpec(_Frozen):
     """One UAV (Table 2): start, heading, constant speed, altitude and sensors."""
 
     start_km: tuple[float, float]
-    heading_deg: float = 0.0
-    speed_kmh: PosFloat = 100.0
-    altitude_km: PosFloat = 1.0
-    sensors: tuple[str, ...] = ("camera", "mad")
+    heading_deg: Annotated[float, finite(ge=-360.0, le=360.0, unit="degrees")] = 0.0
+    speed_kmh: Annotated[float, finite(gt=0.0, le=5000.0, unit="km/h")] = 100.0
+    altitude_km: Annotated[float, finite(gt=0.0, le=30.0, unit="km")] = 1.0
+    sensors: tuple[str, ...] = Field(("camera", "mad"), max_length=16)
+
+    @field_validator("sensors")
+    @classmethod
+    def _distinct(cls, v: tuple[str, ...]) -> tuple[str, ...]:
+        dup = sorted({s for s in v if v.count(s) > 1})
+        if dup:
+            raise ValueError(f"sensor {dup[0]!r} is listed twice")
+        return v
 
 
 class FleetSpec(_Frozen):
     """Limits shared by the fleet (eq 13-15)."""
 
-    max_turn_deg: Annotated[float, Field(gt=0.0, le=180.0)] = 45.0
+    max_turn_deg: Annotated[float, finite(gt=0.0, le=180.0, unit="degrees")] = 45.0
     turn_choices: Annotated[int, Field(ge=2, le=15)] = 3
     """Number of discrete heading changes evenly spread over [-max_turn, +max_turn]."""
-    min_separation_km: NonNeg = 0.05
-    comm_range_km: PosFloat = 30.0
+    min_separation_km: Km = 0.05
+    comm_range_km: PosKm = 30.0
+
+    @model_validator(mode="after")
+    def _separation_below_range(self) -> FleetSpec:
+        if self.min_separation_km >= self.comm_range_km:
+            raise ValueError(
+                f"min_separation_km ({self.min_separation_km:g} km) must be less than "
+                f"comm_range_km ({self.comm_range_km:g} km): no spacing could satisfy both"
+            )
+        return self
     footprint: FootprintSpec = FootprintSpec()
 
 
@@ -158,15 +244,20 @@ class MemberSpec(_Frozen):
     @classmethod
     def _dist(cls, v: Range) -> Range:
         lo, hi = (v, v) if isinstance(v, int | float) else v
-        if lo < 0 or hi < lo:
-            raise ValueError(f"distance must be >= 0 and [lo, hi] ordered, got {v!r}")
+        if lo < 0 or hi < lo or hi > MAX_KM:
+            raise ValueError(
+                f"distance must be in [0, {MAX_KM:g}] km and [lo, hi] ordered, got {v!r}"
+            )
         return v
 
     @field_validator("bearing_deg")
     @classmethod
     def _bear(cls, v: Range) -> Range:
-        if not isinstance(v, int | float) and v[1] < v[0]:
-            raise ValueError(f"bearing range [lo, hi] must be ordered, got {v!r}")
+        lo, hi = (v, v) if isinstance(v, int | float) else v
+        if hi < lo or lo < -720.0 or hi > 720.0:
+            raise ValueError(
+                f"bearing must be in [-720, 720] degrees and [lo, hi] ordered, got {v!r}"
+            )
         return v
 
 
@@ -176,17 +267,24 @@ class FormationSpec(_Frozen):
 
     name: str = ""
     start_km: tuple[float, float]
-    speed_kmh: NonNeg = 3.0
+    speed_kmh: Annotated[float, finite(ge=0.0, le=1000.0, unit="km/h")] = 3.0
     heading_deg: float | Literal["random"] = "random"
-    members: tuple[MemberSpec, ...] = Field(min_length=1)
+    members: tuple[MemberSpec, ...] = Field(min_length=1, max_length=MAX_TARGETS)
+
+    @field_validator("heading_deg")
+    @classmethod
+    def _heading(cls, v: float | str) -> float | str:
+        if isinstance(v, float | int) and not -360.0 <= v <= 360.0:
+            raise ValueError("must be in [-360, 360] degrees, or \"random\"")
+        return v
 
 
 # --------------------------------------------------------------------------- prior
 class BlobSpec(_Frozen):
     """A Gaussian blob carrying ``mass`` expected targets with standard deviation ``sigma_km``."""
 
-    mass: Annotated[float, Field(ge=0.0, le=10.0)] = 1.0
-    sigma_km: PosFloat = 1.0
+    mass: Annotated[float, finite(ge=0.0, le=10.0)] = 1.0
+    sigma_km: PosKm = 1.0
 
 
 class PriorSpec(_Frozen):
@@ -200,7 +298,7 @@ class PriorSpec(_Frozen):
 
     kind: Literal["reports", "uniform", "file"] = "reports"
     background: Prob = 0.001
-    report_noise_km: NonNeg = 0.75
+    report_noise_km: Km = 0.75
     surface: BlobSpec = BlobSpec(mass=0.9, sigma_km=0.75)
     subsurface: BlobSpec = BlobSpec(mass=0.9, sigma_km=1.5)
     path: str | None = None
@@ -220,8 +318,8 @@ class TPMSpec(_Frozen):
     """``paper``: unsensed cells p <- tau1·p (eq 6).  ``diffusion``: a motion model matching the
     targets' speed moves probability to the 4-neighbours (see docs/model.md)."""
     tau1: Prob = 0.999
-    confirm_threshold: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.9
-    diffusion_speed_kmh: NonNeg | None = None
+    confirm_threshold: Annotated[float, finite(gt=0.0, lt=1.0)] = 0.9
+    diffusion_speed_kmh: Annotated[float, finite(ge=0.0, le=1000.0, unit="km/h")] | None = None
     """Speed used by the diffusion model; default: the fastest formation's speed."""
 
 
@@ -237,12 +335,12 @@ class RegionSpec(_Frozen):
     kind: Literal["hp", "lp", "mp"]
     layer: Literal["surface", "subsurface", "both"] = "subsurface"
     shape: Literal["ring", "disk", "segment", "bisector"]
-    inner_km: NonNeg = 0.0
-    outer_km: NonNeg = 1.0
-    width_km: PosFloat = 0.5
-    length_factor: PosFloat = 1.0
+    inner_km: Km = 0.0
+    outer_km: Km = 1.0
+    width_km: PosKm = 0.5
+    length_factor: Annotated[float, finite(gt=0.0, le=1000.0)] = 1.0
     """For ``bisector``: half-length as a multiple of half the distance between the contacts."""
-    factor: float | None = Field(default=None, ge=0.0)
+    factor: Annotated[float, finite(ge=0.0, le=1000.0)] | None = None
     """tau_hp / tau_lp / tau2 for this region; default: the [association] value for its kind."""
 
     @model_validator(mode="after")
@@ -280,10 +378,19 @@ class AssociationSpec(_Frozen):
     """``paper``: eq 8-10 literally (region cells set to factor × the contact's posterior).
     ``mass``: hp adds factor × contact posterior expected targets spread over the region;
     lp and mp scale the cell's own value (see docs/model.md)."""
-    tau_hp: NonNeg = 1.0
+    tau_hp: Annotated[float, finite(ge=0.0, le=1000.0)] = 1.0
     tau_lp: Prob = 0.5
     tau2: Prob = 0.9
-    rules: tuple[RuleSpec, ...] = ()
+    rules: tuple[RuleSpec, ...] = Field((), max_length=1000)
+
+    @field_validator("rules")
+    @classmethod
+    def _distinct_names(cls, v: tuple[RuleSpec, ...]) -> tuple[RuleSpec, ...]:
+        names = [r.name for r in v]
+        dup = sorted({n for n in names if names.count(n) > 1})
+        if dup:
+            raise ValueError(f"rule name {dup[0]!r} is used twice; rule names must be distinct")
+        return v
 
 
 # --------------------------------------------------------------------------- threats
@@ -292,10 +399,17 @@ class ThreatSpec(_Frozen):
     radius kappa·R_T; a UAV inside may be lost with ``loss_prob`` per step."""
 
     enabled: bool = True
-    radius_km: NonNeg = 0.5
-    kappa: Annotated[float, Field(ge=1.0)] = 1.2
+    radius_km: Km = 0.5
+    kappa: Annotated[float, finite(ge=1.0, le=100.0)] = 1.2
     loss_prob: Prob = 0.0
     classes: tuple[ClassName, ...] = ("surface",)
+
+    @field_validator("classes")
+    @classmethod
+    def _distinct(cls, v: tuple[str, ...]) -> tuple[str, ...]:
+        if len(set(v)) != len(v):
+            raise ValueError(f"a class is listed twice in {list(v)}")
+        return v
 
 
 # --------------------------------------------------------------------------- planning
@@ -306,13 +420,13 @@ class UtilitySpec(_Frozen):
     function.  Each term is normalised to about [0, 1]; see docs/model.md, "Utility and planners".
     """
 
-    omega1: Annotated[float, Field(ge=0.0, le=1.0)] = 0.8
+    omega1: Annotated[float, finite(ge=0.0, le=1.0)] = 0.8
     """Weight of the discovery revenue J_p (eq 17, 21)."""
-    omega2: Annotated[float, Field(ge=0.0, le=1.0)] = 0.05
+    omega2: Annotated[float, finite(ge=0.0, le=1.0)] = 0.05
     """Weight of the execution cost E_c (eq 18)."""
-    omega3: Annotated[float, Field(ge=0.0, le=1.0)] = 0.3
+    omega3: Annotated[float, finite(ge=0.0, le=1.0)] = 0.3
     """Weight of the collision / overlap cost C_c (eq 19)."""
-    omega4: Annotated[float, Field(ge=0.0, le=1.0)] = 0.6
+    omega4: Annotated[float, finite(ge=0.0, le=1.0)] = 0.6
     """Weight of the threat cost W_c (eq 20)."""
     revenue: Literal["detection", "paper"] = "detection"
     """``paper``: a look is worth (pd-pf)·p + pf (eq 17 literally, the chance of a positive
@@ -321,28 +435,28 @@ class UtilitySpec(_Frozen):
     """``paper``: hp and lp cells on the path add tau_hp·(pd-pf)·p and tau_lp·(pd-pf)·p (eq 17's
     extra sums); ``weight``: hp cells count (1 + tau_hp)·, lp cells tau_lp· their value;
     ``none``: no rule terms (the rules act through the map alone)."""
-    terminal_share: Annotated[float, Field(ge=0.0, le=1.0)] = 0.5
+    terminal_share: Annotated[float, finite(ge=0.0, le=1.0)] = 0.5
     """Share of J_p given to the value reachable beyond the horizon (a smoothed map read at the
     plan's end); 0 gives eq 17 alone."""
-    terminal_scale_km: PosFloat = 4.0
+    terminal_scale_km: PosKm = 4.0
     """Length scale of that smoothing (an exp(-L1 distance / scale) kernel)."""
     terminal_kernel: Literal["max", "sum", "both"] = "sum"
     """``sum``: the discounted sum of all look values (the probability mass nearby, a far-field
     pull); ``max``: the best look value, discounted by exp(-distance / terminal_local_km) (a
     value to go: brings a UAV back to a cell it just detected on); ``both``: their mean."""
-    terminal_local_km: PosFloat = 1.0
+    terminal_local_km: PosKm = 1.0
     """Length scale of the ``max`` kernel."""
-    turn_share: Annotated[float, Field(ge=0.0, le=1.0)] = 0.5
+    turn_share: Annotated[float, finite(ge=0.0, le=1.0)] = 0.5
     """Share of E_c given to heading changes; the rest is flight time (eq 18), constant at
     constant speed."""
-    collision_coef: NonNeg = 1.0
+    collision_coef: Coef = 1.0
     """c of eq 19: cost per planned cell that another UAV also plans to visit (per step)."""
     overlap_cells: Literal["all", "rules"] = "all"
     """``rules``: count overlap on hp/lp cells only (eq 19's L_{hp+lp} literally)."""
-    separation_coef: NonNeg = 1.0
+    separation_coef: Coef = 1.0
     """Cost per planned step closer than the minimum separation b (or beyond the comm range d)
     to another UAV's plan (eq 15), per other UAV."""
-    threat_coef: NonNeg = 1.0
+    threat_coef: Coef = 1.0
     """w of eq 20."""
     threat_form: Literal["hinge", "paper"] = "hinge"
     """``hinge``: per step max(0, 1 - L/L_safe) summed over threats (capped at 1);
@@ -368,9 +482,9 @@ class Scenario(_Frozen):
     steps: Annotated[int, Field(ge=1, le=100_000)] = 200
     area: AreaSpec = AreaSpec()
     fleet: FleetSpec = FleetSpec()
-    uavs: tuple[UAVSpec, ...] = Field(min_length=1)
-    sensors: dict[str, SensorSpec]
-    formations: tuple[FormationSpec, ...] = Field(min_length=1)
+    uavs: tuple[UAVSpec, ...] = Field(min_length=1, max_length=MAX_UAVS)
+    sensors: dict[str, SensorSpec] = Field(max_length=16)
+    formations: tuple[FormationSpec, ...] = Field(min_length=1, max_length=MAX_TARGETS)
     prior: PriorSpec = PriorSpec()
     tpm: TPMSpec = TPMSpec()
     association: AssociationSpec = AssociationSpec()
@@ -415,19 +529,56 @@ class Scenario(_Frozen):
         return int.from_bytes(hashlib.sha256(blob.encode()).digest()[:4], "little")
 
     def with_updates(self, **changes: Any) -> Scenario:
-        """A validated copy with dotted-path changes, e.g. ``{"association.enabled": False}``."""
+        """A validated copy with dotted-path changes, e.g. ``{"association.enabled": False}``
+        or ``{"uavs.2.start_km": [1.0, 2.0]}`` (a number indexes a list, from 0).
+
+        Raises:
+            ScenarioError: a path does not lead anywhere, or the result is invalid.
+        """
         data = self.to_dict()
+        problems = []
         for key, value in changes.items():
-            node = data
-            parts = key.split(".")
-            for p in parts[:-1]:
-                node = node.setdefault(p, {})
-            node[parts[-1]] = value
+            err = set_path(data, key, value)
+            if err:
+                problems.append((key, value, err))
+        if problems:
+            raise ScenarioError(f"{self.name} (modified)", problems)
         return scenario_from_dict(data, source=f"{self.name} (modified)")
 
 
+def set_path(data: dict[str, Any], key: str, value: Any) -> str | None:
+    """Set ``data[a][b][2][c] = value`` for ``key = "a.b.2.c"`` in place; tables on the way are
+    created, list elements must exist.  Returns a message if the path leads nowhere."""
+    parts = key.split(".")
+    if not all(parts):
+        return "empty part in the dotted path"
+    node: Any = data
+    for depth, p in enumerate(parts):
+        last = depth == len(parts) - 1
+        where = ".".join(parts[:depth]) or "<root>"
+        if isinstance(node, list):
+            if not p.isdigit():
+                return f"{where} is a list: index it with a number (0..{len(node) - 1})"
+            i = int(p)
+            if i >= len(node):
+                return f"{where} has {len(node)} entries (index 0..{len(node) - 1}), not {i}"
+            if last:
+                node[i] = value
+            else:
+                node = node[i]
+        elif isinstance(node, dict):
+            if last:
+                node[p] = value
+            else:
+                node = node.setdefault(p, {})
+        else:
+            return f"{where} is a value ({_short(node)}), not a table or list"
+    return None
+
+
 def _num(v: Any) -> bool:
-    return isinstance(v, int | float) and not isinstance(v, bool)
+    """A finite number (cross checks skip anything else: the field checks report it)."""
+    return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
 
 
 def cross_problems(data: Mapping[str, Any]) -> list[tuple[str, Any, str]]:
@@ -461,6 +612,8 @@ def cross_problems(data: Mapping[str, Any]) -> list[tuple[str, Any, str]]:
             and all(_num(v) for v in xy)
             and _num(w)
             and _num(h)
+            and w > 0
+            and h > 0
             and not (0.0 <= xy[0] <= w and 0.0 <= xy[1] <= h)
         )
 
@@ -507,7 +660,128 @@ def cross_problems(data: Mapping[str, Any]) -> list[tuple[str, Any, str]]:
                 problems.append(
                     (f"formations.{i}.members.{j}.class", cls, "no sensor detects this class")
                 )
+    n_members = sum(len(f["members"]) for f in forms
+                    if isinstance(f, Mapping) and isinstance(f.get("members"), list | tuple))
+    if n_members > MAX_TARGETS:
+        problems.append(("formations", f"<{n_members} members>",
+                         f"at most {MAX_TARGETS} targets (members) over all formations"))
+    names = [f.get("name") for f in forms if isinstance(f, Mapping) and f.get("name")]
+    for name in sorted({n for n in names if names.count(n) > 1}, key=str):
+        i = next(k for k, f in enumerate(forms) if isinstance(f, Mapping) and f.get("name") == name)
+        problems.append((f"formations.{i}.name", name, "two formations have this name"))
+    problems += _formation_problems(area, uavs, forms)
+    problems += _prior_file_problems(data, area)
     return problems
+
+
+def _range_samples(v: Any, n: int) -> np.ndarray | None:
+    """``n`` evenly spaced values of a number or a [lo, hi] range (None if malformed)."""
+    if _num(v):
+        return np.array([float(v)])
+    if isinstance(v, list | tuple) and len(v) == 2 and all(_num(x) for x in v):
+        lo, hi = float(v[0]), float(v[1])
+        if math.isfinite(lo) and math.isfinite(hi) and lo <= hi:
+            return np.linspace(lo, hi, n)
+    return None
+
+
+def _formation_problems(
+    area: Mapping[str, Any], uavs: list | tuple, forms: list | tuple
+) -> list[tuple[str, Any, str]]:
+    """A formation's stations must be placeable inside the area, and its step per time step
+    (speed × dt) plus its spread must fit in the area, or the edge reflection cannot keep it in.
+    """
+    try:
+        w, h = float(area.get("width_km", 20.0)), float(area.get("height_km", 20.0))
+        cell = w / int(area.get("nx", 40))
+        vmax = max(float(u.get("speed_kmh", 100.0)) for u in uavs if isinstance(u, Mapping))
+    except (TypeError, ValueError, ZeroDivisionError, AttributeError):
+        return []
+    if not all(math.isfinite(x) and x > 0 for x in (w, h, cell, vmax)):
+        return []
+    dt_h = cell / vmax  # a step flies the fastest UAV one cell (core/model.py)
+    out: list[tuple[str, Any, str]] = []
+    for i, f in enumerate(forms):
+        if not isinstance(f, Mapping):
+            continue
+        start = f.get("start_km")
+        if not (isinstance(start, list | tuple) and len(start) == 2 and all(map(_num, start))):
+            continue
+        x0, y0 = float(start[0]), float(start[1])
+        members = f.get("members") if isinstance(f.get("members"), list | tuple) else []
+        lo_xy = np.array([np.inf, np.inf])
+        hi_xy = -lo_xy
+        for j, m in enumerate(members):
+            if not isinstance(m, Mapping):
+                continue
+            d = _range_samples(m.get("distance_km", 0.0), 9)
+            b = _range_samples(m.get("bearing_deg", (0.0, 360.0)), 73)
+            if d is None or b is None or not np.isfinite(d).all() or not np.isfinite(b).all():
+                continue
+            dd, bb = np.meshgrid(d, np.radians(b))
+            ox, oy = dd * np.cos(bb), dd * np.sin(bb)
+            ok = (x0 + ox >= 0) & (x0 + ox < w) & (y0 + oy >= 0) & (y0 + oy < h)
+            if ok.mean() < 0.05:
+                out.append((
+                    f"formations.{i}.members.{j}.distance_km", m.get("distance_km", 0.0),
+                    f"{100 * ok.mean():.0f}% of the stations (distance, bearing) around "
+                    f"start_km {list(start)} lie inside the area [0, {w:g}] x [0, {h:g}] km "
+                    "(at least 5% must, for a station to be drawn); move the start or shorten "
+                    "the distance",
+                ))
+                continue
+            lo_xy = np.minimum(lo_xy, [ox[ok].min(), oy[ok].min()])
+            hi_xy = np.maximum(hi_xy, [ox[ok].max(), oy[ok].max()])
+        speed = f.get("speed_kmh", 3.0)
+        if not (_num(speed) and math.isfinite(speed) and speed > 0 and np.isfinite(lo_xy).all()):
+            continue
+        step = float(speed) * dt_h
+        for axis, side in ((0, w), (1, h)):
+            spread = float(hi_xy[axis] - lo_xy[axis])
+            if 2.0 * step + spread >= side:
+                fit = max(0.0, (side - spread) / 2.0) / dt_h
+                out.append((
+                    f"formations.{i}.speed_kmh", speed,
+                    f"a step of {step:.3g} km (speed × dt = {3600 * dt_h:.3g} s) twice, plus the "
+                    f"formation's spread of {spread:.3g} km, does not fit in the area's "
+                    f"{'width' if axis == 0 else 'height'} of {side:g} km, so the formation "
+                    f"would leave the area; use speed_kmh below {fit:.3g} km/h",
+                ))
+                break
+    return out
+
+
+def _prior_file_problems(
+    data: Mapping[str, Any], area: Mapping[str, Any]
+) -> list[tuple[str, Any, str]]:
+    """A ``file`` prior must be a readable .npy array [2, nx, ny] of probabilities."""
+    prior = data.get("prior") if isinstance(data.get("prior"), Mapping) else {}
+    path = prior.get("path")
+    if prior.get("kind") != "file" or not isinstance(path, str) or not path:
+        return []
+    where = "prior.path"
+    p = Path(path)
+    if not p.is_file():
+        what = "is a directory" if p.is_dir() else "no such file"
+        return [(where, path, f"{what} (relative paths are resolved against the scenario file)")]
+    try:
+        arr = np.load(p, mmap_mode="r", allow_pickle=False)
+    except (OSError, ValueError, EOFError) as exc:
+        return [(where, path, f"not a readable .npy array: {exc}")]
+    try:
+        nx, ny = int(area.get("nx", 40)), int(area.get("ny", 40))
+    except (TypeError, ValueError):
+        return []
+    if not isinstance(arr, np.ndarray) or arr.shape != (len(CLASSES), nx, ny):
+        shape = getattr(arr, "shape", None)
+        return [(where, path, f"array shape {shape} != ({len(CLASSES)}, {nx}, {ny}) "
+                 "= (classes, area.nx, area.ny)")]
+    if arr.dtype.kind not in "fiu":
+        return [(where, path, f"array dtype {arr.dtype} is not numeric")]
+    a = np.asarray(arr, dtype=float)
+    if not np.isfinite(a).all() or a.min() < 0 or a.max() > 1:
+        return [(where, path, "values must be finite probabilities in [0, 1]")]
+    return []
 
 
 def _unsafe_starts(
@@ -516,8 +790,6 @@ def _unsafe_starts(
     """UAV starts from which no manoeuvre keeps the UAV in the airspace (eq 13's constraint
     cannot be met): flying straight on for a while and then circling at the maximum turn rate
     must fit, to the left or the right (:func:`~swarmsearch.core.kinematics.recoverable`)."""
-    import numpy as np
-
     from .core.kinematics import recoverable  # pure geometry; imports nothing of ours
 
     fleet = data.get("fleet") if isinstance(data.get("fleet"), Mapping) else {}
@@ -531,13 +803,18 @@ def _unsafe_starts(
         headings = [math.radians(float(u.get("heading_deg", 0.0))) for u in uavs]
     except (TypeError, ValueError, KeyError, IndexError, ZeroDivisionError, AttributeError):
         return []  # malformed values are reported by the field checks
+    if not all(math.isfinite(v) for xy in starts for v in xy):
+        return []
     if not speeds or max(speeds) <= 0 or not 0 < max_turn <= math.pi or cell <= 0:
         return []
+    if not all(math.isfinite(x) for x in (w, h, cell, margin, *speeds, *headings)):
+        return []
     box = (-margin, w + margin, -margin, h + margin)
+    steps = cell * np.array(speeds) / max(speeds)
+    ok = recoverable(np.array(starts), np.array(headings), steps, max_turn, box)
     out = []
-    for i, (xy, hd, v) in enumerate(zip(starts, headings, speeds, strict=True)):
-        step = cell * v / max(speeds)
-        if not recoverable(np.array([xy]), np.array([hd]), step, max_turn, box)[0]:
+    for i, xy in enumerate(starts):
+        if not ok[i]:
             out.append((
                 f"uavs.{i}.heading_deg", uavs[i].get("heading_deg", 0.0),
                 f"from {list(xy)} km on this heading no turn within ±{math.degrees(max_turn):g}° "
@@ -552,24 +829,74 @@ def _format_loc(loc: tuple[Any, ...]) -> str:
     return ".".join(str(p) for p in loc)
 
 
+_UNION_TAGS = ("float", "int", "str", "bool", "tuple[", "literal[", "function-after[")
+
+
+def _is_union_tag(part: Any) -> bool:
+    """pydantic names the member of a union it tried in an error's location; we do not."""
+    return isinstance(part, str) and (part in _UNION_TAGS or part.startswith(_UNION_TAGS[4:]))
+
+
+def validation_problems(exc: ValidationError, prefix: str = "") -> list[tuple[str, Any, str]]:
+    """Readable ``(dotted_path, value, message)`` triples from a pydantic error, one per field
+    (the errors of a union's members are merged), each with the field's unit."""
+    merged: dict[str, tuple[Any, list[str]]] = {}
+    for err in exc.errors():
+        loc = _format_loc(tuple(p for p in err.get("loc", ()) if not _is_union_tag(p)))
+        msg = err.get("msg", "invalid")
+        if msg.startswith("Value error, "):
+            msg = msg[len("Value error, ") :]
+        kind = err.get("type")
+        unit = unit_of(loc)
+        if kind == "extra_forbidden":
+            msg = "unknown key (check the spelling; see `swarmsearch show paper-s1`)"
+        elif kind == "finite_number":
+            msg = f"must be a finite number{' of ' + unit if unit else ''} (not NaN or infinity)"
+        elif kind in ("greater_than", "greater_than_equal", "less_than", "less_than_equal"):
+            op = {"greater_than": ">", "greater_than_equal": ">=", "less_than": "<",
+                  "less_than_equal": "<="}[kind]
+            bound = next(iter((err.get("ctx") or {}).values()), "")
+            msg = f"must be {op} {bound}{' ' + unit if unit else ''}"
+        path = f"{prefix}{loc}" if loc else prefix.rstrip(".")
+        value, msgs = merged.setdefault(path, (err.get("input"), []))
+        if msg not in msgs:
+            msgs.append(msg)
+    out = []
+    for path, (value, msgs) in merged.items():
+        if all(m.startswith("Input should be a valid") for m in msgs) and any(
+            q.startswith(path + ".") for q in merged
+        ):
+            continue  # a union's scalar member refused a list whose items are reported
+
+        # a union (number or "random", number or [lo, hi]): the finite-number complaint is the
+        # one that matters if there is one
+        finite_msgs = [m for m in msgs if m.startswith("must be a finite")]
+        out.append((path, value, finite_msgs[0] if finite_msgs else "; or ".join(msgs)))
+    return out
+
+
 def scenario_from_dict(data: Mapping[str, Any], source: str = "<scenario>") -> Scenario:
-    """Validate plain data as a scenario, or raise :class:`ScenarioError` with every problem."""
+    """Validate plain data as a scenario, or raise :class:`ScenarioError` with every problem.
+
+    Validation is linear in the size of the scenario; lists longer than their caps
+    (:data:`MAX_UAVS` UAVs, :data:`MAX_TARGETS` formations or members) are refused first.
+    """
+    if not isinstance(data, Mapping):
+        raise ScenarioError(source, [("", data, "a scenario must be a table of keys")])
+    for key, cap in (("uavs", MAX_UAVS), ("formations", MAX_TARGETS)):
+        v = data.get(key)
+        if isinstance(v, list | tuple) and len(v) > cap:
+            raise ScenarioError(
+                source, [(key, f"<{len(v)} entries>", f"at most {cap} entries are supported")]
+            )
     try:
         return Scenario.model_validate(dict(data))
     except ValidationError as exc:
-        problems: list[tuple[str, Any, str]] = []
-        for err in exc.errors():
-            loc = _format_loc(err.get("loc", ()))
-            msg = err.get("msg", "invalid")
-            if msg.startswith("Value error, "):
-                msg = msg[len("Value error, ") :]
-            if err.get("type") == "extra_forbidden":
-                msg = "unknown key (check the spelling; see `swarmsearch show paper-s1`)"
-            if not loc:
-                continue  # the cross-section checks, re-run below on the raw data
-            problems.append((loc, err.get("input"), msg))
+        problems = [q for q in validation_problems(exc) if q[0]]  # <root>: cross checks below
         seen = {p for p, _, _ in problems}
         problems += [q for q in cross_problems(data) if q[0] not in seen]
+        if not problems:  # pragma: no cover - a root error without a field
+            problems = [("", None, str(exc))]
         raise ScenarioError(source, problems) from None
 
 
@@ -607,9 +934,9 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     else:
         path = Path(name_or_path)
         if not path.is_file():
+            what = "is a directory, not a scenario file" if path.is_dir() else "no such file"
             raise ScenarioError(
-                source,
-                [("", source, f"no such file, and not a built-in scenario {builtin_names()}")],
+                source, [("", source, f"{what}, and not a built-in scenario {builtin_names()}")]
             )
         try:
             text = path.read_text()
@@ -620,9 +947,9 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(source, [("", "<file>", f"not valid TOML: {exc}")]) from None
-    scenario = scenario_from_dict(data, source=source)
-    if scenario.prior.kind == "file" and base_dir is not None:
-        p = Path(scenario.prior.path or "")
-        if not p.is_absolute():
-            scenario = scenario.with_updates(**{"prior.path": str((base_dir / p).resolve())})
-    return scenario
+    prior = data.get("prior")
+    if base_dir is not None and isinstance(prior, dict) and isinstance(prior.get("path"), str):
+        p = Path(prior["path"])
+        if prior["path"] and not p.is_absolute():  # relative to the scenario file
+            prior["path"] = str((base_dir / p).resolve())
+    return scenario_from_dict(data, source=source)

@@ -81,7 +81,7 @@ def safe(
 def recoverable(
     xy: np.ndarray,
     heading: np.ndarray,
-    step_km: float,
+    step_km: np.ndarray | float,
     max_turn: float,
     box: tuple[float, float, float, float],
 ) -> np.ndarray:
@@ -94,10 +94,12 @@ def recoverable(
     out = np.zeros(np.shape(heading), dtype=bool)
     pos = np.array(xy, dtype=float)
     alive = np.ones_like(out)
+    step = np.broadcast_to(np.asarray(step_km, dtype=float), np.shape(heading))
+    move = step[..., None] * np.stack([np.cos(heading), np.sin(heading)], axis=-1)
     for _ in range(2 * loop_steps(max_turn) + 1):
         alive &= inside(pos, box)
-        out |= alive & safe(pos, heading, step_km, max_turn, box)
-        pos = pos + step_km * np.stack([np.cos(heading), np.sin(heading)], axis=-1)
+        out |= alive & safe(pos, heading, step, max_turn, box)
+        pos = pos + move
     return out
 
 

@@ -14,17 +14,25 @@ from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, ValidationError
+from pydantic import BaseModel, ConfigDict, ValidationError, field_validator
 
-from ..config import PlanningSpec, Scenario, ScenarioError
+from ..config import (
+    PlanningSpec,
+    Scenario,
+    ScenarioError,
+    refuse_bool_for_numbers,
+    validation_problems,
+)
 from ..core.model import SearchModel
 from ..core.state import Observation
 
 
 class PlannerParams(BaseModel):
-    """Base of every planner's parameter schema: frozen, unknown keys are errors."""
+    """Base of every planner's parameter schema: frozen, unknown keys are errors, and every
+    number finite (NaN and ±inf refused, ``true`` is not a number) - inherited by all planners."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+    _no_bool = field_validator("*", mode="before")(classmethod(refuse_bool_for_numbers))
 
 
 @dataclass
@@ -87,14 +95,7 @@ class Planner:
         try:
             return cls.Params.model_validate(dict(params or {}))
         except ValidationError as exc:
-            problems = [
-                (
-                    f"planners.{cls.name}." + ".".join(str(p) for p in e["loc"]),
-                    e.get("input"),
-                    "unknown key" if e["type"] == "extra_forbidden" else e["msg"],
-                )
-                for e in exc.errors()
-            ]
+            problems = validation_problems(exc, prefix=f"planners.{cls.name}.")
             raise ScenarioError(f"planner {cls.name!r} parameters", problems) from None
 
     def reset(self) -> None:
