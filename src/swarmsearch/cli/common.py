@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import os
 import sys
 import tomllib
+from pathlib import Path
 from typing import Any
 
 import click
@@ -63,3 +65,30 @@ def resolve_scenario(
         sc = sc.with_updates(**changes)
     validate_planner_tables(sc)
     return sc
+
+
+def check_output_dir(path: str | Path, option: str) -> Path:
+    """Refuse an output directory that cannot be created or written, before any work starts.
+
+    Nothing is created: the first existing ancestor must be a writable directory.
+    """
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise BadInput(f"{option}: {p} exists and is not a directory")
+    probe = p
+    while not probe.exists():
+        if probe.is_symlink():
+            raise BadInput(f"{option}: {p} cannot be created: {probe} is a dangling link")
+        probe = probe.parent
+    if not probe.is_dir():
+        raise BadInput(f"{option}: {p} cannot be created: {probe} is a file, not a directory")
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise BadInput(f"{option}: {p} cannot be written: no write permission on {probe}")
+    return p
+
+
+def refuse_duplicates(option: str, names: list[str]) -> None:
+    """``--planners greedy,greedy`` is a mistake, not a wish for twice the work."""
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise BadInput(f"{option}: {dup[0]!r} is given twice; name each once")

@@ -8,7 +8,7 @@ import click
 
 from ..experiments.report import write_report
 from ..experiments.store import StoreError, open_store
-from .common import BadInput
+from .common import BadInput, check_output_dir
 
 
 @click.command()
@@ -29,6 +29,7 @@ def report(store: str, out: str | None, force: bool, partial: bool, no_examples:
     incomplete store (a sweep that was killed) is refused unless --partial.
     """
     out_dir = Path(out) if out else Path(store) / "report"
+    check_output_dir(out_dir, "--out")
     if (out_dir / "report.md").exists() and not force:
         raise BadInput(f"--out: {out_dir} already holds report.md; choose another directory or "
                        "pass --force to replace it")

@@ -10,7 +10,7 @@ import click
 from ..experiments import reproduce as R
 from ..experiments.report import write_report
 from ..experiments.store import StoreError, open_store
-from .common import BadInput
+from .common import BadInput, check_output_dir
 from .sweep import check_scheduler, execute_sweep, parse_planners
 
 
@@ -48,7 +48,7 @@ def reproduce(runs: int | None, s3_runs: int | None, quick: bool, out: str, plan
     n = runs if runs is not None else (R.QUICK_RUNS if quick else R.RUNS)
     names = parse_planners(planners) if planners else None
     spec = R.reproduce_spec(runs=n, s3_runs=s3_runs, seed=seed, steps=steps, planners=names)
-    store_dir = Path(out) / "store"
+    store_dir = check_output_dir(Path(out) / "store", "--out")
     t0 = time.perf_counter()
     outcome = execute_sweep(spec, store_dir, workers=workers, scheduler=scheduler,
                             task_size=None, new=new, quiet=quiet)

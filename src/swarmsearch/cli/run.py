@@ -7,10 +7,11 @@ from pathlib import Path
 
 import click
 
+from .. import resources
 from ..io import write_json, write_trace
 from ..planners import get_planner_class
 from ..runner import run_episode
-from .common import BadInput, resolve_scenario
+from .common import BadInput, check_output_dir, resolve_scenario
 
 OUTPUTS = ("summary.json", "trace.npz", "map.png", "search.gif")
 
@@ -22,6 +23,8 @@ OUTPUTS = ("summary.json", "trace.npz", "map.png", "search.gif")
 @click.option("--steps", type=click.IntRange(min=1), help="override the scenario's steps")
 @click.option("--out", "out", type=click.Path(file_okay=False), help="output directory")
 @click.option("--animate", is_flag=True, help="also write search.gif")
+@click.option("--no-trace", is_flag=True,
+              help="keep no flight recorder: write summary.json only (for large grids)")
 @click.option("--no-rules", is_flag=True, help="switch the association rules off")
 @click.option(
     "--set",
@@ -39,6 +42,7 @@ def run(
     steps: int | None,
     out: str | None,
     animate: bool,
+    no_trace: bool,
     no_rules: bool,
     sets: tuple[str, ...],
     force: bool,
@@ -47,11 +51,15 @@ def run(
     """Fly PLANNER through SCENARIO (a built-in name or a TOML path) and write the results.
 
     Writes summary.json, trace.npz and map.png (and search.gif with --animate) into --out
-    (default runs/<scenario>-<planner>-seed<seed>).
+    (default runs/<scenario>-<planner>-seed<seed>); with --no-trace, summary.json only.
     """
+    if no_trace and animate:
+        raise BadInput("--animate: needs the flight recorder; drop --no-trace")
     sc = resolve_scenario(scenario, sets, no_rules, steps)
     get_planner_class(planner)  # unknown planner -> exit 2 before anything is written
+    resources.check(sc, record=not no_trace)  # memory and time, before any work
     out_dir = Path(out) if out else Path("runs") / f"{sc.name}-{planner}-seed{seed}"
+    check_output_dir(out_dir, "--out")
     existing = [f for f in OUTPUTS if (out_dir / f).exists()]
     if existing and not force:
         raise BadInput(
@@ -65,17 +73,28 @@ def run(
 
         bar = tqdm(total=sc.steps, desc=f"{sc.name} {planner}", unit="step", file=sys.stderr)
         on_step = lambda t: bar.update(1)  # noqa: E731
-    res = run_episode(sc, planner, seed=seed, record=True, on_step=on_step)
+    res = run_episode(sc, planner, seed=seed, record=not no_trace, on_step=on_step)
     if bar is not None:
         bar.close()
     summary = res.summary()
-    write_json(out_dir / "summary.json", summary)
-    write_trace(out_dir / "trace.npz", res)
+    try:
+        write_json(out_dir / "summary.json", summary)
+        if not no_trace:
+            write_trace(out_dir / "trace.npz", res)
+    except OSError as exc:
+        raise BadInput(f"--out: cannot write to {out_dir}: {exc}") from None
+    found = summary["found_by_step"][-1]
+    if no_trace:
+        for stale in OUTPUTS[1:]:  # --force: outputs of the earlier run would not match
+            (out_dir / stale).unlink(missing_ok=True)
+        if not quiet:
+            click.echo(f"{sc.name} {planner} seed {seed}: {found}/{summary['n_targets']} targets "
+                       f"found, {summary['false_contacts']} false contacts -> {out_dir}")
+        return
     from ..io import load_trace
     from ..viz import save_gif, save_map
 
     trace = load_trace(out_dir / "trace.npz")
-    found = summary["found_by_step"][-1]
     title = (
         f"{sc.name} · {planner} · seed {seed} · {found}/{summary['n_targets']} found "
         f"in {sc.steps} steps · {summary['false_contacts']} false contacts"

@@ -9,26 +9,25 @@ from pathlib import Path
 
 import click
 
+from .. import resources
 from ..experiments.spec import SweepSpec
 from ..experiments.store import StoreError, open_for_sweep
 from ..experiments.sweep import SweepError, SweepOutcome, make_backend, run_sweep
 from ..planners import get_planner_class
-from .common import BadInput, resolve_scenario
+from .common import BadInput, check_output_dir, refuse_duplicates, resolve_scenario
 
 _ADDRESS = re.compile(r"^[a-z][a-z0-9+.-]*://[^\s/:]+(:\d+)?/?$")
 
 
 def parse_planners(text: str) -> list[str]:
-    """``--planners a,b,c`` -> names (each must be registered; duplicates dropped)."""
+    """``--planners a,b,c`` -> names (each must be registered, and named once)."""
     names = [p.strip() for p in text.split(",") if p.strip()]
     if not names:
         raise BadInput(f"--planners: expected a comma-separated list of planners, got {text!r}")
-    out: list[str] = []
     for n in names:
         get_planner_class(n)  # unknown -> ScenarioError -> exit 2
-        if n not in out:
-            out.append(n)
-    return out
+    refuse_duplicates("--planners", names)
+    return names
 
 
 def check_scheduler(address: str | None, workers: int | None) -> None:
@@ -143,6 +142,10 @@ def sweep(
     check_scheduler(scheduler, workers)
     names = parse_planners(planners)
     resolved = [resolve_scenario(s, sets, no_rules, steps) for s in scenarios]
+    refuse_duplicates("SCENARIO", [sc.name for sc in resolved])
+    for sc in resolved:
+        resources.check(sc, record=False)
+    check_output_dir(store, "--store")
     spec = SweepSpec.build(seed, [(resolved, names, runs)])
     out = execute_sweep(spec, store, workers=workers, scheduler=scheduler, task_size=task_size,
                         new=new, quiet=quiet)
