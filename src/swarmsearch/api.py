@@ -18,12 +18,143 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from pydantic import ValidationError
 
-from .config import CLASSES, PlanningSpec, UtilitySpec
+from .config import CLASSES, MAX_KM, MAX_UAVS, PlanningSpec, UtilitySpec, validation_problems
 from .core import kinematics as kin
 from .core.model import SearchModel
 from .core.state import Observation
 from .planners import Planner, get_planner_class
+
+
+def _number(name: str, v: Any, lo: float, hi: float, unit: str = "", *, lo_open: bool = False,
+            integer: bool = False) -> float:
+    """``v`` as a finite number in [lo, hi] (``(lo, hi]`` with ``lo_open``), or a ValueError
+    naming the argument ``name``."""
+    u = f" {unit}" if unit else ""
+    ok_type = isinstance(v, int | np.integer) if integer else isinstance(v, int | float | np.number)
+    if isinstance(v, bool) or not ok_type:
+        what = "an integer" if integer else "a number"
+        raise ValueError(f"{name} must be {what}, got {v!r}")
+    x = float(v)
+    if not math.isfinite(x):
+        raise ValueError(f"{name} must be a finite number{' of' + u if u else ''}, got {v!r}")
+    if (x <= lo if lo_open else x < lo) or x > hi:
+        left = "(" if lo_open else "["
+        top = f"{int(hi)}" if integer else f"{hi:g}"
+        raise ValueError(f"{name} must be in {left}{lo:g}, {top}]{u}, got {v!r}")
+    return x
+
+
+def _array(name: str, v: Any, dtype: type = float) -> np.ndarray:
+    try:
+        a = np.asarray(v, dtype=dtype)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be numeric array data, got {type(v).__name__}") from None
+    if dtype is float and not np.isfinite(a).all():
+        raise ValueError(f"{name} must hold finite numbers (no NaN or infinity)")
+    return a
+
+
+def _check_plan_args(
+    prob_map: Any, uav_xy: Any, uav_heading_deg: Any, *, cell_km: Any, speed_kmh: Any,
+    max_turn_deg: Any, turn_choices: Any, margin_km: Any, horizon: Any, budget: Any, pd: Any,
+    pf: Any, min_separation_km: Any, threats: Any, regions: Any, search_mask: Any, seed: Any,
+    utility: Any, previous: Any,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, UtilitySpec]:
+    """Every argument of :func:`plan` checked before any work, each error naming the argument.
+
+    Returns:
+        ([C, nx, ny] map, [N, 2] positions km, [N] headings rad, the utility settings).
+    """
+    prob = _array("prob_map", prob_map)
+    if prob.ndim == 2:
+        prob = prob[None]
+    if prob.ndim != 3 or prob.shape[1] < 2 or prob.shape[2] < 2:
+        raise ValueError(
+            f"prob_map must be [nx, ny] or [C, nx, ny] with nx, ny >= 2, got shape {prob.shape}"
+        )
+    c, nx, ny = prob.shape
+    if c > len(CLASSES):
+        raise ValueError(f"prob_map has {c} layers; at most {len(CLASSES)} ({', '.join(CLASSES)})")
+    if prob.min() < 0 or prob.max() > 1:
+        raise ValueError("prob_map values must be probabilities in [0, 1]")
+    xy = _array("uav_xy", uav_xy)
+    if xy.ndim == 1 and xy.shape == (2,):
+        xy = xy[None]
+    if xy.ndim != 2 or xy.shape[1] != 2 or xy.shape[0] == 0:
+        raise ValueError(f"uav_xy must be [N, 2] km with N >= 1 UAVs, got shape {xy.shape}")
+    n = xy.shape[0]
+    if n > MAX_UAVS:
+        raise ValueError(f"uav_xy holds {n} UAVs; at most {MAX_UAVS} are supported")
+    hd = _array("uav_heading_deg", uav_heading_deg).reshape(-1)
+    if hd.shape[0] != n:
+        raise ValueError(f"uav_heading_deg has {hd.shape[0]} values for {n} UAVs")
+    if np.abs(hd).max() > 360.0:
+        raise ValueError("uav_heading_deg must be in [-360, 360] degrees")
+    cell = _number("cell_km", cell_km, 0.0, MAX_KM, "km", lo_open=True)
+    margin = _number("margin_km", margin_km, 0.0, MAX_KM, "km")
+    _number("max_turn_deg", max_turn_deg, 0.0, 180.0, "degrees", lo_open=True)
+    _number("turn_choices", turn_choices, 2, 15, integer=True)
+    _number("horizon", horizon, 1, 50, integer=True)
+    _number("budget", budget, 1, 10_000_000, integer=True)
+    _number("min_separation_km", min_separation_km, 0.0, MAX_KM, "km")
+    _number("seed", seed, 0, 2**63 - 1, integer=True)
+    sp = _array("speed_kmh", speed_kmh).reshape(-1)
+    if sp.shape[0] not in (1, n):
+        raise ValueError(f"speed_kmh has {sp.shape[0]} values for {n} UAVs (give 1 or {n})")
+    if (sp <= 0).any() or (sp > 5000).any():
+        raise ValueError(f"speed_kmh must be in (0, 5000] km/h, got {sp.tolist()}")
+    for name, v in (("pd", pd), ("pf", pf)):
+        a = _array(name, v).reshape(-1)
+        if a.shape[0] not in (1, c):
+            give = "1" if c == 1 else f"1 or {c}"
+            raise ValueError(f"{name} has {a.shape[0]} values for {c} map layer(s) (give {give})")
+    w, h = nx * cell, ny * cell
+    off = ~((xy[:, 0] >= -margin) & (xy[:, 0] <= w + margin)
+            & (xy[:, 1] >= -margin) & (xy[:, 1] <= h + margin))
+    if off.any():
+        i = int(np.flatnonzero(off)[0])
+        raise ValueError(
+            f"uav_xy[{i}] = {xy[i].tolist()} km is outside the airspace [{-margin:g}, "
+            f"{w + margin:g}] x [{-margin:g}, {h + margin:g}] km (the map of {nx} x {ny} cells "
+            f"of cell_km = {cell:g} plus margin_km)"
+        )
+    if threats is not None:
+        t = _array("threats", threats)
+        if t.size and (t.ndim != 2 or t.shape[1] != 3):
+            raise ValueError(f"threats must be [M, 3] (x km, y km, radius km), got {t.shape}")
+        if t.size and (t[:, 2] < 0).any():
+            raise ValueError("threats radii (column 2) must be >= 0 km")
+    for name, arr, kind in (("regions", regions, int), ("search_mask", search_mask, bool)):
+        if arr is None:
+            continue
+        a = np.asarray(arr)
+        if a.shape != (c, nx, ny):
+            raise ValueError(f"{name} must have the shape of prob_map's layers {(c, nx, ny)}, "
+                             f"got {a.shape}")
+        if kind is int and (a.dtype.kind not in "iub" or a.min() < 0 or a.max() > 3):
+            raise ValueError(f"{name} must hold integer codes 0..3 (none, hp, lp, mp)")
+    try:
+        util = UtilitySpec(**dict(utility or {}))
+    except ValidationError as exc:
+        p, v, m = validation_problems(exc, prefix="utility.")[0]
+        raise ValueError(f"{p}: {m} (got {v!r})") from None
+    except TypeError:
+        raise ValueError(
+            f"utility must be a mapping of UtilitySpec fields, got {utility!r}"
+        ) from None
+    if previous is not None:
+        if not isinstance(previous, PlanResult):
+            raise ValueError(f"previous must be the PlanResult of an earlier call, got "
+                             f"{type(previous).__name__}")
+        m = previous.planner.model
+        if (m.nx, m.ny) != (nx, ny) or m.n_uavs != n:
+            raise ValueError(
+                f"previous was planned on a {m.nx} x {m.ny} map for {m.n_uavs} UAVs; this call "
+                f"has {nx} x {ny} and {n} UAVs: drop previous= to start a new planner"
+            )
+    return prob, xy, np.radians(hd), util
 
 
 def build_model(
@@ -201,23 +332,15 @@ def plan(
     Raises:
         ValueError: malformed inputs (the message names the argument).
     """
-    prob = np.asarray(prob_map, dtype=float)
-    if prob.ndim == 2:
-        prob = prob[None]
-    if prob.ndim != 3 or prob.shape[1] < 2 or prob.shape[2] < 2:
-        raise ValueError(
-            f"prob_map must be [nx, ny] or [C, nx, ny], got shape {np.shape(prob_map)}"
-        )
-    if not np.isfinite(prob).all() or prob.min() < 0 or prob.max() > 1:
-        raise ValueError("prob_map values must be finite and in [0, 1]")
-    xy = np.asarray(uav_xy, dtype=float).reshape(-1, 2)
+    prob, xy, hd, util = _check_plan_args(
+        prob_map, uav_xy, uav_heading_deg, cell_km=cell_km, speed_kmh=speed_kmh,
+        max_turn_deg=max_turn_deg, turn_choices=turn_choices, margin_km=margin_km,
+        horizon=horizon, budget=budget, pd=pd, pf=pf, min_separation_km=min_separation_km,
+        threats=threats, regions=regions, search_mask=search_mask, seed=seed, utility=utility,
+        previous=previous,
+    )
     n = xy.shape[0]
-    hd = np.radians(np.asarray(uav_heading_deg, dtype=float).reshape(-1))
-    if hd.shape[0] != n:
-        raise ValueError(f"uav_heading_deg has {hd.shape[0]} values for {n} UAVs")
     c = prob.shape[0]
-    if c > len(CLASSES):
-        raise ValueError(f"prob_map has {c} layers; at most {len(CLASSES)} ({', '.join(CLASSES)})")
     pd_a = np.broadcast_to(np.asarray(pd, dtype=float), (c,))
     pf_a = np.broadcast_to(np.asarray(pf, dtype=float), (c,))
     carries = np.ones((n, len(CLASSES)), dtype=bool)
@@ -256,9 +379,7 @@ def plan(
             carries=carries,
             min_separation_km=min_separation_km,
         )
-        planning = PlanningSpec(
-            horizon=horizon, budget=budget, utility=UtilitySpec(**dict(utility or {}))
-        )
+        planning = PlanningSpec(horizon=horizon, budget=budget, utility=util)
         pl = get_planner_class(planner)(model, params, planning, np.random.default_rng(seed))
         pl.reset()
     if pl.needs_truth:
