@@ -33,10 +33,12 @@ def invoke(*args: str):
 
 
 def committed(store: Path) -> int:
-    d = store / "episodes"
-    if not d.is_dir():
+    """Committed tasks: the complete lines of the store's manifest."""
+    try:
+        text = (store / "manifest.jsonl").read_text()
+    except FileNotFoundError:
         return 0
-    return sum(1 for p in d.iterdir() if p.suffix == ".parquet" and not p.name.startswith("."))
+    return sum(1 for line in text.splitlines(keepends=True) if line.endswith("\n"))
 
 
 def tables(store: Path) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame]:
@@ -295,7 +297,10 @@ def test_crashed_store_is_never_read_as_complete(reference, tmp_path):
     shutil.copytree(reference, store)
     victim = sorted((store / "episodes").glob("*.parquet"))[3]
     lost = len(pd.read_parquet(victim))
-    victim.unlink()  # killed between the steps file's rename and the episodes file's
+    victim.unlink()  # killed between the steps file's rename and the episodes file's,
+    manifest = store / "manifest.jsonl"  # so before the task's manifest line
+    lines = manifest.read_text().splitlines(keepends=True)
+    manifest.write_text("".join(x for x in lines if victim.stem not in x))
     for name in ("steps", "episodes"):
         (store / name / f".half-written.parquet.{name}").write_bytes(b"PAR1 garbage")
     st = open_store(store).status()

@@ -35,6 +35,13 @@ def report(store: str, out: str | None, force: bool, partial: bool, no_examples:
                        "pass --force to replace it")
     try:
         st = open_store(store)
+        damage = st.status()
+        if damage.damaged:
+            raise BadInput(
+                f"{store}: damaged store: {len(damage.damaged)} committed file(s) do not match "
+                f"the manifest:\n{damage.describe_damage()}\nrerun the sweep that wrote it (the "
+                "same command) to recompute exactly the damaged tasks"
+            )
         path = write_report(st, out_dir, partial=partial, examples=not no_examples)
     except StoreError as exc:
         raise BadInput(str(exc)) from None

@@ -70,6 +70,12 @@ def execute_sweep(
         try:
             with open_for_sweep(store_dir, spec, new=new) as store:
                 show = not quiet and sys.stderr.isatty()
+                if store.repaired and not quiet:
+                    stems = sorted({d.stem for d in store.repaired})
+                    click.echo(
+                        f"repair: {len(stems)} damaged task(s) deleted, their episodes are "
+                        "recomputed:\n" + "\n".join(f"  {d.path}: {d.reason}"
+                                                    for d in store.repaired[:10]), err=True)
 
                 def start(todo: int, already: int) -> None:
                     nonlocal bar
