@@ -116,10 +116,13 @@ def _short(value: Any) -> str:
 
 def refuse_bool_for_numbers(cls: type[BaseModel], v: Any, info: ValidationInfo) -> Any:
     """``true`` is not a number: pydantic would read it as 1 for an int or float field."""
-    if isinstance(v, bool) and info.field_name is not None:
+    if info.field_name is None:
+        return v
+    items = v if isinstance(v, list | tuple) else (v,)
+    if any(isinstance(x, bool) for x in items):
         ann = cls.model_fields[info.field_name].annotation
         if ann is not bool and ann is not Any and bool not in typing.get_args(ann):
-            raise ValueError(f"expected a number or text, not the boolean {str(v).lower()}")
+            raise ValueError("expected a number or text, not a boolean (true/false)")
     return v
 
 
@@ -356,7 +359,7 @@ class RuleSpec(_Frozen):
     name: str
     trigger: tuple[Literal["surface", "subsurface", "any"], ...] = Field(min_length=1, max_length=2)
     """Classes of the contacts that fire the rule; the last is the newly declared contact."""
-    priority: int = 0
+    priority: Annotated[int, Field(ge=-1000, le=1000)] = 0
     regions: tuple[RegionSpec, ...] = Field(min_length=1)
 
     @model_validator(mode="after")
@@ -478,7 +481,7 @@ class Scenario(_Frozen):
 
     name: str
     description: str = ""
-    version: Annotated[int, Field(ge=1)] = 1
+    version: Annotated[int, Field(ge=1, le=1_000_000)] = 1
     steps: Annotated[int, Field(ge=1, le=100_000)] = 200
     area: AreaSpec = AreaSpec()
     fleet: FleetSpec = FleetSpec()
@@ -695,7 +698,7 @@ def _formation_problems(
         w, h = float(area.get("width_km", 20.0)), float(area.get("height_km", 20.0))
         cell = w / int(area.get("nx", 40))
         vmax = max(float(u.get("speed_kmh", 100.0)) for u in uavs if isinstance(u, Mapping))
-    except (TypeError, ValueError, ZeroDivisionError, AttributeError):
+    except (TypeError, ValueError, ZeroDivisionError, AttributeError, OverflowError):
         return []
     if not all(math.isfinite(x) and x > 0 for x in (w, h, cell, vmax)):
         return []
@@ -770,7 +773,7 @@ def _prior_file_problems(
         return [(where, path, f"not a readable .npy array: {exc}")]
     try:
         nx, ny = int(area.get("nx", 40)), int(area.get("ny", 40))
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         return []
     if not isinstance(arr, np.ndarray) or arr.shape != (len(CLASSES), nx, ny):
         shape = getattr(arr, "shape", None)
@@ -801,7 +804,8 @@ def _unsafe_starts(
         speeds = [float(u.get("speed_kmh", 100.0)) for u in uavs]
         starts = [(float(u["start_km"][0]), float(u["start_km"][1])) for u in uavs]
         headings = [math.radians(float(u.get("heading_deg", 0.0))) for u in uavs]
-    except (TypeError, ValueError, KeyError, IndexError, ZeroDivisionError, AttributeError):
+    except (TypeError, ValueError, KeyError, IndexError, ZeroDivisionError, AttributeError,
+            OverflowError):
         return []  # malformed values are reported by the field checks
     if not all(math.isfinite(v) for xy in starts for v in xy):
         return []
