@@ -41,6 +41,9 @@ MAX_UAVS = 1_000
 MAX_TARGETS = 1_000
 """Largest number of formation members (targets) over all formations."""
 
+NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9._+-]*$"
+"""A scenario name: it becomes part of file and directory names."""
+
 UNITS: dict[str, str] = {"_kmh": "km/h", "_km": "km", "_deg": "degrees", "_s": "s"}
 """Unit of a field by the suffix of its name (the naming convention of every scenario field)."""
 
@@ -479,7 +482,8 @@ class PlanningSpec(_Frozen):
 class Scenario(_Frozen):
     """A whole search scenario.  ``Scenario.model_validate(dict)`` or :func:`load_scenario`."""
 
-    name: str
+    name: Annotated[str, Field(min_length=1, max_length=100, pattern=NAME_PATTERN)]
+    """Names output directories and store files: letters, digits and ``. _ + -``."""
     description: str = ""
     version: Annotated[int, Field(ge=1, le=1_000_000)] = 1
     steps: Annotated[int, Field(ge=1, le=100_000)] = 200
@@ -856,6 +860,11 @@ def validation_problems(exc: ValidationError, prefix: str = "") -> list[tuple[st
             msg = "unknown key (check the spelling; see `swarmsearch show paper-s1`)"
         elif kind == "finite_number":
             msg = f"must be a finite number{' of ' + unit if unit else ''} (not NaN or infinity)"
+        elif kind == "string_pattern_mismatch" and (err.get("ctx") or {}).get(
+            "pattern"
+        ) == NAME_PATTERN:
+            msg = ("must start with a letter or digit and hold only letters, digits and . _ + - "
+                   "(it names files and directories)")
         elif kind in ("greater_than", "greater_than_equal", "less_than", "less_than_equal"):
             op = {"greater_than": ">", "greater_than_equal": ">=", "less_than": "<",
                   "less_than_equal": "<="}[kind]

@@ -84,7 +84,7 @@ def problems(sc: Scenario, record: bool) -> list[tuple[str, str, str]]:
     """``(field, value, message)`` for each bound the scenario breaks (empty: fine)."""
     e = estimate(sc)
     out: list[tuple[str, str, str]] = []
-    if record and e.trace_bytes > MAX_TRACE_BYTES:
+    if record and e.trace_bytes > MAX_TRACE_BYTES and e.footprint_cells <= MAX_FOOTPRINT_CELLS:
         out.append((
             "steps", f"{sc.steps} steps × {e.layers} layers × {sc.area.nx}×{sc.area.ny} cells",
             f"the flight recorder (trace.npz) would hold {human_bytes(e.trace_bytes)}, over the "

@@ -14,6 +14,12 @@ from ..config import Scenario, ScenarioError, load_scenario
 from ..planners import validate_planner_tables
 
 EXIT_BAD_INPUT = 2
+MAX_RUNS = 1_000_000
+"""Most episodes per scenario × planner a sweep accepts (``--runs``)."""
+MAX_WORKERS = 64
+"""Most local worker processes (``--workers``); use a Dask ``--scheduler`` beyond that."""
+MAX_SEED = 2**63 - 1
+"""Largest root seed (it is stored as a 64-bit integer)."""
 
 
 class SwarmGroup(click.Group):

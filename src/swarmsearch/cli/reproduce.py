@@ -10,15 +10,15 @@ import click
 from ..experiments import reproduce as R
 from ..experiments.report import write_report
 from ..experiments.store import StoreError, open_store
-from .common import BadInput, check_output_dir
+from .common import MAX_RUNS, MAX_SEED, MAX_WORKERS, BadInput, check_output_dir
 from .sweep import check_scheduler, execute_sweep, parse_planners
 
 
 @click.command()
-@click.option("--runs", "-n", type=click.IntRange(min=1),
+@click.option("--runs", "-n", type=click.IntRange(min=1, max=MAX_RUNS),
               help=f"episodes per planner of paper-s1/s2 [default: {R.RUNS}; --quick: "
                    f"{R.QUICK_RUNS}]")
-@click.option("--s3-runs", type=click.IntRange(min=1),
+@click.option("--s3-runs", type=click.IntRange(min=1, max=MAX_RUNS),
               help=f"episodes of paper-s3 and paper-s3-norules [default: min({R.S3_RUNS}, runs)]")
 @click.option("--quick", is_flag=True,
               help=f"a few dozen runs ({R.QUICK_RUNS}) of everything: minutes, not the full size")
@@ -26,10 +26,10 @@ from .sweep import check_scheduler, execute_sweep, parse_planners
               show_default=True, help="directory for the store (OUT/store) and the report")
 @click.option("--planners", "-p", metavar="P1,P2,...",
               help="planners for paper-s1/s2 [default: every registered planner]")
-@click.option("--workers", "-w", type=click.IntRange(min=1),
+@click.option("--workers", "-w", type=click.IntRange(min=1, max=MAX_WORKERS),
               help="local worker processes [default: all cores]")
 @click.option("--scheduler", metavar="ADDRESS", help="run on an existing Dask cluster")
-@click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0),
+@click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0, max=MAX_SEED),
               help="root seed")
 @click.option("--steps", type=click.IntRange(min=1),
               help="shorten every episode (for trials; the paper's are 200 steps)")

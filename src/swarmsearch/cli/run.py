@@ -11,7 +11,7 @@ from .. import resources
 from ..io import write_json, write_trace
 from ..planners import get_planner_class
 from ..runner import run_episode
-from .common import BadInput, check_output_dir, resolve_scenario
+from .common import MAX_SEED, BadInput, check_output_dir, resolve_scenario
 
 OUTPUTS = ("summary.json", "trace.npz", "map.png", "search.gif")
 
@@ -19,7 +19,8 @@ OUTPUTS = ("summary.json", "trace.npz", "map.png", "search.gif")
 @click.command()
 @click.argument("scenario")
 @click.option("--planner", "-p", default="lawnmower", show_default=True, help="registered planner")
-@click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0), help="root seed")
+@click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0, max=MAX_SEED),
+              help="root seed")
 @click.option("--steps", type=click.IntRange(min=1), help="override the scenario's steps")
 @click.option("--out", "out", type=click.Path(file_okay=False), help="output directory")
 @click.option("--animate", is_flag=True, help="also write search.gif")

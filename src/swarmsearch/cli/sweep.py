@@ -14,7 +14,15 @@ from ..experiments.spec import SweepSpec
 from ..experiments.store import StoreError, open_for_sweep
 from ..experiments.sweep import SweepError, SweepOutcome, make_backend, run_sweep
 from ..planners import get_planner_class
-from .common import BadInput, check_output_dir, refuse_duplicates, resolve_scenario
+from .common import (
+    MAX_RUNS,
+    MAX_SEED,
+    MAX_WORKERS,
+    BadInput,
+    check_output_dir,
+    refuse_duplicates,
+    resolve_scenario,
+)
 
 _ADDRESS = re.compile(r"^[a-z][a-z0-9+.-]*://[^\s/:]+(:\d+)?/?$")
 
@@ -114,15 +122,16 @@ def execute_sweep(
 @click.argument("scenarios", nargs=-1, required=True)
 @click.option("--planners", "-p", "planners", required=True, metavar="P1,P2,...",
               help="comma-separated registered planners (see `swarmsearch planners`)")
-@click.option("--runs", "-n", type=click.IntRange(min=1), default=100, show_default=True,
+@click.option("--runs", "-n", type=click.IntRange(min=1, max=MAX_RUNS), default=100,
+              show_default=True,
               help="episodes per scenario × planner (episodes 0..N-1)")
 @click.option("--store", "store", required=True, type=click.Path(file_okay=False),
               help="store directory (created; an existing store of the same sweep is resumed)")
-@click.option("--workers", "-w", type=click.IntRange(min=1),
+@click.option("--workers", "-w", type=click.IntRange(min=1, max=MAX_WORKERS),
               help="local worker processes [default: all cores]")
 @click.option("--scheduler", metavar="ADDRESS",
               help="run on an existing Dask cluster, e.g. tcp://127.0.0.1:8786")
-@click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0),
+@click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0, max=MAX_SEED),
               help="root seed")
 @click.option("--steps", type=click.IntRange(min=1), help="override every scenario's steps")
 @click.option("--no-rules", is_flag=True, help="switch the association rules off")
