@@ -90,8 +90,6 @@ def _check_plan_args(
     hd = _array("uav_heading_deg", uav_heading_deg).reshape(-1)
     if hd.shape[0] != n:
         raise ValueError(f"uav_heading_deg has {hd.shape[0]} values for {n} UAVs")
-    if np.abs(hd).max() > 360.0:
-        raise ValueError("uav_heading_deg must be in [-360, 360] degrees")
     cell = _number("cell_km", cell_km, 0.0, MAX_KM, "km", lo_open=True)
     margin = _number("margin_km", margin_km, 0.0, MAX_KM, "km")
     _number("max_turn_deg", max_turn_deg, 0.0, 180.0, "degrees", lo_open=True)

@@ -41,6 +41,10 @@ MAX_UAVS = 1_000
 MAX_TARGETS = 1_000
 """Largest number of formation members (targets) over all formations."""
 
+MIN_STATION_SHARE = 0.2
+"""Least share of a member's (distance, bearing) range that must fall inside the area: the
+episode draws a station up to 200 times (core/targets.py), so 0.8**200 ~ 1e-19 is the chance a
+feasible formation fails."""
 NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9._+-]*$"
 """A scenario name: it becomes part of file and directory names."""
 
@@ -728,12 +732,13 @@ def _formation_problems(
             dd, bb = np.meshgrid(d, np.radians(b))
             ox, oy = dd * np.cos(bb), dd * np.sin(bb)
             ok = (x0 + ox >= 0) & (x0 + ox < w) & (y0 + oy >= 0) & (y0 + oy < h)
-            if ok.mean() < 0.05:
+            if ok.mean() < MIN_STATION_SHARE:
                 out.append((
                     f"formations.{i}.members.{j}.distance_km", m.get("distance_km", 0.0),
                     f"{100 * ok.mean():.0f}% of the stations (distance, bearing) around "
                     f"start_km {list(start)} lie inside the area [0, {w:g}] x [0, {h:g}] km "
-                    "(at least 5% must, for a station to be drawn); move the start or shorten "
+                    f"(at least {100 * MIN_STATION_SHARE:.0f}% must, for the episode's 200 draws "
+                    "of a station to succeed); move the start or shorten "
                     "the distance",
                 ))
                 continue

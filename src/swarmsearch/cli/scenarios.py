@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import click
 
+from .. import resources
 from ..config import builtin_names, load_scenario
 from ..planners import get_planner_class, planner_names
 from .common import resolve_scenario
@@ -29,10 +30,14 @@ def show(scenario: str) -> None:
 def validate(file: str) -> None:
     """Validate a scenario FILE; prints every problem with its dotted path (exit 2 if any)."""
     sc = resolve_scenario(file)
+    est = resources.estimate(sc)
     click.echo(
         f"ok: {sc.name}: {len(sc.uavs)} UAVs, {sc.n_targets} targets, {sc.steps} steps, "
-        f"{sc.area.nx}x{sc.area.ny} cells, rules {'on' if sc.association.enabled else 'off'}"
+        f"{sc.area.nx}x{sc.area.ny} cells, rules {'on' if sc.association.enabled else 'off'}; "
+        f"{resources.describe(est, record=True)}"
     )
+    for field, _, msg in resources.problems(sc, record=True):
+        click.echo(f"note: {field}: {msg}", err=True)
 
 
 @click.command()
