@@ -8,7 +8,7 @@ import click
 
 from ..experiments.report import write_report
 from ..experiments.store import StoreError, open_store
-from .common import BadInput
+from .common import BadInput, check_output_dir
 
 
 @click.command()
@@ -29,11 +29,19 @@ def report(store: str, out: str | None, force: bool, partial: bool, no_examples:
     incomplete store (a sweep that was killed) is refused unless --partial.
     """
     out_dir = Path(out) if out else Path(store) / "report"
+    check_output_dir(out_dir, "--out")
     if (out_dir / "report.md").exists() and not force:
         raise BadInput(f"--out: {out_dir} already holds report.md; choose another directory or "
                        "pass --force to replace it")
     try:
         st = open_store(store)
+        damage = st.status()
+        if damage.damaged:
+            raise BadInput(
+                f"{store}: damaged store: {len(damage.damaged)} committed file(s) do not match "
+                f"the manifest:\n{damage.describe_damage()}\nrerun the sweep that wrote it (the "
+                "same command) to recompute exactly the damaged tasks"
+            )
         path = write_report(st, out_dir, partial=partial, examples=not no_examples)
     except StoreError as exc:
         raise BadInput(str(exc)) from None

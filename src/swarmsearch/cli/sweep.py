@@ -9,26 +9,33 @@ from pathlib import Path
 
 import click
 
+from .. import resources
 from ..experiments.spec import SweepSpec
 from ..experiments.store import StoreError, open_for_sweep
 from ..experiments.sweep import SweepError, SweepOutcome, make_backend, run_sweep
 from ..planners import get_planner_class
-from .common import BadInput, resolve_scenario
+from .common import (
+    MAX_RUNS,
+    MAX_SEED,
+    MAX_WORKERS,
+    BadInput,
+    check_output_dir,
+    refuse_duplicates,
+    resolve_scenario,
+)
 
 _ADDRESS = re.compile(r"^[a-z][a-z0-9+.-]*://[^\s/:]+(:\d+)?/?$")
 
 
 def parse_planners(text: str) -> list[str]:
-    """``--planners a,b,c`` -> names (each must be registered; duplicates dropped)."""
+    """``--planners a,b,c`` -> names (each must be registered, and named once)."""
     names = [p.strip() for p in text.split(",") if p.strip()]
     if not names:
         raise BadInput(f"--planners: expected a comma-separated list of planners, got {text!r}")
-    out: list[str] = []
     for n in names:
         get_planner_class(n)  # unknown -> ScenarioError -> exit 2
-        if n not in out:
-            out.append(n)
-    return out
+    refuse_duplicates("--planners", names)
+    return names
 
 
 def check_scheduler(address: str | None, workers: int | None) -> None:
@@ -71,6 +78,12 @@ def execute_sweep(
         try:
             with open_for_sweep(store_dir, spec, new=new) as store:
                 show = not quiet and sys.stderr.isatty()
+                if store.repaired and not quiet:
+                    stems = sorted({d.stem for d in store.repaired})
+                    click.echo(
+                        f"repair: {len(stems)} damaged task(s) deleted, their episodes are "
+                        "recomputed:\n" + "\n".join(f"  {d.path}: {d.reason}"
+                                                    for d in store.repaired[:10]), err=True)
 
                 def start(todo: int, already: int) -> None:
                     nonlocal bar
@@ -109,15 +122,16 @@ def execute_sweep(
 @click.argument("scenarios", nargs=-1, required=True)
 @click.option("--planners", "-p", "planners", required=True, metavar="P1,P2,...",
               help="comma-separated registered planners (see `swarmsearch planners`)")
-@click.option("--runs", "-n", type=click.IntRange(min=1), default=100, show_default=True,
+@click.option("--runs", "-n", type=click.IntRange(min=1, max=MAX_RUNS), default=100,
+              show_default=True,
               help="episodes per scenario × planner (episodes 0..N-1)")
 @click.option("--store", "store", required=True, type=click.Path(file_okay=False),
               help="store directory (created; an existing store of the same sweep is resumed)")
-@click.option("--workers", "-w", type=click.IntRange(min=1),
+@click.option("--workers", "-w", type=click.IntRange(min=1, max=MAX_WORKERS),
               help="local worker processes [default: all cores]")
 @click.option("--scheduler", metavar="ADDRESS",
               help="run on an existing Dask cluster, e.g. tcp://127.0.0.1:8786")
-@click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0),
+@click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0, max=MAX_SEED),
               help="root seed")
 @click.option("--steps", type=click.IntRange(min=1), help="override every scenario's steps")
 @click.option("--no-rules", is_flag=True, help="switch the association rules off")
@@ -143,6 +157,10 @@ def sweep(
     check_scheduler(scheduler, workers)
     names = parse_planners(planners)
     resolved = [resolve_scenario(s, sets, no_rules, steps) for s in scenarios]
+    refuse_duplicates("SCENARIO", [sc.name for sc in resolved])
+    for sc in resolved:
+        resources.check(sc, record=False)
+    check_output_dir(store, "--store")
     spec = SweepSpec.build(seed, [(resolved, names, runs)])
     out = execute_sweep(spec, store, workers=workers, scheduler=scheduler, task_size=task_size,
                         new=new, quiet=quiet)
