@@ -451,11 +451,11 @@ class UtilitySpec(_Frozen):
     coordinate through each other's looks (time-aware, no flat overlap penalty); the costs of
     eq 18-20 are scaled by ``cost_scale``.  ``paper``: eq 17-21 as read in docs/model.md
     (normalised terms, rule weights, flat overlap cost C_c)."""
-    declare_weight: NonNeg = 1.0
+    declare_weight: Coef = 1.0
     """``declare``: value of one expected true contact declared."""
-    detect_weight: NonNeg = 0.2
+    detect_weight: Coef = 0.2
     """``declare``: value of one expected first detection reading on a target (secondary)."""
-    false_weight: NonNeg = 1.0
+    false_weight: Coef = 1.0
     """``declare``: cost of one expected false contact (an empty cell crossing the threshold)."""
     follow_looks: Annotated[int, Field(ge=0, le=16)] = 2
     follow_share: Annotated[float, finite(ge=0.0, le=1.0)] = 0.5
@@ -465,7 +465,7 @@ class UtilitySpec(_Frozen):
     (readings are exchangeable, so V(n + k) - V(n) is exactly what those later looks add)."""
     max_looks: Annotated[int, Field(ge=1, le=64)] = 8
     """``declare``: looks at one cell beyond which more looks add no value (table size)."""
-    tail_weight: NonNeg = 0.5
+    tail_weight: Coef = 0.5
     """``declare``: weight of the value beyond the horizon: the best value of ``tail_looks``
     more looks at a cell, discounted by exp(-L1 distance / tail_scale_km) from the plan's end."""
     tail_looks: Annotated[int, Field(ge=1, le=64)] = 3
@@ -474,18 +474,18 @@ class UtilitySpec(_Frozen):
     cells' values (the value of the neighbourhood a UAV would search next)."""
     tail_partition: bool = True
     """Each UAV's tail counts only the cells nearer to it than to any other UAV (Voronoi)."""
-    tail_scale_km: PosFloat = 1.0
-    tail_far_km: PosFloat = 10.0
+    tail_scale_km: PosKm = 1.0
+    tail_far_km: PosKm = 10.0
     tail_far_share: Annotated[float, finite(ge=0.0, le=1.0)] = 0.5
     """``declare``: the tail is the mean of two reads of the same map, one discounted over
     ``tail_scale_km`` (come back to what was just detected), a share ``tail_far_share`` over
     ``tail_far_km`` (head for the mass across the map)."""
-    explain_radius_km: NonNeg = 2.0
+    explain_radius_km: Km = 2.0
     """``declare``: a declared contact explains the cells of its class within this radius plus
     the distance its target can have moved since (the TPM's target speed x elapsed time): they
     are worth nothing to the plan (the contact is tracked, not searched for again).  0: only the
     simulator's 3x3 hand-off."""
-    cost_scale: NonNeg = 0.02
+    cost_scale: Coef = 0.02
     """``declare``: targets per unit of the normalised costs (eq 18-20)."""
     omega1: Annotated[float, finite(ge=0.0, le=1.0)] = 0.8
     """Weight of the discovery revenue J_p (eq 17, 21)."""
