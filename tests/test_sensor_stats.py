@@ -13,18 +13,20 @@ from swarmsearch.runner import run_episode
 
 
 def test_draw_readings_rates():
+    """Readings over 20 000 steps of the counter-based uniforms (one episode key)."""
+    from swarmsearch.rng import counter_key
+
     m = SearchModel.from_scenario(load_scenario("paper-s1"))
-    rng = np.random.default_rng(7)
+    key = counter_key(7, 0, 0, "sensor")
     n = 20000
     cells = np.zeros((4, 1, 2), dtype=np.int64)
     cells[:, 0] = [[3, 3], [3, 3], [10, 10], [10, 10]]
     occ = np.zeros((2, 40, 40), dtype=bool)
     occ[:, 3, 3] = True  # UAVs 0, 1 over a cell holding both classes; 2, 3 over an empty one
     hits = np.zeros((4, 2))
-    for _ in range(n // 100):
-        for _ in range(100):
-            r = draw_readings(m, cells, occ, rng.random((4, 2, 40, 40)))
-            hits += r[:, 0, :]
+    for step in range(1, n // 100 * 100 + 1):
+        r = draw_readings(m, cells, occ, key, step)
+        hits += r[:, 0, :]
     rate = hits / (n // 100 * 100)
     tot = n // 100 * 100
     for i, p in ((0, 0.89), (1, 0.89), (2, 0.05), (3, 0.05)):

@@ -42,3 +42,12 @@ def stream(
         raise ValueError(f"seed and episode must be >= 0 (got seed={seed}, episode={episode})")
     ss = np.random.SeedSequence([int(seed), int(world_key), int(episode), PURPOSES[purpose], extra])
     return np.random.Generator(np.random.PCG64(ss))
+
+
+def counter_key(seed: int, world_key: int, episode: int, purpose: str) -> np.ndarray:
+    """[2] uint64 key of a counter-based stream (:mod:`swarmsearch.core.counter_rng`), derived
+    from the same identity as :func:`stream` (so it too depends on no worker or planner)."""
+    if seed < 0 or episode < 0:
+        raise ValueError(f"seed and episode must be >= 0 (got seed={seed}, episode={episode})")
+    ss = np.random.SeedSequence([int(seed), int(world_key), int(episode), PURPOSES[purpose], 0])
+    return ss.generate_state(2, dtype=np.uint64)

@@ -66,6 +66,7 @@ def run_episode(
     record: bool = True,
     overrides: Mapping[str, Any] | None = None,
     on_step: Callable[[int], None] | None = None,
+    backend: str = "numba",
 ) -> EpisodeResult:
     """Fly one episode: at each step the planner plans from the observation, the simulator steps.
 
@@ -75,8 +76,9 @@ def run_episode(
         steps: override the episode length.  record: keep the full flight recorder.
         overrides: planner parameters over the scenario's ``[planners.<name>]`` table.
         on_step: called with the step number after each step (progress bars).
+        backend: the simulator's step, ``numba`` (compiled) or ``numpy`` (the reference).
     """
-    sim = Simulator(scenario, seed, episode, record=record, steps=steps)
+    sim = Simulator(scenario, seed, episode, record=record, steps=steps, backend=backend)
     if isinstance(planner, str):
         pl = build_planner(scenario, planner, seed, episode, overrides, sim)
     else:

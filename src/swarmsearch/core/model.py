@@ -74,6 +74,17 @@ class SearchModel:
         return int(self.turns.shape[0])
 
     @property
+    def footprint_radius(self) -> int:
+        """Half-width r of the (2r+1)² cell square a footprint is searched in."""
+        return (math.isqrt(self.footprint_size) - 1) // 2
+
+    @property
+    def footprint_cells(self) -> int:
+        """The most cells one footprint can actually hold (the simulator's F); see
+        :func:`compact_footprint_capacity`."""
+        return compact_footprint_capacity(self.footprint_kind, self.swath_km, self.cell_km)
+
+    @property
     def straight_action(self) -> int:
         """The action index whose heading change is closest to zero."""
         return int(np.argmin(np.abs(self.turns)))
@@ -185,9 +196,26 @@ class SearchModel:
 
 
 def footprint_capacity(kind: str, swath_km: np.ndarray, cell_km: float) -> int:
-    """Upper bound on the cells one footprint can hold (the F of the trace arrays)."""
+    """Cells of the square searched for a footprint's cells, (2r+1)² (the planners' padding)."""
     if kind == "cell":
         return 1
     half = float(swath_km.max()) / 2.0
     r = int(math.ceil((half + cell_km) / cell_km)) + 1
     return (2 * r + 1) ** 2
+
+
+def compact_footprint_capacity(kind: str, swath_km: np.ndarray, cell_km: float) -> int:
+    """The most cells one footprint can hold: the F of the simulator's trace arrays.
+
+    A swath footprint (eq 16) is the cells whose centre lies in a rectangle one cell long and
+    b = d / cell cells wide (in cell units), plus the cell under the UAV.  Cell centres form the
+    integer lattice, and a convex set K holds at most area(K) + perimeter(K)/2 + 1 lattice
+    points (Pick's theorem on the lattice polygon conv(K ∩ Z²), whose area and perimeter are at
+    most K's), so at most b + (1 + b) + 1 = 2b + 2 centres, plus the cell under the UAV:
+    ⌊2b + 2⌋ + 1.  A 2-cell swath (h = 1 km, α = 70°, γ = 25°): 6 cells, against 49 in the square.
+    """
+    if kind == "cell":
+        return 1
+    b = float(swath_km.max()) / cell_km
+    bound = int(math.floor(2.0 * b + 2.0 + 1e-9)) + 1
+    return min(bound, footprint_capacity(kind, swath_km, cell_km))

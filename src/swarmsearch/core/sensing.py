@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .counter_rng import sensor_uniforms_np
 from .model import SearchModel
 
 
@@ -26,17 +27,22 @@ def footprints(
     heading: np.ndarray,
     alive: np.ndarray,
     uav: np.ndarray | None = None,
+    width: int | None = None,
 ) -> np.ndarray:
     """Cells sensed by each UAV: [N, F, 2] int, padded with -1.
 
     Rows may also be candidate poses: ``uav`` gives the UAV index of each row (default: row i
-    is UAV i), whose swath width is used.
+    is UAV i), whose swath width is used.  ``width`` is F: the simulator passes
+    ``model.footprint_cells`` (the compact bound); the default ``model.footprint_size`` is the
+    planners' padding to the searched square.
 
     ``cell``: the cell under the UAV.  ``swath`` (eq 16): the cell under the UAV plus every cell
     whose centre lies within d/2 of the UAV across the track and within half a cell along it.
     Cells outside the area (the turning margin) are never sensed; a lost UAV senses nothing.
+    Cells are listed in row-major order of the searched square.
     """
-    n, f = xy.shape[0], model.footprint_size
+    n = xy.shape[0]
+    f = model.footprint_size if width is None else int(width)
     out = np.full((n, f, 2), -1, dtype=np.int64)
     under = cell_of(xy, model.cell_km, model.nx, model.ny)
     if model.footprint_kind == "cell":
@@ -45,7 +51,7 @@ def footprints(
         return out
     c = model.cell_km
     uav = np.arange(n) if uav is None else np.asarray(uav)
-    r = (int(np.sqrt(f)) - 1) // 2
+    r = model.footprint_radius
     off = np.arange(-r, r + 1)
     for i in range(n):
         if not alive[i]:
@@ -60,6 +66,8 @@ def footprints(
         sel |= (mm == base[0]) & (nn == base[1])
         sel &= (mm >= 0) & (mm < model.nx) & (nn >= 0) & (nn < model.ny)
         cells = np.stack([mm[sel], nn[sel]], axis=-1)
+        if len(cells) > f:
+            raise RuntimeError(f"footprint of {len(cells)} cells exceeds its capacity {f}")
         out[i, : len(cells)] = cells
     return out
 
@@ -68,16 +76,21 @@ def draw_readings(
     model: SearchModel,
     cells: np.ndarray,
     occupied: np.ndarray,
-    uniforms: np.ndarray,
+    key: np.ndarray,
+    step: int,
 ) -> np.ndarray:
     """Bernoulli readings: [N, F, C] int8, 1 detection, 0 none, -1 not sensed for that class.
 
     Args:
-        cells: [N, F, 2] from :func:`footprints`.
+        cells: [N, F, 2] from :func:`footprints` (row i is UAV i).
         occupied: [C, nx, ny] bool, the cell holds a target of that class now.
-        uniforms: [N, C, nx, ny] U(0,1) draws for this step, one per (UAV, class, cell), so that
-            the reading of a given cell by a given UAV at a given step does not depend on which
-            other cells were sensed (common random numbers across planners).
+        key: [2] uint64, the episode's sensor key (:func:`swarmsearch.rng.counter_key`).
+        step: the step being simulated (1 for the first).
+
+    The uniform of the reading of cell (m, n) for class k by UAV i is the counter-based
+    :func:`~swarmsearch.core.counter_rng.sensor_uniforms_np` of (step, i, k, m·ny + n), so it
+    does not depend on which other cells were sensed (common random numbers across planners)
+    and costs nothing for the cells nobody senses.
     """
     n, f, _ = cells.shape
     c = model.n_classes
@@ -91,10 +104,22 @@ def draw_readings(
         carry = model.carries[ui, k]
         occ = occupied[k, m, q]
         prob = np.where(occ, model.pd[k], model.pf[k])
-        u = uniforms[ui, k, m, q]
+        u = sensor_uniforms_np(key, step, ui, k, m * model.ny + q)
         val = (u < prob).astype(np.int8)
         out[ui[carry], fi[carry], k] = val[carry]
     return out
+
+
+def likelihood_powers(pd: np.ndarray, pf: np.ndarray, n: int) -> np.ndarray:
+    """[C, 4, n + 1] pd^j, (1-pd)^j, pf^j, (1-pf)^j for j = 0..n, by repeated multiplication.
+
+    The Bayes update reads its likelihoods from this table, in NumPy and in the compiled step
+    alike, so the two agree bit for bit (``pow`` differs between NumPy and libm in the last bit).
+    """
+    base = np.stack([pd, 1.0 - pd, pf, 1.0 - pf], axis=1).astype(float)  # [C, 4]
+    rep = np.broadcast_to(base[..., None], base.shape + (n + 1,)).copy()
+    rep[..., 0] = 1.0
+    return np.cumprod(rep, axis=-1)
 
 
 def reading_counts(
@@ -137,15 +162,25 @@ def bayes_update(
 
 
 def bayes_update_sparse(
-    p: np.ndarray, cells: np.ndarray, readings: np.ndarray, pd: np.ndarray, pf: np.ndarray
+    p: np.ndarray,
+    cells: np.ndarray,
+    readings: np.ndarray,
+    pd: np.ndarray,
+    pf: np.ndarray,
+    powers: np.ndarray | None = None,
 ) -> np.ndarray:
-    """:func:`bayes_update` computed only on the cells that got readings (the same numbers).
+    """:func:`bayes_update` computed only on the cells that got readings.
+
+    The likelihoods come from :func:`likelihood_powers` (``powers``, built here when not given),
+    so the result equals the compiled step's bit for bit, and :func:`bayes_update` to a few ulp.
 
     Args:
         p: [C, nx, ny] predicted map.  cells: [N, F, 2].  readings: [N, F, C].
     """
     out = p.copy()
     c = readings.shape[-1]
+    if powers is None:
+        powers = likelihood_powers(pd, pf, cells.shape[0] * cells.shape[1])
     for k in range(c):
         r = readings[..., k]
         sel = r >= 0
@@ -155,13 +190,14 @@ def bayes_update_sparse(
         lin = m * p.shape[2] + n
         uniq, inv = np.unique(lin, return_inverse=True)
         hit = r[sel] == 1
-        det = np.bincount(inv, weights=hit, minlength=uniq.size)
-        miss = np.bincount(inv, weights=~hit, minlength=uniq.size)
+        det = np.bincount(inv, weights=hit, minlength=uniq.size).astype(np.int64)
+        miss = np.bincount(inv, weights=~hit, minlength=uniq.size).astype(np.int64)
         um, un = np.divmod(uniq, p.shape[2])
         pk = p[k, um, un]
-        l1 = pd[k] ** det * (1.0 - pd[k]) ** miss
-        l0 = pf[k] ** det * (1.0 - pf[k]) ** miss
+        l1 = powers[k, 0, det] * powers[k, 1, miss]
+        l0 = powers[k, 2, det] * powers[k, 3, miss]
         num = pk * l1
         den = num + (1.0 - pk) * l0
-        out[k, um, un] = np.clip(np.where(den > 0.0, num / np.where(den > 0, den, 1.0), pk), 0, 1)
+        v = np.where(den > 0.0, num / np.where(den > 0, den, 1.0), pk)
+        out[k, um, un] = np.minimum(np.maximum(v, 0.0), 1.0)
     return out

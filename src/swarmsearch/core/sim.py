@@ -15,12 +15,27 @@ import numpy as np
 from .. import rng as rngmod
 from ..config import CLASSES, Scenario
 from . import kinematics as kin
+from . import step_nb as nb
 from .model import SearchModel
 from .rules import Contact, apply_rule, rule_regions, select_rule
-from .sensing import bayes_update_sparse, draw_readings, footprints
+from .sensing import bayes_update_sparse, draw_readings, footprints, likelihood_powers
 from .state import Observation, Truth, readonly
 from .targets import init_targets, member_cells, move_targets, occupancy
 from .tpm import build_prior, diffusion_rate, predict_diffusion, predict_paper
+
+BACKENDS = ("numba", "numpy")
+"""``numba``: the compiled step (:mod:`swarmsearch.core.step_nb`), one call per step.
+``numpy``: the NumPy reference step it is tested equal to."""
+
+
+def _counter(index: int, doc: str) -> property:
+    def get(self: Simulator) -> int:
+        return int(self._cnt[index])
+
+    def put(self: Simulator, value: int) -> None:
+        self._cnt[index] = value
+
+    return property(get, put, doc=doc)
 
 
 @dataclass
@@ -43,7 +58,27 @@ class Simulator:
         episode: the episode index under that seed.
         record: keep the full flight recorder (TPM every step etc.); off for fast sweeps.
         steps: override the scenario's episode length.
+        backend: ``numba`` (the compiled step, default) or ``numpy`` (the reference step);
+            both give the same episode (tests/test_step_kernel.py).
     """
+
+    t = _counter(nb.C_T, "steps done")
+    false_contacts = _counter(nb.C_FALSE, "declared contacts with no target within one cell")
+    duplicate_contacts = _counter(nb.C_DUP, "declared contacts of an already found target")
+    steps_in_threat = _counter(nb.C_INTHREAT, "UAV-steps inside a threat disk (eq 20)")
+    uavs_lost = _counter(nb.C_LOST, "UAVs lost to threats")
+    separation_violations = _counter(nb.C_SEP, "UAV pair-steps closer than the separation b")
+    comm_violations = _counter(nb.C_COMM, "UAV pair-steps beyond the communication range")
+    airspace_violations = _counter(nb.C_AIR, "UAV-steps that ended outside the airspace")
+
+    @property
+    def min_separation(self) -> float:
+        """Closest distance between two live UAVs so far (inf with fewer than two)."""
+        return float(self._min_sep[0])
+
+    @min_separation.setter
+    def min_separation(self, value: float) -> None:
+        self._min_sep[0] = value
 
     def __init__(
         self,
@@ -53,7 +88,13 @@ class Simulator:
         *,
         record: bool = True,
         steps: int | None = None,
+        backend: str = "numba",
     ):
+        if backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {', '.join(BACKENDS)} (got {backend!r})")
+        self.backend = backend
+        self._cnt = np.zeros(len(nb.CNT), dtype=np.int64)
+        self._min_sep = np.full(1, np.inf)
         self.scenario = scenario
         self.model = SearchModel.from_scenario(scenario)
         self.seed, self.episode = int(seed), int(episode)
@@ -64,8 +105,11 @@ class Simulator:
         key = scenario.world_key()
         self._rng_targets = rngmod.stream(seed, key, episode, "targets")
         self._rng_prior = rngmod.stream(seed, key, episode, "prior")
-        self._rng_sensor = rngmod.stream(seed, key, episode, "sensor")
+        # readings: counter-based uniforms keyed by (episode, step, UAV, class, cell)
+        self._sensor_key = rngmod.counter_key(seed, key, episode, "sensor")
         self._rng_threat = rngmod.stream(seed, key, episode, "threat")
+        # the threat stream's draws, n per step in order (as drawn step by step before)
+        self._threat_u = self._rng_threat.random((self.steps, len(scenario.uavs)))
         m = self.model
         sc = scenario
         self.targets = init_targets(sc, self._rng_targets)
@@ -96,28 +140,65 @@ class Simulator:
         if speed is None:
             speed = max((f.speed_kmh for f in sc.formations), default=0.0)
         self._q = diffusion_rate(speed, m.dt_s, m.cell_km)
-        # counters
-        self.false_contacts = 0
-        self.duplicate_contacts = 0
-        self.steps_in_threat = 0
-        self.uavs_lost = 0
-        self.separation_violations = 0
-        self.comm_violations = 0
-        self.airspace_violations = 0
+        self._foot = m.footprint_cells
+        # a cell is listed at most once per UAV footprint: at most N looks per cell and step
+        self._powers = likelihood_powers(m.pd, m.pf, m.n_uavs)
         self.path_km = np.zeros(m.n_uavs)
-        self.min_separation = np.inf
         self.found_series = np.zeros(self.steps + 1, dtype=np.int64)
         self.detected_series = np.zeros(self.steps + 1, dtype=np.int64)
         self.false_series = np.zeros(self.steps + 1, dtype=np.int64)
         self.rule_events: list[dict] = []
         self._update_separation()
+        if backend == "numba":
+            self._alloc_kernel()
         if record:
             self._alloc_recorder()
+
+    def _alloc_kernel(self) -> None:
+        """The compiled step's packed parameters and scratch arrays."""
+        m, sc = self.model, self.scenario
+        n, c, f, k = m.n_uavs, m.n_classes, self._foot, len(self.targets.cls)
+        th = sc.threats
+        x0, x1, y0, y1 = m.airspace
+        parf = {
+            "cell": m.cell_km, "width": m.width_km, "height": m.height_km,
+            "x0": x0, "x1": x1, "y0": y0, "y1": y1, "dt_h": m.dt_s / 3600.0, "q": self._q,
+            "tau1": sc.tpm.tau1, "thr": sc.tpm.confirm_threshold, "bg": sc.prior.background,
+            "min_sep": m.min_separation_km, "comm": m.comm_range_km,
+            "max_turn": m.max_turn_rad, "loss_prob": th.loss_prob,
+            "threat_r": th.kappa * th.radius_km,
+        }
+        pari = {
+            "nx": m.nx, "ny": m.ny, "paper_pred": int(sc.tpm.prediction == "paper"),
+            "swath": int(m.footprint_kind == "swath"), "foot_r": m.footprint_radius,
+            "foot_f": f, "threats_on": int(th.enabled),
+        }
+        self._parf = np.array([parf[x] for x in nb.PAR_F], dtype=float)
+        self._pari = np.array([pari[x] for x in nb.PAR_I], dtype=np.int64)
+        self._threat_cls = np.array([name in th.classes for name in CLASSES], dtype=bool)
+        self._half_swath = np.asarray(m.swath_km, dtype=float) / 2.0
+        self._cap_new = n * f * c
+        self._handoff_buf = np.zeros((self._cap_new, 3), dtype=np.int64)
+        self._threats = np.zeros((4 * self._cap_new, 3))
+        self._pred = np.empty_like(self.tpm)
+        self._acts = np.zeros(n, dtype=np.int64)
+        self._cells = np.full((n, f, 2), -1, dtype=np.int64)
+        self._reads = np.full((n, f, c), -1, dtype=np.int8)
+        self._new_c = np.zeros((self._cap_new, 5), dtype=np.int64)
+        self._new_p = np.zeros(self._cap_new)
+        self._lost = np.zeros(n, dtype=bool)
+        self._tcell = np.zeros((k, 2), dtype=np.int64)
+        self._det = np.zeros((c, m.nx * m.ny), dtype=np.int64)
+        self._miss = np.zeros((c, m.nx * m.ny), dtype=np.int64)
+        self._feasible = np.zeros((n, m.n_actions), dtype=bool)
+        nb.feasible_nb(self.uav_xy, self.uav_heading, m.step_km, m.turns, self._parf,
+                       self._feasible)
+        self._feasible_at = self.t
 
     # ----------------------------------------------------------------- recorder
     def _alloc_recorder(self) -> None:
         m, T, k = self.model, self.steps, len(self.targets.cls)
-        n, c, f = m.n_uavs, m.n_classes, m.footprint_size
+        n, c, f = m.n_uavs, m.n_classes, self._foot
         self.rec = {
             "uav_xy": np.zeros((T + 1, n, 2)),
             "uav_heading": np.zeros((T + 1, n)),
@@ -198,7 +279,7 @@ class Simulator:
             uav_xy=readonly(self.uav_xy.copy()),
             uav_heading=readonly(self.uav_heading.copy()),
             uav_alive=readonly(self.uav_alive.copy()),
-            feasible=readonly(self.feasible()),
+            feasible=readonly(self.feasible().copy()),
             contacts=tuple(self.contacts),
             threats=readonly(self.threats()),
             truth=truth,
@@ -215,6 +296,78 @@ class Simulator:
         """
         if self.done:
             raise RuntimeError("episode is over")
+        if self.backend == "numba":
+            return self._step_numba(actions)
+        return self._step_numpy(actions)
+
+    def _bad_actions(self, actions: np.ndarray) -> ValueError:
+        m = self.model
+        a = np.asarray(actions).reshape(-1)
+        if a.shape[0] != m.n_uavs:
+            return ValueError(f"expected {m.n_uavs} actions, got {a.shape[0]}")
+        return ValueError(f"actions must be in [0, {m.n_actions}), got {a.tolist()}")
+
+    def _step_numba(self, actions: np.ndarray) -> StepInfo:
+        """The compiled step (:func:`swarmsearch.core.step_nb.sim_step_nb`); rules in Python."""
+        m = self.model
+        acts = np.asarray(actions)
+        if acts.dtype != np.int64:
+            acts = acts.astype(np.int64)
+        if acts.ndim != 1:
+            acts = acts.reshape(-1)
+        if acts.shape[0] != m.n_uavs:
+            raise self._bad_actions(actions)
+        if self._cnt[nb.C_NTH] + self._cap_new > self._threats.shape[0]:
+            grown = np.zeros((2 * self._threats.shape[0] + self._cap_new, 3))
+            grown[: self._threats.shape[0]] = self._threats
+            self._threats = grown
+        t = self.t
+        tg = self.targets
+        post = np.empty_like(self.tpm)
+        nnew = nb.sim_step_nb(
+            acts, m.turns, m.step_km, m.carries, self._powers, self._half_swath,
+            self._threat_cls, self._sensor_key, self._parf, self._pari,
+            self.uav_xy, self.uav_heading, self.uav_alive, self.path_km,
+            tg.ref_xy, tg.vel, tg.offset, tg.group, tg.cls,
+            self.tpm, self._pred, post, self.search_mask, self._feasible,
+            self.first_found, self.first_detected, self._handoff_buf, self._threats,
+            self._threat_u, self._cnt, self._min_sep,
+            self.found_series, self.detected_series, self.false_series,
+            self._acts, self._cells, self._reads, self._new_c, self._new_p, self._lost,
+            self._tcell, self._det, self._miss,
+        )
+        if nnew < 0:
+            raise self._bad_actions(actions)
+        self.tpm = post
+        self._feasible_at = t + 1
+        info = StepInfo()
+        if nnew:
+            rules = self.scenario.association.enabled and self.scenario.association.rules
+            cell = m.cell_km
+            for row, p in zip(self._new_c[:nnew].tolist(), self._new_p[:nnew].tolist(),
+                              strict=True):
+                c, i, j, target, kind = row
+                contact = Contact(c, (i, j), ((i + 0.5) * cell, (j + 0.5) * cell), t + 1, p,
+                                  target, nb.KINDS[kind])
+                self.contacts.append(contact)
+                info.new_contacts.append(contact)
+                if rules:
+                    self._apply_rules(contact, info)
+        if self._lost.any():
+            info.lost = np.flatnonzero(self._lost).tolist()
+        if self.record:
+            r = self.rec
+            r["tpm_predicted"][t] = self._pred
+            r["sensed"][t] = self._cells
+            r["reading"][t] = self._reads
+            r["rule_update"][t] = info.rule_update
+            r["rule_id"][t] = info.rule
+            r["action"][t] = self._acts
+            self._record_state(self.t)
+        return info
+
+    def _step_numpy(self, actions: np.ndarray) -> StepInfo:
+        """The NumPy reference step (what :mod:`swarmsearch.core.step_nb` is tested against)."""
         m, sc = self.model, self.scenario
         actions = np.asarray(actions, dtype=np.int64).reshape(-1)
         if actions.shape[0] != m.n_uavs:
@@ -245,7 +398,7 @@ class Simulator:
         move_targets(self.targets, dt_h, m.width_km, m.height_km)
 
         # sense: which cells get a reading of which class
-        cells = footprints(m, self.uav_xy, self.uav_heading, alive)
+        cells = footprints(m, self.uav_xy, self.uav_heading, alive, width=self._foot)
         sensed = np.zeros((m.n_classes, m.nx, m.ny), dtype=bool)
         valid = cells[..., 0] >= 0
         for k in range(m.n_classes):
@@ -259,9 +412,8 @@ class Simulator:
             pred = predict_diffusion(self.tpm, self._q)
         self._hand_off(pred)
         occ, _ = occupancy(self.targets, m.cell_km, m.nx, m.ny)
-        uniforms = self._rng_sensor.random((m.n_uavs, m.n_classes, m.nx, m.ny))
-        readings = draw_readings(m, cells, occ, uniforms)
-        post = bayes_update_sparse(pred, cells, readings, m.pd, m.pf)
+        readings = draw_readings(m, cells, occ, self._sensor_key, t + 1)
+        post = bayes_update_sparse(pred, cells, readings, m.pd, m.pf, self._powers)
         self.tpm = post
         self._note_detections(cells, readings, t + 1)
 
@@ -277,7 +429,7 @@ class Simulator:
                 self._apply_rules(contact, info)
 
         # threats (eq 20): count steps inside, optional loss
-        u = self._rng_threat.random(m.n_uavs)
+        u = self._threat_u[t]
         th = self.threats()
         if len(th) and sc.threats.enabled:
             d = np.hypot(

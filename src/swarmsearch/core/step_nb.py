@@ -1,0 +1,467 @@
+"""The compiled simulator step: one call per step does everything but the association rules.
+
+:func:`sim_step_nb` is the twin of :meth:`swarmsearch.core.sim.Simulator._step_numpy` (the
+NumPy reference, kept selectable as ``Simulator(..., backend="numpy")``).  In the reference's
+order it repairs infeasible actions, moves the UAVs (eq 15) and the formations, lists the
+footprints (eq 16), predicts the map (eq 6 or the diffusion), hands last step's contacts off,
+draws the readings from the counter-based uniforms, applies Bayes (eq 7, 11), notes first
+detections, declares contacts, checks the threat disks (eq 20), counts separations, and
+finally computes the next state's feasible actions.  It performs the same floating-point
+operations in the same order as the reference (likelihood powers from the same table, libm's
+``cos``/``sin``/``hypot``, which NumPy's agree with on this platform), so the two give the same
+bits; tests/test_step_kernel.py checks whole episodes.
+
+Rules stay in Python: the call returns the contacts it declared (class, cell, target, kind, p)
+and the simulator applies the rules to them in order.  Declarations never read the map a rule
+writes (they use this step's posterior), so the order change is exact.
+
+Packed scalars (see :data:`PAR_F`, :data:`PAR_I`, :data:`CNT`): they keep the call to a few
+dozen arguments (numba unboxes each argument, ≈ 60 ns per array).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .counter_rng import cell_uniform, step_key
+
+# float parameters
+PAR_F = (
+    "cell", "width", "height", "x0", "x1", "y0", "y1", "dt_h", "q", "tau1", "thr", "bg",
+    "min_sep", "comm", "max_turn", "loss_prob", "threat_r",
+)
+# int parameters
+PAR_I = ("nx", "ny", "paper_pred", "swath", "foot_r", "foot_f", "threats_on")
+# int64 state counters
+CNT = (
+    "t", "false", "duplicate", "steps_in_threat", "uavs_lost", "separation", "comm",
+    "airspace", "n_threats", "n_handoff", "n_new",
+)
+(F_CELL, F_W, F_H, F_X0, F_X1, F_Y0, F_Y1, F_DT, F_Q, F_TAU1, F_THR, F_BG, F_MINSEP, F_COMM,
+ F_MAXTURN, F_LOSS, F_THREATR) = range(len(PAR_F))
+I_NX, I_NY, I_PAPER, I_SWATH, I_FR, I_FF, I_THREATS = range(len(PAR_I))
+(C_T, C_FALSE, C_DUP, C_INTHREAT, C_LOST, C_SEP, C_COMM, C_AIR, C_NTH, C_NHO,
+ C_NEW) = range(len(CNT))
+KIND_TRUE, KIND_DUPLICATE, KIND_FALSE = 0, 1, 2
+KINDS = ("true", "duplicate", "false")
+
+
+@njit(cache=True, inline="always")
+def wrap(a):
+    """:func:`swarmsearch.core.kinematics.wrap_angle` of a scalar."""
+    return -((-a + math.pi) % (2.0 * math.pi) - math.pi)
+
+
+@njit(cache=True)
+def safe_nb(x, y, h, step, max_turn, x0, x1, y0, y1):
+    """:func:`swarmsearch.core.kinematics.safe` of one state."""
+    r = step / (2.0 * math.sin(max_turn / 2.0))
+    rc = step / (2.0 * math.tan(max_turn / 2.0))
+    for side in (1.0, -1.0):
+        h1 = h + side * max_turn
+        c = math.cos(h1)
+        s = math.sin(h1)
+        cx = x + 0.5 * step * c - side * rc * s
+        cy = y + 0.5 * step * s + side * rc * c
+        if (x0 <= cx - r) and (cx + r <= x1) and (y0 <= cy - r) and (cy + r <= y1):
+            return True
+    return False
+
+
+@njit(cache=True)
+def feasible_nb(uav_xy, uav_h, step_km, turns, parf, feas):
+    """:func:`swarmsearch.core.kinematics.feasible_mask` into ``feas`` [N, K]."""
+    x0, x1, y0, y1 = parf[F_X0], parf[F_X1], parf[F_Y0], parf[F_Y1]
+    mt = parf[F_MAXTURN]
+    for i in range(uav_xy.shape[0]):
+        for a in range(turns.shape[0]):
+            h = uav_h[i] + turns[a]
+            nx_ = uav_xy[i, 0] + step_km[i] * math.cos(h)
+            ny_ = uav_xy[i, 1] + step_km[i] * math.sin(h)
+            ok = (nx_ >= x0) and (nx_ <= x1) and (ny_ >= y0) and (ny_ <= y1)
+            feas[i, a] = ok and safe_nb(nx_, ny_, wrap(h), step_km[i], mt, x0, x1, y0, y1)
+
+
+@njit(cache=True)
+def fallback_nb(x, y, h, step, turns, parf):
+    """:func:`swarmsearch.core.kinematics.fallback_action` of one UAV."""
+    best, arg = -np.inf, 0
+    for a in range(turns.shape[0]):
+        hh = h + turns[a]
+        px = x + step * math.cos(hh)
+        py = y + step * math.sin(hh)
+        d = min(px - parf[F_X0], parf[F_X1] - px, py - parf[F_Y0], parf[F_Y1] - py)
+        if d > best:
+            best, arg = d, a
+    return arg
+
+
+@njit(cache=True)
+def footprint_nb(x, y, h, alive, half_swath, pari, parf, out):
+    """:func:`swarmsearch.core.sensing.footprints` of one UAV into ``out`` [F, 2] (-1 padded)."""
+    out[:] = -1
+    if not alive:
+        return
+    c = parf[F_CELL]
+    nx, ny = pari[I_NX], pari[I_NY]
+    bm = np.int64(math.floor(x / c))
+    bn = np.int64(math.floor(y / c))
+    if pari[I_SWATH] == 0:
+        if 0 <= bm < nx and 0 <= bn < ny:
+            out[0, 0] = bm
+            out[0, 1] = bn
+        return
+    ux = math.cos(h)
+    uy = math.sin(h)
+    r = pari[I_FR]
+    f = 0
+    for dm in range(-r, r + 1):
+        mm = bm + dm
+        for dn in range(-r, r + 1):
+            nn = bn + dn
+            if mm < 0 or mm >= nx or nn < 0 or nn >= ny:
+                continue
+            cx = (mm + 0.5) * c - x
+            cy = (nn + 0.5) * c - y
+            along = cx * ux + cy * uy
+            across = -cx * uy + cy * ux
+            if (abs(across) <= half_swath and abs(along) <= c / 2.0) or (dm == 0 and dn == 0):
+                if f >= out.shape[0]:
+                    raise RuntimeError("footprint exceeds its capacity")
+                out[f, 0] = mm
+                out[f, 1] = nn
+                f += 1
+
+
+@njit(cache=True)
+def sim_step_nb(
+    acts_in, turns, step_km, carries, powers, half_swath, threat_cls, key, parf, pari,
+    uav_xy, uav_h, alive, path_km, tgt_ref, tgt_vel, tgt_off, tgt_group, tgt_cls,
+    tpm, pred, post, search_mask, feas, first_found, first_detected,
+    handoff, threats, threat_u, cnt, min_sep, found_s, det_s, false_s,
+    acts, cells, reads, new_c, new_p, lost, tcell, det, miss,
+):
+    """One simulator step in place; returns the number of contacts declared (rows of new_c),
+    or -1 (and changes nothing) when an action is out of range.
+
+    Args (state arrays are updated in place; shapes as in :class:`~swarmsearch.core.sim.Simulator`):
+        acts_in: [N] requested actions (validated).  turns [K], step_km [N], carries [N, C],
+            powers [C, 4, L] (:func:`~swarmsearch.core.sensing.likelihood_powers`),
+            half_swath [N], threat_cls [C] bool, key [2] uint64, parf / pari (PAR_F / PAR_I).
+        tpm: [C, nx, ny] the map before the step (read).  pred, post: outputs [C, nx, ny].
+        handoff: [H, 3] cells of last step's contacts (count cnt[C_NHO]), replaced by this
+            step's.  threats: [M, 3] disks (count cnt[C_NTH]), room for this step's.
+        threat_u: [T, N] the threat stream's uniforms.  min_sep: [1].
+        found_s, det_s, false_s: [T + 1] series.  acts: [N] flown actions (out).
+        cells [N, F, 2], reads [N, F, C] (out).  new_c [H, 5] (class, m, n, target, kind),
+        new_p [H] (out).  lost: [N] bool (out).  tcell: [K, 2] scratch.
+        det, miss: [C, nx·ny] int64 scratch, zero on entry and on return.
+    """
+    n = uav_xy.shape[0]
+    ncls, nx, ny = tpm.shape
+    ff = cells.shape[1]
+    cell = parf[F_CELL]
+    t = cnt[C_T]
+    step = t + 1
+    for i in range(n):
+        if acts_in[i] < 0 or acts_in[i] >= turns.shape[0]:
+            return -1  # nothing changed; the caller raises
+
+    # --- repair infeasible actions (feas holds the current state's mask)
+    for i in range(n):
+        a = acts_in[i]
+        if not feas[i, a]:
+            best, arg = -1, -1
+            for b in range(turns.shape[0]):
+                if feas[i, b]:
+                    d = abs(b - a)
+                    if arg < 0 or d < best:
+                        best, arg = d, b
+            if arg < 0:
+                arg = fallback_nb(uav_xy[i, 0], uav_xy[i, 1], uav_h[i], step_km[i], turns, parf)
+            a = arg
+        acts[i] = a
+
+    # --- pose (eq 15), airspace and path
+    for i in range(n):
+        turn = turns[acts[i]] if alive[i] else 0.0
+        dist = step_km[i] if alive[i] else 0.0
+        h = uav_h[i] + turn
+        x = uav_xy[i, 0] + dist * math.cos(h)
+        y = uav_xy[i, 1] + dist * math.sin(h)
+        ins = (x >= parf[F_X0]) and (x <= parf[F_X1]) and (y >= parf[F_Y0]) and (y <= parf[F_Y1])
+        if alive[i] and not ins:
+            cnt[C_AIR] += 1
+        path_km[i] += math.hypot(x - uav_xy[i, 0], y - uav_xy[i, 1])
+        uav_xy[i, 0] = x
+        uav_xy[i, 1] = y
+        uav_h[i] = wrap(h)
+
+    # --- formations move, reflecting at the edges
+    eps = 1e-9
+    dt_h = parf[F_DT]
+    for g in range(tgt_ref.shape[0]):
+        for ax in range(2):
+            hi = parf[F_W] if ax == 0 else parf[F_H]
+            base = tgt_ref[g, ax] + tgt_vel[g, ax] * dt_h
+            flip = False
+            for k in range(tgt_off.shape[0]):
+                if tgt_group[k] == g:
+                    v = base + tgt_off[k, ax]
+                    if v < 0.0 or v >= hi - eps:
+                        flip = True
+            if flip:
+                tgt_vel[g, ax] = -tgt_vel[g, ax]
+        for ax in range(2):
+            tgt_ref[g, ax] += tgt_vel[g, ax] * dt_h
+    for k in range(tgt_off.shape[0]):
+        for ax in range(2):
+            lim = nx - 1 if ax == 0 else ny - 1
+            v = np.int64(math.floor((tgt_ref[tgt_group[k], ax] + tgt_off[k, ax]) / cell))
+            tcell[k, ax] = min(max(v, 0), lim)
+
+    # --- footprints (eq 16)
+    for i in range(n):
+        footprint_nb(uav_xy[i, 0], uav_xy[i, 1], uav_h[i], alive[i], half_swath[i], pari, parf,
+                     cells[i])
+
+    # --- prediction (eq 6 or the diffusion), then the hand-off of last step's contacts
+    if pari[I_PAPER] == 1:
+        tau1 = parf[F_TAU1]
+        for k in range(ncls):
+            for m in range(nx):
+                for q in range(ny):
+                    pred[k, m, q] = tau1 * tpm[k, m, q]
+        for i in range(n):
+            for f in range(ff):
+                m = cells[i, f, 0]
+                if m < 0:
+                    continue
+                for k in range(ncls):
+                    if carries[i, k]:
+                        pred[k, m, cells[i, f, 1]] = tpm[k, m, cells[i, f, 1]]
+    else:
+        qq = parf[F_Q]
+        if qq <= 0.0:
+            pred[:] = tpm
+        else:
+            a1 = 1.0 - qq
+            a2 = 0.25 * qq
+            for k in range(ncls):
+                for m in range(nx):
+                    for q in range(ny):
+                        p = tpm[k, m, q]
+                        v = 4.0 * p
+                        if m > 0:
+                            v += tpm[k, m - 1, q] - p
+                        if m < nx - 1:
+                            v += tpm[k, m + 1, q] - p
+                        if q > 0:
+                            v += tpm[k, m, q - 1] - p
+                        if q < ny - 1:
+                            v += tpm[k, m, q + 1] - p
+                        pred[k, m, q] = a1 * p + a2 * v
+    bg = parf[F_BG]
+    for h_ in range(cnt[C_NHO]):
+        k, ci, cj = handoff[h_, 0], handoff[h_, 1], handoff[h_, 2]
+        for m in range(max(0, ci - 1), min(nx, ci + 2)):
+            for q in range(max(0, cj - 1), min(ny, cj + 2)):
+                pred[k, m, q] = min(pred[k, m, q], bg)
+    cnt[C_NHO] = 0
+
+    # --- readings from the counter-based uniforms, then Bayes (eq 7, 11) into post
+    sk = step_key(key, step)
+    for i in range(n):
+        for f in range(ff):
+            m = cells[i, f, 0]
+            for k in range(ncls):
+                reads[i, f, k] = -1
+            if m < 0:
+                continue
+            q = cells[i, f, 1]
+            for k in range(ncls):
+                if not carries[i, k]:
+                    continue
+                occ = False
+                for j in range(tgt_cls.shape[0]):
+                    if tgt_cls[j] == k and tcell[j, 0] == m and tcell[j, 1] == q:
+                        occ = True
+                        break
+                prob = powers[k, 0, 1] if occ else powers[k, 2, 1]
+                u = cell_uniform(sk, i, k, m * ny + q)
+                reads[i, f, k] = 1 if u < prob else 0
+    post[:] = pred
+    for i in range(n):
+        for f in range(ff):
+            m = cells[i, f, 0]
+            if m < 0:
+                continue
+            lin = m * ny + cells[i, f, 1]
+            for k in range(ncls):
+                r = reads[i, f, k]
+                if r == 1:
+                    det[k, lin] += 1
+                elif r == 0:
+                    miss[k, lin] += 1
+    for i in range(n):
+        for f in range(ff):
+            m = cells[i, f, 0]
+            if m < 0:
+                continue
+            q = cells[i, f, 1]
+            lin = m * ny + q
+            for k in range(ncls):
+                d = det[k, lin]
+                ms = miss[k, lin]
+                if d == 0 and ms == 0:
+                    continue  # not sensed for this class, or already updated
+                pk = pred[k, m, q]
+                l1 = powers[k, 0, d] * powers[k, 1, ms]
+                l0 = powers[k, 2, d] * powers[k, 3, ms]
+                num = pk * l1
+                den = num + (1.0 - pk) * l0
+                v = num / den if den > 0.0 else pk
+                post[k, m, q] = min(max(v, 0.0), 1.0)
+                det[k, lin] = 0
+                miss[k, lin] = 0
+
+    # --- first true detections: a detection of the target's class on its cell
+    for j in range(tgt_cls.shape[0]):
+        if first_detected[j] >= 0:
+            continue
+        k = tgt_cls[j]
+        for i in range(n):
+            for f in range(ff):
+                if (cells[i, f, 0] == tcell[j, 0] and cells[i, f, 1] == tcell[j, 1]
+                        and reads[i, f, k] == 1):
+                    first_detected[j] = step
+
+    # --- contacts: sensed cells over the threshold, in (class, m, n) order
+    thr = parf[F_THR]
+    ncand = 0
+    for i in range(n):
+        for f in range(ff):
+            m = cells[i, f, 0]
+            if m < 0:
+                continue
+            q = cells[i, f, 1]
+            for k in range(ncls):
+                if carries[i, k] and post[k, m, q] >= thr and search_mask[k, m, q]:
+                    new_c[ncand, 0] = (k * nx + m) * ny + q
+                    ncand += 1
+    order = np.sort(new_c[:ncand, 0].copy())
+    nnew = 0
+    last = -1
+    for z in range(ncand):
+        lin = order[z]
+        if lin == last:
+            continue
+        last = lin
+        k = lin // (nx * ny)
+        m = (lin // ny) % nx
+        q = lin % ny
+        if not search_mask[k, m, q]:
+            continue
+        cxk = (m + 0.5) * cell
+        cyk = (q + 0.5) * cell
+        target, kind = -1, KIND_FALSE
+        anysame = False
+        bestd = np.inf
+        for j in range(tgt_cls.shape[0]):
+            if tgt_cls[j] == k and abs(tcell[j, 0] - m) <= 1 and abs(tcell[j, 1] - q) <= 1:
+                anysame = True
+                if first_found[j] < 0:
+                    dx = tgt_ref[tgt_group[j], 0] + tgt_off[j, 0] - cxk
+                    dy = tgt_ref[tgt_group[j], 1] + tgt_off[j, 1] - cyk
+                    d = math.hypot(dx, dy)
+                    if d < bestd:
+                        bestd, target = d, j
+        if target >= 0:
+            first_found[target] = step
+            if first_detected[target] < 0:
+                first_detected[target] = step
+            kind = KIND_TRUE
+        elif anysame:
+            kind = KIND_DUPLICATE
+            cnt[C_DUP] += 1
+        else:
+            cnt[C_FALSE] += 1
+        new_c[nnew, 0] = k
+        new_c[nnew, 1] = m
+        new_c[nnew, 2] = q
+        new_c[nnew, 3] = target
+        new_c[nnew, 4] = kind
+        new_p[nnew] = post[k, m, q]
+        nnew += 1
+        nh = cnt[C_NHO]
+        handoff[nh, 0] = k
+        handoff[nh, 1] = m
+        handoff[nh, 2] = q
+        cnt[C_NHO] = nh + 1
+        for mm in range(max(0, m - 1), min(nx, m + 2)):
+            for qq_ in range(max(0, q - 1), min(ny, q + 2)):
+                search_mask[k, mm, qq_] = False
+        if pari[I_THREATS] == 1 and threat_cls[k]:
+            nt = cnt[C_NTH]
+            threats[nt, 0] = cxk
+            threats[nt, 1] = cyk
+            threats[nt, 2] = parf[F_THREATR]
+            cnt[C_NTH] = nt + 1
+    cnt[C_NEW] = nnew
+
+    # --- threats (eq 20): steps inside, optional loss
+    for i in range(n):
+        lost[i] = False
+    if pari[I_THREATS] == 1 and cnt[C_NTH] > 0:
+        for i in range(n):
+            if not alive[i]:
+                continue
+            inside = False
+            for z in range(cnt[C_NTH]):
+                d = math.hypot(uav_xy[i, 0] - threats[z, 0], uav_xy[i, 1] - threats[z, 1])
+                if d <= threats[z, 2]:
+                    inside = True
+                    break
+            if inside:
+                cnt[C_INTHREAT] += 1
+                if threat_u[t, i] < parf[F_LOSS]:
+                    alive[i] = False
+                    lost[i] = True
+                    cnt[C_LOST] += 1
+
+    # --- separation and communication range between live UAVs
+    npair = 0
+    pmin = np.inf
+    for a in range(n):
+        if not alive[a]:
+            continue
+        for b in range(a + 1, n):
+            if not alive[b]:
+                continue
+            d = math.hypot(uav_xy[a, 0] - uav_xy[b, 0], uav_xy[a, 1] - uav_xy[b, 1])
+            npair += 1
+            pmin = min(pmin, d)
+            if d < parf[F_MINSEP]:
+                cnt[C_SEP] += 1
+            if d > parf[F_COMM]:
+                cnt[C_COMM] += 1
+    if npair > 0:
+        min_sep[0] = min(min_sep[0], pmin)
+
+    # --- bookkeeping and the next state's feasible actions
+    cnt[C_T] = step
+    nf = 0
+    nd = 0
+    for j in range(first_found.shape[0]):
+        if first_found[j] >= 0:
+            nf += 1
+        if first_detected[j] >= 0:
+            nd += 1
+    found_s[step] = nf
+    det_s[step] = nd
+    false_s[step] = cnt[C_FALSE]
+    feasible_nb(uav_xy, uav_h, step_km, turns, parf, feas)
+    return nnew
