@@ -470,3 +470,30 @@ def test_env_does_not_touch_global_numpy_random() -> None:
         env.step(pol())
     assert np.array_equal(np.random.get_state()[1], before)
     assert swarmsearch.__version__
+
+
+def test_compiled_agent_views_equal_the_numpy_reference() -> None:
+    """fill_agents_nb writes exactly the reference's float32 planes; the static-plane cache
+    follows contacts, rules and lost UAVs, and a reset forgets it."""
+    sc = load_scenario("paper-s2").with_updates(
+        **{"tpm.confirm_threshold": 0.3, "threats.loss_prob": 0.3, "threats.radius_km": 2.0}
+    )
+    env = E.parallel_env(sc)
+    b = env.session.builder
+    policy = E.PlannerPolicy("oracle", env)
+    changes = lost = 0
+    for seed in (0, 1):
+        obs_d, _ = env.reset(seed=seed)
+        n_contacts = 0
+        while env.agents:
+            obs = env.session.core_observation()
+            ref = b.agents_numpy(obs)
+            np.testing.assert_array_equal(b.agents(obs), ref)
+            for a, o in obs_d.items():  # what the env handed out is the reference too
+                np.testing.assert_array_equal(o, ref[env.possible_agents.index(a)])
+            if len(obs.contacts) != n_contacts:
+                changes += 1
+                n_contacts = len(obs.contacts)
+            obs_d, *_ = env.step(policy(obs_d))
+        lost += env.sim.uavs_lost
+    assert changes >= 2 and lost >= 1

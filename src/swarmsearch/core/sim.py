@@ -144,6 +144,8 @@ class Simulator:
         # a cell is listed at most once per UAV footprint: at most N looks per cell and step
         self._powers = likelihood_powers(m.pd, m.pf, m.n_uavs)
         self.path_km = np.zeros(m.n_uavs)
+        self.sensed_cells = np.full((m.n_uavs, self._foot, 2), -1, dtype=np.int64)
+        """[N, F, 2] the cells each UAV sensed in the last step (-1 padded)."""
         self.found_series = np.zeros(self.steps + 1, dtype=np.int64)
         self.detected_series = np.zeros(self.steps + 1, dtype=np.int64)
         self.false_series = np.zeros(self.steps + 1, dtype=np.int64)
@@ -355,6 +357,7 @@ class Simulator:
                     self._apply_rules(contact, info)
         if self._lost.any():
             info.lost = np.flatnonzero(self._lost).tolist()
+        self.sensed_cells = self._cells.copy()
         if self.record:
             r = self.rec
             r["tpm_predicted"][t] = self._pred
@@ -399,6 +402,7 @@ class Simulator:
 
         # sense: which cells get a reading of which class
         cells = footprints(m, self.uav_xy, self.uav_heading, alive, width=self._foot)
+        self.sensed_cells = cells
         sensed = np.zeros((m.n_classes, m.nx, m.ny), dtype=bool)
         valid = cells[..., 0] >= 0
         for k in range(m.n_classes):

@@ -24,11 +24,21 @@ Centralised observation (the Gymnasium env's, and the PettingZoo env's ``state()
 ``8 + 6·N`` planes: planes 0-6 as above, then for each UAV i the six planes
 [cell, x, y, cos, sin, alive] (its planes 7 and 9-13 above) at ``7 + 6i ... 12 + 6i``, then
 time last.
+
+Speed: the planes that change only when a contact is declared (search mask, region codes,
+threat disk) are cached per episode (:meth:`ObservationBuilder.static_planes`), and the
+per-agent views are filled by one compiled call (:func:`fill_agents_nb`) that writes the same
+float32 values as the NumPy reference :meth:`ObservationBuilder.agents_numpy`
+(tests/test_env.py checks them equal).  Every call returns new arrays: an observation kept by
+a replay buffer is never overwritten by a later step.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+from numba import njit
 
 from ..core.model import SearchModel
 from ..core.rules import cell_centres
@@ -79,6 +89,40 @@ class ObservationBuilder:
         x0, x1, y0, y1 = model.airspace
         self._lo = np.array([x0, y0])
         self._span = np.array([x1 - x0, y1 - y0])
+        self._static: np.ndarray | None = None
+        self._static_key: tuple | None = None
+        self._static_regions: np.ndarray | None = None
+
+    def reset(self) -> None:
+        """Forget the cached static planes (a new episode starts)."""
+        self._static = None
+        self._static_key = None
+        self._static_regions = None
+
+    def static_planes(self, obs: Observation) -> np.ndarray:
+        """[5, nx, ny] float32 planes 2-6 (search mask, region codes / 3, threat), cached.
+
+        They change only when a contact is declared (which is when masks, rules and threats
+        change), so the cache is keyed by the contacts and the active rule, and checked
+        against the region codes (a new episode may start with the same, empty, contacts).
+        Read-only: copy before writing.
+        """
+        key = (obs.contacts, obs.active_rule)
+        if (
+            self._static is None
+            or key != self._static_key
+            or not np.array_equal(obs.regions, self._static_regions)
+        ):
+            m = self.model
+            st = np.empty((5, m.nx, m.ny), dtype=np.float32)
+            st[0:2] = obs.search_mask
+            st[2:4] = obs.regions
+            st[2:4] *= np.float32(1.0 / 3.0)
+            st[4] = self.threat_cells(obs)
+            st.flags.writeable = False
+            self._static, self._static_key = st, key
+            self._static_regions = np.array(obs.regions)
+        return self._static
 
     # ----------------------------------------------------------------- pieces
     def shared(self, obs: Observation) -> np.ndarray:
@@ -86,10 +130,7 @@ class ObservationBuilder:
         m = self.model
         out = np.empty((SHARED_CHANNELS, m.nx, m.ny), dtype=np.float32)
         out[0:2] = obs.tpm
-        out[2:4] = obs.search_mask
-        out[4:6] = obs.regions
-        out[4:6] *= np.float32(1.0 / 3.0)
-        out[6] = self.threat_cells(obs)
+        out[2:7] = self.static_planes(obs)
         return out
 
     def threat_cells(self, obs: Observation) -> np.ndarray:
@@ -131,7 +172,27 @@ class ObservationBuilder:
 
     # ----------------------------------------------------------------- views
     def agents(self, obs: Observation) -> np.ndarray:
-        """[N, 15, nx, ny] float32: every UAV's own observation (see the module docstring)."""
+        """[N, 15, nx, ny] float32: every UAV's own observation (see the module docstring).
+
+        One compiled call (:func:`fill_agents_nb`); equal to :meth:`agents_numpy`."""
+        m = self.model
+        out = np.empty((m.n_uavs, AGENT_CHANNELS, m.nx, m.ny), dtype=np.float32)
+        fill_agents_nb(
+            out,
+            np.asarray(obs.tpm),
+            self.static_planes(obs),
+            np.asarray(obs.uav_xy, dtype=float),
+            np.asarray(obs.uav_heading, dtype=float),
+            np.asarray(obs.uav_alive, dtype=np.bool_),
+            self._lo,
+            self._span,
+            float(m.cell_km),
+            float(min(1.0, obs.step / self.steps)),
+        )
+        return out
+
+    def agents_numpy(self, obs: Observation) -> np.ndarray:
+        """The NumPy reference of :meth:`agents`."""
         m = self.model
         n = m.n_uavs
         base = self.shared(obs)
@@ -169,3 +230,52 @@ class ObservationBuilder:
             out[b + 1 : b + UAV_CHANNELS] = scal[i, :, None, None]
         out[-1] = np.float32(min(1.0, obs.step / self.steps))
         return out
+
+
+@njit(cache=True)
+def fill_agents_nb(out, tpm, static, xy, heading, alive, lo, span, cell, tfrac):
+    """Every agent's planes into ``out`` [N, 15, nx, ny] float32 (see the module docstring).
+
+    The same float32 operations as :meth:`ObservationBuilder.agents_numpy`: scalars are computed
+    in float64, stored as float32, then shifted and halved in float32 and clipped to [0, 1].
+    """
+    n, _, nx, ny = out.shape
+    cm = np.full(n, -1, dtype=np.int64)
+    cn = np.full(n, -1, dtype=np.int64)
+    for i in range(n):
+        a = np.int64(math.floor(xy[i, 0] / cell))
+        b = np.int64(math.floor(xy[i, 1] / cell))
+        if 0 <= a < nx and 0 <= b < ny and alive[i]:
+            cm[i] = a
+            cn[i] = b
+    scale = np.float32(1.0 / max(1, n - 1))
+    half = np.float32(0.5)
+    one = np.float32(1.0)
+    zero = np.float32(0.0)
+    tf = np.float32(tfrac)
+    for i in range(n):
+        o = out[i]
+        for k in range(2):
+            for m in range(nx):
+                for q in range(ny):
+                    o[k, m, q] = tpm[k, m, q]
+        o[2:7] = static
+        o[7] = zero
+        o[8] = zero
+        for j in range(n):
+            if j != i and cm[j] >= 0:
+                o[8, cm[j], cn[j]] += one
+        if cm[i] >= 0:
+            o[7, cm[i], cn[i]] = one
+        for m in range(nx):
+            for q in range(ny):
+                o[8, m, q] *= scale
+        v = np.empty(5, dtype=np.float32)
+        v[0] = np.float32((xy[i, 0] - lo[0]) / span[0])
+        v[1] = np.float32((xy[i, 1] - lo[1]) / span[1])
+        v[2] = np.float32(np.float32(np.float32(math.cos(heading[i])) + one) * half)
+        v[3] = np.float32(np.float32(np.float32(math.sin(heading[i])) + one) * half)
+        v[4] = one if alive[i] else zero
+        for z in range(5):
+            o[9 + z] = min(max(v[z], zero), one)
+        o[14] = tf

@@ -98,13 +98,15 @@ class SwarmSearchParallelEnv(ParallelEnv):
         sim = self.session.sim
         assert sim is not None
         masks = self.session.action_masks()
+        step, found, false = int(sim.t), int(sim.n_found), int(sim.false_contacts)
+        alive = sim.uav_alive.tolist()
         return {
             a: {
                 "action_mask": masks[self._index[a]].copy(),
-                "step": int(sim.t),
-                "found": int(sim.n_found),
-                "false_contacts": int(sim.false_contacts),
-                "alive": bool(sim.uav_alive[self._index[a]]),
+                "step": step,
+                "found": found,
+                "false_contacts": false,
+                "alive": bool(alive[self._index[a]]),
             }
             for a in names
         }

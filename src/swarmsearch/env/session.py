@@ -16,7 +16,6 @@ import numpy as np
 from ..config import Scenario, load_scenario
 from ..core import kinematics as kin
 from ..core.model import SearchModel
-from ..core.sensing import footprints
 from ..core.sim import Simulator, StepInfo
 from ..core.state import Observation
 from .observations import ObservationBuilder
@@ -95,6 +94,7 @@ class Session:
         else:
             self.episode = int(ep) if ep is not None else self.episode + 1
         self.sim = Simulator(self.scenario, self.seed, self.episode, record=self.options.record)
+        self.builder.reset()
         self._obs = self.sim.observe()
         self.resets += 1
 
@@ -158,7 +158,7 @@ class Session:
         value = np.asarray(before.tpm) * np.asarray(before.search_mask)
         acted = np.array(before.uav_alive, dtype=bool)
         info = sim.step(actions)
-        cells = footprints(self.model, sim.uav_xy, sim.uav_heading, acted)
+        cells = sim.sensed_cells  # the step's footprints (of the UAVs alive before it)
         ctx = RewardContext(sim, before, value, cells, info, acted, self.options)
         rewards = step_rewards(ctx)
         self._obs = sim.observe()
