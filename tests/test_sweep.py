@@ -328,3 +328,30 @@ def test_a_second_sweep_on_a_locked_store_is_refused(tmp_path):
         assert r.exit_code == 2 and "another sweep is writing" in r.output
     finally:
         os.close(fd)
+
+
+def test_tasks_run_with_one_blas_thread(monkeypatch):
+    """A task's episodes see BLAS limited to one thread; the limit is lifted afterwards."""
+    from threadpoolctl import threadpool_info
+
+    import swarmsearch.experiments.sweep as sw
+
+    seen: list[list[int]] = []
+    real = sw.run_episode
+
+    def spy(*args, **kwargs):
+        seen.append([lib["num_threads"] for lib in threadpool_info()])
+        return real(*args, **kwargs)
+
+    before = [lib["num_threads"] for lib in threadpool_info()]
+    monkeypatch.setattr(sw, "run_episode", spy)
+    from swarmsearch.config import load_scenario
+    from swarmsearch.experiments.spec import SweepSpec
+
+    sc = load_scenario("paper-s2").with_updates(steps=3)
+    spec = SweepSpec.build(0, [([sc], ["greedy"], 2)])
+    task = sw.plan_tasks({(sc.name, "greedy"): [0, 1]}, 2)[0]
+    sw.run_task(sw.task_payload(spec, task))
+    assert before, "NumPy's BLAS should be loaded and seen by threadpoolctl"
+    assert len(seen) == 2 and all(n == [1] * len(before) for n in seen)
+    assert [lib["num_threads"] for lib in threadpool_info()] == before

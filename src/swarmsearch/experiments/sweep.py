@@ -18,6 +18,7 @@ cluster.  Backends:
 
 from __future__ import annotations
 
+import contextlib
 import math
 import multiprocessing as mp
 import os
@@ -113,8 +114,30 @@ def task_payload(spec: SweepSpec, task: Task) -> dict[str, Any]:
     }
 
 
+_BLAS: Any = None
+
+
+@contextlib.contextmanager
+def one_blas_thread() -> Iterator[None]:
+    """BLAS and OpenMP limited to one thread while a task runs (threadpoolctl).
+
+    Every worker is one process per core already; OpenBLAS's own threads (one per core by
+    default) would only contend with the other workers on a shared machine.  The limit is
+    lifted afterwards, so the inline backend leaves the driver's process as it found it.
+    """
+    global _BLAS
+    if _BLAS is None:
+        from threadpoolctl import ThreadpoolController
+
+        _BLAS = ThreadpoolController()
+    with _BLAS.limit(limits=1):
+        yield
+
+
 def run_task(payload: Mapping[str, Any]) -> dict[str, Any]:
     """Run one task's episodes (on a worker) and return their rows as columns.
+
+    BLAS runs on one thread meanwhile (:func:`one_blas_thread`).
 
     Returns:
         ``{"stem": ..., "episodes": [...], "tables": {name: {column: list}}}``.
@@ -127,6 +150,11 @@ def run_task(payload: Mapping[str, Any]) -> dict[str, Any]:
             f"worker runs swarmsearch {__version__}, the driver {payload['version']}: "
             "install the same version on every worker"
         )
+    with one_blas_thread():
+        return _run_task(payload)
+
+
+def _run_task(payload: Mapping[str, Any]) -> dict[str, Any]:
     sc = scenario_from_dict(payload["scenario"], source=payload["scenario_name"])
     parts: dict[str, list[dict[str, list[Any]]]] = {name: [] for name in SCHEMAS}
     for e in payload["episodes"]:
