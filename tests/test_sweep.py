@@ -355,3 +355,23 @@ def test_tasks_run_with_one_blas_thread(monkeypatch):
     assert before, "NumPy's BLAS should be loaded and seen by threadpoolctl"
     assert len(seen) == 2 and all(n == [1] * len(before) for n in seen)
     assert [lib["num_threads"] for lib in threadpool_info()] == before
+
+
+def test_store_of_the_previous_format_is_refused_clearly(tmp_path):
+    """A format-1 store (readings from the old random stream) is neither resumed nor reported;
+    --new replaces it."""
+    store = tmp_path / "old"
+    base = ["sweep", "paper-s1", "--planners", "random", "--runs", "1", "--steps", "3",
+            "--store", store]
+    assert invoke(*base).exit_code == 0
+    run = json.loads((store / "run.json").read_text())
+    run["format_version"] = 1
+    (store / "run.json").write_text(json.dumps(run))
+    for args in (base, ["report", store, "--out", tmp_path / "rep"]):
+        r = invoke(*args)
+        assert r.exit_code == 2, r.output
+        assert "store format version 1 is not 2" in r.output and "--new" in r.output
+        assert "random stream" in r.output and "Traceback" not in r.output
+    assert json.loads((store / "run.json").read_text())["format_version"] == 1
+    assert invoke(*base, "--new").exit_code == 0
+    assert json.loads((store / "run.json").read_text())["format_version"] == 2

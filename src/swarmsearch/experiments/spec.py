@@ -22,7 +22,10 @@ from ..config import Scenario, ScenarioError, scenario_from_dict
 from ..planners import get_planner_class
 
 FORMAT = "swarmsearch-store"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+"""2: sensor readings from counter-based uniforms (issue 10); 1 drew them from a stream, so an
+episode of a version-1 store is not the same episode any more and cannot be mixed in."""
+FORMAT_CHANGES = {1: "its sensor readings were drawn from another random stream"}
 
 _SAFE = re.compile(r"[^A-Za-z0-9._-]+")
 
@@ -196,10 +199,7 @@ class SweepSpec:
         if data.get("format") != FORMAT:
             raise ValueError("run.json is not a swarmsearch store description")
         if data.get("format_version") != FORMAT_VERSION:
-            raise ValueError(
-                f"store format version {data.get('format_version')!r} is not "
-                f"{FORMAT_VERSION} (written by another swarmsearch version)"
-            )
+            raise ValueError(format_mismatch(data.get("format_version")))
         scenarios = {
             n: scenario_from_dict(d, source=f"run.json scenario {n}")
             for n, d in data["scenarios"].items()
@@ -236,9 +236,21 @@ def _flat(d: Any, prefix: str = "") -> dict[str, Any]:
     return {prefix[:-1]: d}
 
 
+def format_mismatch(version: Any) -> str:
+    """Why a store of another format version is refused."""
+    why = FORMAT_CHANGES.get(version, "written by another swarmsearch version")
+    return (
+        f"store format version {version!r} is not {FORMAT_VERSION} ({why}); its episodes "
+        "cannot be mixed with new ones: rerun the sweep with --new (discarding them) or into "
+        "another directory"
+    )
+
+
 def describe_differences(stored: Mapping[str, Any], new: SweepSpec, limit: int = 6) -> list[str]:
     """Human-readable differences between a store's ``run.json`` and a new spec."""
     out: list[str] = []
+    if stored.get("format_version") != FORMAT_VERSION:
+        out.append(format_mismatch(stored.get("format_version")))
     new_json = new.to_json()
     if stored.get("seed") != new.seed:
         out.append(f"seed: {stored.get('seed')} -> {new.seed}")
