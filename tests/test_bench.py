@@ -23,6 +23,8 @@ def test_bench_json_is_one_object_with_machine_and_results():
             "3",
             "--reference-decisions",
             "1",
+            "--no-simulator",
+            "--no-scaling",
         ],
     )
     assert out.exit_code == 0, out.output
@@ -37,8 +39,35 @@ def test_bench_json_is_one_object_with_machine_and_results():
 
 def test_bench_table_and_bad_planner():
     out = CliRunner().invoke(
-        main, ["bench", "-p", "mac", "--decisions", "2", "--reference-decisions", "0"]
+        main, ["bench", "-p", "mac", "--decisions", "2", "--reference-decisions", "0",
+               "--no-simulator", "--no-scaling"]
     )
     assert out.exit_code == 0 and "mac" in out.output and "machine:" in out.output
     bad = CliRunner().invoke(main, ["bench", "-p", "nope"])
     assert bad.exit_code == 2 and "nope" in bad.output
+
+
+def test_bench_simulator_section_json():
+    out = CliRunner().invoke(main, ["bench", "--json", "--no-planners", "--no-scaling"])
+    assert out.exit_code == 0, out.output
+    rep = json.loads(out.output)
+    assert rep["results"] == [] and "scaling" not in rep
+    sim = rep["simulator"]
+    assert sim["scenario"] == "paper-s2" and sim["uavs"] == 4 and sim["grid"] == [40, 40]
+    assert sim["us_per_step"] > 0 and sim["steps_per_s"] > 0
+    assert sim["numpy_reference_us_per_step"] > 0 and sim["speedup_vs_reference"] > 0
+    env = rep["env"]
+    assert env["parallel_env_steps_per_s"] > 0 and env["gym_env_steps_per_s"] > 0
+
+
+def test_bench_scaling_rows_and_table():
+    from swarmsearch.bench import bench_scaling, format_report, machine, scaled_scenario
+
+    sc = scaled_scenario("paper-s2", 80, 6)
+    assert (sc.area.nx, sc.area.ny, len(sc.uavs)) == (80, 80, 6)
+    assert sc.area.cell_km == 0.5 and sc.area.width_km == 40.0
+    rows = bench_scaling(grids=(40, 80), uavs=(1, 3), steps=3, repeats=1)
+    assert [(r["grid"], r["uavs"]) for r in rows] == [(40, 1), (40, 3), (80, 1), (80, 3)]
+    assert all(r["us_per_step"] > 0 and r["ns_per_cell"] > 0 for r in rows)
+    text = format_report({"machine": machine(), "results": [], "scaling": rows})
+    assert "80²" in text and "grid (rows) × UAVs (columns)" in text

@@ -8,20 +8,32 @@ random numbers).  ``episode_s`` is the wall time of a whole 200-step episode (si
 
 Numba compiles each kernel once per machine (cached on disk); a warm-up episode before timing
 keeps that out of the figures.
+
+The simulator (:func:`bench_simulator`): CPU time of ``Simulator.step`` (record off, random
+actions drawn beforehand, infeasible ones repaired by the step), the compiled step against the
+NumPy reference on the same episodes; the PettingZoo and Gymnasium environments' step rates
+(:func:`bench_env`); the cost per step as the grid grows from 40² to 320² cells and the fleet
+from 1 to 64 UAVs (:func:`bench_scaling`); and, on request, the cold start: a fresh process
+with an empty numba cache compiling the simulator's kernels (:func:`bench_cold_start`).
+Figures are medians of interleaved repeats (CPU time, so other work on a shared machine
+disturbs them little).
 """
 
 from __future__ import annotations
 
 import os
 import platform
+import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
-from .config import load_scenario
+from .config import Scenario, load_scenario
+from .core.sim import Simulator
 from .runner import run_episode
 
 SWARM = ("ri-mac", "mac", "abc", "pso")
@@ -93,20 +105,194 @@ def bench_planner(
     return out
 
 
+# ---------------------------------------------------------------------- the simulator
+def _step_cost(
+    sc: Scenario, backend: str, steps: int, episode: int, acts: np.ndarray
+) -> float:
+    """CPU seconds per step of one episode of ``steps`` steps with the given actions."""
+    sim = Simulator(sc, 0, episode, record=False, steps=steps, backend=backend)
+    t0 = time.process_time()
+    for a in acts:
+        sim.step(a)
+    return (time.process_time() - t0) / steps
+
+
+def _actions(sc: Scenario, steps: int, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    return rng.integers(0, sc.fleet.turn_choices, (steps, len(sc.uavs)))
+
+
+def bench_simulator(
+    scenario: str | Scenario = "paper-s2", steps: int = 200, repeats: int = 9,
+    reference_repeats: int = 3,
+) -> dict[str, Any]:
+    """``Simulator.step`` per step, compiled and NumPy reference (medians of interleaved
+    repeats, each a fresh episode of ``steps`` steps with random actions)."""
+    sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
+    acts = _actions(sc, steps, 0)
+    _step_cost(sc, "numba", 2, 0, acts[:2])  # load the compiled kernels
+    fast, ref = [], []
+    for r in range(max(repeats, reference_repeats)):
+        if r < repeats:
+            fast.append(_step_cost(sc, "numba", steps, r, acts))
+        if r < reference_repeats:
+            ref.append(_step_cost(sc, "numpy", steps, r, acts))
+    us = float(np.median(fast)) * 1e6
+    us_ref = float(np.median(ref)) * 1e6 if ref else None
+    return {
+        "scenario": sc.name,
+        "uavs": len(sc.uavs),
+        "grid": [sc.area.nx, sc.area.ny],
+        "us_per_step": round(us, 2),
+        "steps_per_s": round(1e6 / us),
+        "numpy_reference_us_per_step": None if us_ref is None else round(us_ref, 1),
+        "speedup_vs_reference": None if us_ref is None else round(us_ref / us, 1),
+    }
+
+
+def bench_env(scenario: str = "paper-s2", episodes: int = 5) -> dict[str, Any] | None:
+    """Steps per second of the PettingZoo ParallelEnv and the Gymnasium env (random actions
+    drawn beforehand; the median episode of ``episodes``).  None without the ``rl`` extra."""
+    try:
+        from .env import SearchEnv, parallel_env
+    except ImportError:
+        return None
+    sc = load_scenario(scenario)
+    acts = _actions(sc, sc.steps, 1)
+    par = parallel_env(sc)
+    names = list(par.possible_agents)
+    dicts = [{a: int(x) for a, x in zip(names, row, strict=True)} for row in acts]
+
+    def par_episode(seed: int) -> float:
+        par.reset(seed=seed)
+        n, t0 = 0, time.process_time()
+        while par.agents:
+            par.step(dicts[n])
+            n += 1
+        return (time.process_time() - t0) / n
+
+    gym = SearchEnv(sc)
+
+    def gym_episode(seed: int) -> float:
+        gym.reset(seed=seed)
+        n, done, t0 = 0, False, time.process_time()
+        while not done:
+            _, _, term, trunc, _ = gym.step(acts[n])
+            done = term or trunc
+            n += 1
+        return (time.process_time() - t0) / n
+
+    par_episode(0)
+    gym_episode(0)
+    p, g = [], []
+    for e in range(1, episodes + 1):
+        p.append(par_episode(e))
+        g.append(gym_episode(e))
+    return {
+        "scenario": sc.name,
+        "parallel_env_steps_per_s": round(1.0 / float(np.median(p))),
+        "gym_env_steps_per_s": round(1.0 / float(np.median(g))),
+    }
+
+
+def scaled_scenario(base: str, cells: int, uavs: int) -> Scenario:
+    """``base`` on a ``cells`` × ``cells`` grid of the same cell size, with ``uavs`` UAVs in a
+    row across the lower quarter heading north (the benchmark's scaling cases)."""
+    sc = load_scenario(base)
+    w = cells * sc.area.cell_km
+    u0 = sc.uavs[0].model_dump(mode="json")
+    fleet = [
+        {**u0, "start_km": (w * (i + 0.5) / uavs, 0.25 * w), "heading_deg": 90.0}
+        for i in range(uavs)
+    ]
+    return sc.with_updates(
+        **{"area.width_km": w, "area.height_km": w, "area.nx": cells, "area.ny": cells,
+           "uavs": fleet}
+    )
+
+
+def bench_scaling(
+    base: str = "paper-s2",
+    grids: Sequence[int] = (40, 80, 160, 320),
+    uavs: Sequence[int] = (1, 4, 16, 64),
+    steps: int = 40,
+    repeats: int = 3,
+) -> list[dict[str, Any]]:
+    """µs per compiled step for every grid × fleet size (median of ``repeats`` episodes)."""
+    rows = []
+    for g in grids:
+        for n in uavs:
+            sc = scaled_scenario(base, g, n)
+            acts = _actions(sc, steps, 2)
+            _step_cost(sc, "numba", 1, 0, acts[:1])
+            t = [_step_cost(sc, "numba", steps, r, acts) for r in range(repeats)]
+            us = float(np.median(t)) * 1e6
+            rows.append({
+                "grid": g,
+                "uavs": n,
+                "us_per_step": round(us, 1),
+                "ns_per_cell": round(us * 1e3 / (2 * g * g), 3),
+            })
+    return rows
+
+
+_COLD = """
+import time
+t0 = time.perf_counter()
+import numpy as np
+from swarmsearch.config import load_scenario
+from swarmsearch.core.sim import Simulator
+t1 = time.perf_counter()
+sim = Simulator(load_scenario({scenario!r}), 0, 0, record=False)
+sim.step(np.full(sim.model.n_uavs, sim.model.straight_action))
+t2 = time.perf_counter()
+print(t1 - t0, t2 - t1)
+"""
+
+
+def bench_cold_start(scenario: str = "paper-s2") -> dict[str, float]:
+    """A fresh process with an empty numba cache: import time, and the first simulator step
+    (compiling its kernels); then the same with the cache it wrote (the warm start)."""
+    out: dict[str, float] = {}
+    with tempfile.TemporaryDirectory() as cache:
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+        for label in ("cold", "warm"):
+            res = subprocess.run(
+                [sys.executable, "-c", _COLD.format(scenario=scenario)],
+                env=env, capture_output=True, text=True, check=True,
+            )
+            imp, first = (float(x) for x in res.stdout.split())
+            out[f"{label}_import_s"] = round(imp, 2)
+            out[f"{label}_first_step_s"] = round(first, 2)
+    return out
+
+
 def run_bench(
     planners: Sequence[str] = SWARM,
     scenario: str = "paper-s2",
     decisions: int = 60,
     reference_decisions: int = 8,
     seed: int = 0,
+    simulator: bool = True,
+    scaling: bool = True,
+    cold: bool = False,
 ) -> dict[str, Any]:
-    """The whole report: ``{"machine": {...}, "results": [one dict per planner]}``."""
-    return {
+    """The whole report: ``{"machine": {...}, "results": [one dict per planner]}`` plus, when
+    asked, ``"simulator"``, ``"env"``, ``"scaling"`` and ``"cold_start"``."""
+    rep: dict[str, Any] = {
         "machine": machine(),
         "results": [
             bench_planner(p, scenario, decisions, reference_decisions, seed) for p in planners
         ],
     }
+    if simulator:
+        rep["simulator"] = bench_simulator(scenario)
+        rep["env"] = bench_env(scenario)
+    if scaling:
+        rep["scaling"] = bench_scaling(scenario)
+    if cold:
+        rep["cold_start"] = bench_cold_start(scenario)
+    return rep
 
 
 def format_report(rep: dict[str, Any]) -> str:
@@ -124,5 +310,36 @@ def format_report(rep: dict[str, Any]) -> str:
             f"{r['planner']:10s} {r['ms_median']:10.3f} {r['ms_p90']:8.3f} "
             f"{(r['ns_per_path_step'] or 0):8.1f} {(f'{sp:.1f}' if sp else '-'):>7s} "
             f"{r.get('episode_s', float('nan')):10.3f}"
+        )
+    sim = rep.get("simulator")
+    if sim:
+        ref = sim["numpy_reference_us_per_step"]
+        lines.append(
+            f"Simulator.step on {sim['scenario']} ({sim['uavs']} UAVs, "
+            f"{sim['grid'][0]}x{sim['grid'][1]}, record off): {sim['us_per_step']:.1f} µs "
+            f"({sim['steps_per_s']} steps/s)"
+            + (f"; NumPy reference {ref:.0f} µs ({sim['speedup_vs_reference']}x)" if ref else "")
+        )
+    env = rep.get("env")
+    if env:
+        lines.append(
+            f"PettingZoo ParallelEnv {env['parallel_env_steps_per_s']} steps/s, "
+            f"Gymnasium env {env['gym_env_steps_per_s']} steps/s"
+        )
+    rows = rep.get("scaling")
+    if rows:
+        grids = sorted({r["grid"] for r in rows})
+        fleets = sorted({r["uavs"] for r in rows})
+        cell = {(r["grid"], r["uavs"]): r["us_per_step"] for r in rows}
+        lines.append("µs per step: grid (rows) × UAVs (columns)")
+        lines.append(f"{'grid':>6s}" + "".join(f"{n:>9d}" for n in fleets))
+        for g in grids:
+            lines.append(f"{g:>4d}²" + " " + "".join(f"{cell[(g, n)]:9.1f}" for n in fleets))
+    cold = rep.get("cold_start")
+    if cold:
+        lines.append(
+            f"cold start (empty numba cache): import {cold['cold_import_s']:.1f} s, first step "
+            f"{cold['cold_first_step_s']:.1f} s; warm: {cold['warm_import_s']:.1f} s, "
+            f"{cold['warm_first_step_s']:.2f} s"
         )
     return "\n".join(lines)

@@ -35,6 +35,26 @@ from ..planners import get_planner_class
 )
 @click.option("--scenario", default="paper-s2", show_default=True, help="scenario to time on")
 @click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0))
+@click.option(
+    "--no-planners", is_flag=True, help="skip the planners (time only the simulator and envs)"
+)
+@click.option(
+    "--simulator/--no-simulator",
+    default=True,
+    show_default=True,
+    help="time Simulator.step (compiled and NumPy reference) and the RL environments",
+)
+@click.option(
+    "--scaling/--no-scaling",
+    default=True,
+    show_default=True,
+    help="time the step on grids 40²..320² with 1..64 UAVs",
+)
+@click.option(
+    "--cold",
+    is_flag=True,
+    help="also time a fresh process compiling the simulator with an empty numba cache (~20 s)",
+)
 def bench(
     as_json: bool,
     planners: tuple[str, ...],
@@ -42,13 +62,20 @@ def bench(
     reference_decisions: int,
     scenario: str,
     seed: int,
+    no_planners: bool,
+    simulator: bool,
+    scaling: bool,
+    cold: bool,
 ) -> None:
-    """Time the planners: ms per decision (median, p90), ns per candidate-path step, and the
-    speed-up of the compiled kernels over the NumPy reference, with the machine."""
-    names = planners or SWARM
+    """Time the planners (ms per decision, median and p90; ns per candidate-path step; the
+    compiled kernels against the NumPy reference) and the simulator (µs per step, the RL
+    environments' step rates, the grid × fleet scaling table, optionally the cold start),
+    with the machine."""
+    names = () if no_planners else (planners or SWARM)
     for n in names:
         get_planner_class(n)  # unknown names: exit 2 with the registered list
-    rep = run_bench(names, scenario, decisions, reference_decisions, seed)
+    rep = run_bench(names, scenario, decisions, reference_decisions, seed, simulator=simulator,
+                    scaling=scaling, cold=cold)
     if as_json:
         click.echo(json.dumps(rep))
     else:

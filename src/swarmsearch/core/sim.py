@@ -8,6 +8,7 @@ drives it (a planner through :mod:`swarmsearch.runner`, or an RL policy through
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -543,13 +544,17 @@ class Simulator:
         )
 
     def _update_separation(self) -> None:
+        """Separation and communication-range counts over live UAV pairs, on squared distances
+        (the compiled step does the same: no square root per pair)."""
         m = self.model
         idx = np.flatnonzero(self.uav_alive)
         if idx.size < 2:
             return
         a, b = np.triu_indices(idx.size, 1)
         xy = self.uav_xy[idx]
-        pair = np.hypot(xy[a, 0] - xy[b, 0], xy[a, 1] - xy[b, 1])
-        self.min_separation = min(self.min_separation, float(pair.min()))
-        self.separation_violations += int((pair < m.min_separation_km).sum())
-        self.comm_violations += int((pair > m.comm_range_km).sum())
+        dx, dy = xy[a, 0] - xy[b, 0], xy[a, 1] - xy[b, 1]
+        pair2 = dx * dx + dy * dy
+        self.min_separation = min(self.min_separation, math.sqrt(float(pair2.min())))
+        b2, c2 = m.min_separation_km * m.min_separation_km, m.comm_range_km * m.comm_range_km
+        self.separation_violations += int((pair2 < b2).sum())
+        self.comm_violations += int((pair2 > c2).sum())

@@ -56,10 +56,9 @@ def wrap(a):
 
 
 @njit(cache=True)
-def safe_nb(x, y, h, step, max_turn, x0, x1, y0, y1):
-    """:func:`swarmsearch.core.kinematics.safe` of one state."""
-    r = step / (2.0 * math.sin(max_turn / 2.0))
-    rc = step / (2.0 * math.tan(max_turn / 2.0))
+def safe_nb(x, y, h, step, max_turn, r, rc, x0, x1, y0, y1):
+    """:func:`swarmsearch.core.kinematics.safe` of one state; r, rc: the loop circle's radius
+    and centre offset, step / (2 sin(max_turn/2)) and step / (2 tan(max_turn/2))."""
     for side in (1.0, -1.0):
         h1 = h + side * max_turn
         c = math.cos(h1)
@@ -76,13 +75,17 @@ def feasible_nb(uav_xy, uav_h, step_km, turns, parf, feas):
     """:func:`swarmsearch.core.kinematics.feasible_mask` into ``feas`` [N, K]."""
     x0, x1, y0, y1 = parf[F_X0], parf[F_X1], parf[F_Y0], parf[F_Y1]
     mt = parf[F_MAXTURN]
+    s2 = 2.0 * math.sin(mt / 2.0)
+    t2 = 2.0 * math.tan(mt / 2.0)
     for i in range(uav_xy.shape[0]):
+        r = step_km[i] / s2
+        rc = step_km[i] / t2
         for a in range(turns.shape[0]):
             h = uav_h[i] + turns[a]
             nx_ = uav_xy[i, 0] + step_km[i] * math.cos(h)
             ny_ = uav_xy[i, 1] + step_km[i] * math.sin(h)
             ok = (nx_ >= x0) and (nx_ <= x1) and (ny_ >= y0) and (ny_ <= y1)
-            feas[i, a] = ok and safe_nb(nx_, ny_, wrap(h), step_km[i], mt, x0, x1, y0, y1)
+            feas[i, a] = ok and safe_nb(nx_, ny_, wrap(h), step_km[i], mt, r, rc, x0, x1, y0, y1)
 
 
 @njit(cache=True)
@@ -432,24 +435,30 @@ def sim_step_nb(
                     lost[i] = True
                     cnt[C_LOST] += 1
 
-    # --- separation and communication range between live UAVs
+    # --- separation and communication range between live UAVs (squared distances)
     npair = 0
-    pmin = np.inf
+    pmin2 = np.inf
+    sep2 = parf[F_MINSEP] * parf[F_MINSEP]
+    comm2 = parf[F_COMM] * parf[F_COMM]
     for a in range(n):
         if not alive[a]:
             continue
+        xa = uav_xy[a, 0]
+        ya = uav_xy[a, 1]
         for b in range(a + 1, n):
             if not alive[b]:
                 continue
-            d = math.hypot(uav_xy[a, 0] - uav_xy[b, 0], uav_xy[a, 1] - uav_xy[b, 1])
+            dx = xa - uav_xy[b, 0]
+            dy = ya - uav_xy[b, 1]
+            d2 = dx * dx + dy * dy
             npair += 1
-            pmin = min(pmin, d)
-            if d < parf[F_MINSEP]:
+            pmin2 = min(pmin2, d2)
+            if d2 < sep2:
                 cnt[C_SEP] += 1
-            if d > parf[F_COMM]:
+            if d2 > comm2:
                 cnt[C_COMM] += 1
     if npair > 0:
-        min_sep[0] = min(min_sep[0], pmin)
+        min_sep[0] = min(min_sep[0], math.sqrt(pmin2))
 
     # --- bookkeeping and the next state's feasible actions
     cnt[C_T] = step
