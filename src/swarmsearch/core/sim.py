@@ -443,10 +443,10 @@ class Simulator:
             inside_threat = (d <= th[None, :, 2]).any(axis=1) & self.uav_alive
             self.steps_in_threat += int(inside_threat.sum())
             lost = inside_threat & (u < sc.threats.loss_prob)
-            for i in np.flatnonzero(lost):
-                self.uav_alive[i] = False
+            for j in np.flatnonzero(lost).tolist():
+                self.uav_alive[j] = False
                 self.uavs_lost += 1
-                info.lost.append(int(i))
+                info.lost.append(j)
         self._update_separation()
 
         self.t = t + 1

@@ -110,6 +110,7 @@ class ObservationBuilder:
         key = (obs.contacts, obs.active_rule)
         if (
             self._static is None
+            or self._static_regions is None
             or key != self._static_key
             or not np.array_equal(obs.regions, self._static_regions)
         ):
