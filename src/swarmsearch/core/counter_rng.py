@@ -12,7 +12,11 @@ The hash is SplitMix64's finaliser (Stafford's "Mix13", the output function of
 counter: ``h = mix(mix(mix(k0 + step·γ) ^ k1) + (cell | class << 32 | uav << 40)·γ)``, with γ the
 golden-ratio increment and (k0, k1) the episode's 128-bit key from
 :func:`swarmsearch.rng.counter_key`; the top 53 bits of ``h`` give the uniform.  Cells up to
-2^32, classes up to 2^8 and UAVs up to 2^24 are distinct counters.
+2^32, classes up to 2^8 and UAVs up to 2^24 are distinct counters.  Within one step the
+uniforms over the counter are exactly SplitMix64's output sequence from the state
+``sk = mix(mix(k0 + step·γ) ^ k1)`` (its state advances by γ, its output is mix(state)); two
+steps' sequences could only overlap if their hashed states differed by a small multiple of γ
+(chance ≈ counters / 2^64).
 
 :func:`sensor_uniform` (compiled, scalar) and :func:`sensor_uniforms_np` (NumPy, vectorised)
 compute the same integers and so the same doubles, bit for bit (tests/test_step_kernel.py).
