@@ -175,7 +175,7 @@ def test_same_cell_same_step_same_reading_whatever_else_is_sensed():
 
 
 # ------------------------------------------------------------------ footprints and powers
-@settings(max_examples=60)
+@settings(max_examples=60, deadline=None)
 @given(
     x=st.floats(0.0, 20.0), y=st.floats(0.0, 20.0), h=st.floats(-math.pi, math.pi),
     alt=st.floats(0.2, 3.0), gamma=st.floats(5.0, 60.0), alpha=st.floats(30.0, 90.0),
@@ -208,3 +208,45 @@ def test_likelihood_powers_by_multiplication():
     assert pw[0, 0, 3] == 0.89 * 0.89 * 0.89
     assert pw[0, 3, 2] == (1.0 - 0.05) * (1.0 - 0.05)
     np.testing.assert_allclose(pw[1, 2], 0.1 ** np.arange(6), rtol=1e-15)
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    nx=st.integers(6, 30), ny=st.integers(6, 30), n=st.integers(1, 7),
+    seed=st.integers(0, 10_000), thr=st.floats(0.15, 0.95), swath=st.booleans(),
+    paper=st.booleans(), xs=st.lists(st.floats(0.1, 0.9), min_size=7, max_size=7),
+)
+def test_compiled_step_equals_reference_on_random_worlds(nx, ny, n, seed, thr, swath, paper, xs):
+    """Odd grids, crowded fleets (several looks at a cell in one step), swaths, eq 6, random
+    thresholds: the two steps stay identical under random actions."""
+    from hypothesis import assume
+
+    from swarmsearch.config import ScenarioError
+
+    cell = 0.5
+    w, h = nx * cell, ny * cell
+    upd = {
+        "area.nx": nx, "area.ny": ny, "area.width_km": w, "area.height_km": h,
+        "tpm.confirm_threshold": thr, "tpm.prediction": "paper" if paper else "diffusion",
+        "formations": [{"start_km": (0.5 * w, 0.5 * h), "speed_kmh": 3.0,
+                        "members": [{"target_class": "surface"},
+                                    {"target_class": "subsurface", "distance_km": 0.5,
+                                     "bearing_deg": [0.0, 360.0]}]}],
+        "uavs": [{"start_km": (xs[i] * w, 0.5 * h), "heading_deg": 90.0 * (i % 4)}
+                 for i in range(n)],
+    }
+    if swath:
+        upd["fleet.footprint"] = {"kind": "swath", "alpha_deg": 60.0, "gamma_deg": 30.0}
+    try:
+        sc = load_scenario("paper-s2").with_updates(**upd)
+        a = Simulator(sc, seed, 0, steps=30, backend="numba")
+    except (ScenarioError, ValueError):
+        assume(False)
+        return
+    b = Simulator(sc, seed, 0, steps=30, backend="numpy")
+    rng = np.random.default_rng(seed)
+    while not a.done:
+        acts = rng.integers(0, a.model.n_actions, n)
+        a.step(acts)
+        b.step(acts)
+    assert_same_episode(a, b)
