@@ -93,7 +93,8 @@ def one_cell_ctx(n_uavs=2, p_cell=0.064, spec=DECLARE):
     model = build_model(5, 5, n_uavs, cell_km=1.0, pd=(PD,), pf=(PF,), margin_km=3.0)
     p = np.zeros((1, 5, 5))
     p[0, 2, 3] = p_cell
-    obs = build_observation(model, p, np.tile((2.5, 2.5), (n_uavs, 1)), np.full(n_uavs, math.pi / 2))
+    xy = np.tile((2.5, 2.5), (n_uavs, 1))
+    obs = build_observation(model, p, xy, np.full(n_uavs, math.pi / 2))
     return model, build_context(model, obs, spec, 1, model.tau_hp, model.tau_lp)
 
 

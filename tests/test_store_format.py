@@ -24,13 +24,13 @@ def test_old_format_store_is_refused_naming_the_version(tmp_path):
     assert {"detected", "found"} <= set(st.read_steps().columns)
     assert "first_detected_step" in st.read_episodes().columns
     run = json.loads((store / "run.json").read_text())
-    assert run["format_version"] == FORMAT_VERSION == 2
+    assert run["format_version"] == FORMAT_VERSION == 3
     run["format_version"], run["config_hash"] = 1, "0" * 64  # what version 1 wrote
     (store / "run.json").write_text(json.dumps(run))
     r = invoke(*base)
     assert r.exit_code == 2 and "Traceback" not in r.output
-    assert "store format version: 1 -> 2" in r.output and "--new" in r.output
+    assert "store format version 1 is not 3" in r.output and "--new" in r.output
     r = invoke("report", store, "--out", tmp_path / "out", "--no-examples")
-    assert r.exit_code == 2 and "store format version 1 is not 2" in r.output
+    assert r.exit_code == 2 and "store format version 1 is not 3" in r.output
     assert invoke(*base, "--new").exit_code == 0
     assert open_store(store).status().complete

@@ -333,3 +333,50 @@ def test_a_second_sweep_on_a_locked_store_is_refused(tmp_path):
         assert r.exit_code == 2 and "another sweep is writing" in r.output
     finally:
         os.close(fd)
+
+
+def test_tasks_run_with_one_blas_thread(monkeypatch):
+    """A task's episodes see BLAS limited to one thread; the limit is lifted afterwards."""
+    from threadpoolctl import threadpool_info
+
+    import swarmsearch.experiments.sweep as sw
+
+    seen: list[list[int]] = []
+    real = sw.run_episode
+
+    def spy(*args, **kwargs):
+        seen.append([lib["num_threads"] for lib in threadpool_info()])
+        return real(*args, **kwargs)
+
+    before = [lib["num_threads"] for lib in threadpool_info()]
+    monkeypatch.setattr(sw, "run_episode", spy)
+    from swarmsearch.config import load_scenario
+    from swarmsearch.experiments.spec import SweepSpec
+
+    sc = load_scenario("paper-s2").with_updates(steps=3)
+    spec = SweepSpec.build(0, [([sc], ["greedy"], 2)])
+    task = sw.plan_tasks({(sc.name, "greedy"): [0, 1]}, 2)[0]
+    sw.run_task(sw.task_payload(spec, task))
+    assert before, "NumPy's BLAS should be loaded and seen by threadpoolctl"
+    assert len(seen) == 2 and all(n == [1] * len(before) for n in seen)
+    assert [lib["num_threads"] for lib in threadpool_info()] == before
+
+
+def test_store_of_the_previous_format_is_refused_clearly(tmp_path):
+    """A format-1 store (readings from the old random stream) is neither resumed nor reported;
+    --new replaces it."""
+    store = tmp_path / "old"
+    base = ["sweep", "paper-s1", "--planners", "random", "--runs", "1", "--steps", "3",
+            "--store", store]
+    assert invoke(*base).exit_code == 0
+    run = json.loads((store / "run.json").read_text())
+    run["format_version"] = 1
+    (store / "run.json").write_text(json.dumps(run))
+    for args in (base, ["report", store, "--out", tmp_path / "rep"]):
+        r = invoke(*args)
+        assert r.exit_code == 2, r.output
+        assert "store format version 1 is not 3" in r.output and "--new" in r.output
+        assert "random stream" in r.output and "Traceback" not in r.output
+    assert json.loads((store / "run.json").read_text())["format_version"] == 1
+    assert invoke(*base, "--new").exit_code == 0
+    assert json.loads((store / "run.json").read_text())["format_version"] == 3
