@@ -76,8 +76,8 @@ def test_compiled_step_equals_reference_variants():
     for v in variants:
         sc = load_scenario("paper-s2").with_updates(**v)
         for planner in ("oracle", "greedy", "random"):
-            a = run_episode(sc, planner, seed=4, steps=200, backend="numba").sim
-            b = run_episode(sc, planner, seed=4, steps=200, backend="numpy").sim
+            a = run_episode(sc, planner, seed=5, steps=200, backend="numba").sim
+            b = run_episode(sc, planner, seed=5, steps=200, backend="numpy").sim
             assert_same_episode(a, b)
             kinds.update(c.kind for c in a.contacts)
             lost += a.uavs_lost
