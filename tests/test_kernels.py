@@ -27,7 +27,13 @@ from swarmsearch.planners.aco_search import (
     update_pheromone_np,
 )
 from swarmsearch.planners.bee_colony import AbcConfig, abc_search_nb, abc_search_np
-from swarmsearch.planners.pso import PsoConfig, pso_search_nb, pso_search_np, warm_motion
+from swarmsearch.planners.pso import (
+    PsoConfig,
+    pso_search_nb,
+    pso_search_np,
+    random_motion,
+    warm_motion,
+)
 
 
 def ctx_3x3(n_uavs=1, threats=None, regions=None, xy=(1.5, 0.5), heading=math.pi / 2):
@@ -70,6 +76,8 @@ def cfg(**kw):
         phi_max=10.0,
         j_floor=-1.0,
         rel_deposit=False,
+        scale_deposit=False,
+        elite=0.0,
     )
     base.update(kw)
     return AcoConfig(**base)
@@ -159,10 +167,11 @@ def test_eq25_27_28_deposit_and_evaporation():
     tau = np.ones((1, 9))
     ant_cells = np.array([[4, 5], [4, -1]])  # ant 0: (1,1) hp then (1,2); ant 1: (1,1) then margin
     ant_j = np.array([0.5, 0.2])
+    no_inc = np.array([-1, -1])  # no elitist deposit (elite = 0 in cfg)
     c = cfg(rule_deposit=True, r=2.0, q=1.5, delta0=1.0, delta1=0.5, j_floor=-0.5)
     for fn in (update_pheromone_np, update_pheromone_nb):
         t = tau.copy()
-        fn(ctx, c, maps(ctx, np.ones((1, 9))), t, 0, ant_cells, ant_j, 0.25)
+        fn(ctx, c, maps(ctx, np.ones((1, 9))), t, 0, ant_cells, ant_j, 0.25, 0.5, no_inc)
         f0, f1 = 0.5 + 0.5, 0.2 + 0.5
         base0, base1 = 2 * 1.5 * 1.0 * f0 / 2, 2 * 1.5 * 1.0 * f1 / 2
         rule0, rule1 = 2 * 1.5 * 0.5 * f0 / 1, 2 * 1.5 * 0.5 * f1 / 1
@@ -173,13 +182,14 @@ def test_eq25_27_28_deposit_and_evaporation():
     c = cfg(rel_deposit=True, delta0=1.0)
     for fn in (update_pheromone_np, update_pheromone_nb):
         t = tau.copy()
-        fn(ctx, c, maps(ctx, np.ones((1, 9))), t, 0, ant_cells, ant_j, 0.25)
+        fn(ctx, c, maps(ctx, np.ones((1, 9))), t, 0, ant_cells, ant_j, 0.25, 0.5, no_inc)
         assert t[0, 4] == pytest.approx(0.75 + (0.5 - 0.2) / 2)
         assert t[0, 5] == pytest.approx(0.75 + (0.5 - 0.2) / 2)
     # MAC: the best ant only, no rule share
     c = cfg(all_ants=False, rule_deposit=False, j_floor=-0.5)
     t = tau.copy()
-    update_pheromone_nb(ctx, c, maps(ctx, np.ones((1, 9))), t, 0, ant_cells, ant_j, 0.25)
+    m1 = maps(ctx, np.ones((1, 9)))
+    update_pheromone_nb(ctx, c, m1, t, 0, ant_cells, ant_j, 0.25, 0.5, no_inc)
     assert t[0, 4] == pytest.approx(0.75 + 1.0 / 2) and t[0, 5] == pytest.approx(0.75 + 1.0 / 2)
 
 
@@ -202,6 +212,8 @@ def test_eq29_30_threat_decrement():
         np.array([[4, 4]]),
         np.array([0.0]),
         0.5,
+        0.0,
+        np.array([-1, -1]),
     )
     # evaporated to 1.0, no deposit on the threatened cell, then decreased by 40 %
     assert t[0, 4] == pytest.approx(1.0 * (1 - 0.4))
@@ -288,9 +300,9 @@ def test_pso_kernel_equals_reference(seed, n, h, k):
     warm = rng.integers(0, k, (n, h))
     args = (
         warm_motion(ctx, warm),
-        rng.random((n, 4, h)),
-        rng.random((3, n, 4, h)),
-        rng.random((3, n, 4, h)),
+        random_motion(rng.random((n, 4, h))),
+        rng.random((3, n, 4, 2 * h)),
+        rng.random((3, n, 4, 2 * h)),
         warm,
     )
     assert_same(pso_search_np(ctx, c, *args), pso_search_nb(ctx, c, *args))
@@ -304,12 +316,12 @@ def test_abc_kernel_equals_reference(seed, n, h, k):
     warm = rng.integers(0, k, (n, h))
     args = (
         warm_motion(ctx, warm),
-        rng.random((n, 4, h)),
+        random_motion(rng.random((n, 4, h))),
         rng.random((3, n, 4, 2)),
         rng.standard_normal((3, n, 4)),
         rng.random((3, n, 4, 2)),
         rng.standard_normal((3, n, 4)),
-        rng.random((3, n, h)),
+        random_motion(rng.random((3, n, h))),
         warm,
     )
     assert_same(abc_search_np(ctx, c, *args), abc_search_nb(ctx, c, *args))

@@ -54,6 +54,14 @@ class MACParams(SwarmParams):
     tau_max: float = Field(default=10.0, gt=0.0)
     eta_floor: float = Field(default=0.05, gt=0.0)
     """Heuristic of a worthless cell (and of the turning margin), relative to the best cell's 1."""
+    elite: float = Field(default=1.0, ge=0.0)
+    """Elitist deposit: the colony's best plan so far also lays elite x its deposit each
+    iteration (0: off, the behaviour before issue 8)."""
+    deposit_unit: Literal["incumbent", "utility"] = "incumbent"
+    """Unit of the deposit's utility difference: ``incumbent``: the colony's best plan's
+    difference (so the best plan lays Q/H a cell whatever the utility's scale); ``utility``: 1
+    (the literal reading, before issue 8: with utilities ~0.1-0.5 the deposit was so small
+    against tau_0 and evaporation that the pheromone sat at tau_min and did not steer)."""
 
 
 class RIMACParams(SwarmParams):
@@ -89,6 +97,14 @@ class RIMACParams(SwarmParams):
     """delta_0 of eq 27: weight of the deposit on the whole plan."""
     delta1: float = Field(default=1.0, ge=0.0)
     """delta_1 of eq 27: weight of the extra deposit on hp cells while a rule is active."""
+    elite: float = Field(default=1.0, ge=0.0)
+    """Elitist deposit: the colony's best plan so far also lays elite x its deposit each
+    iteration (0: off, the behaviour before issue 8)."""
+    deposit_unit: Literal["incumbent", "utility"] = "incumbent"
+    """Unit of the deposit's utility difference: ``incumbent``: the colony's best plan's
+    difference (so the best plan lays Q/H a cell whatever the utility's scale); ``utility``: 1
+    (the literal reading, before issue 8: with utilities ~0.1-0.5 the deposit was so small
+    against tau_0 and evaporation that the pheromone sat at tau_min and did not steer)."""
     deposit: Literal["relative", "paper"] = "relative"
     """What an ant's deposit is proportional to (eq 27): ``paper``: J - J_floor (its utility made
     non-negative); ``relative``: J minus the iteration's worst ant (which deposits nothing)."""
@@ -251,6 +267,8 @@ class MACPlanner(AntColonyPlanner):
             phi_max=1.0,
             j_floor=utility_floor(ctx),
             rel_deposit=False,
+            scale_deposit=p.deposit_unit == "incumbent",
+            elite=p.elite,
         )
 
     def _maps(self, ctx, obs) -> AcoMaps:
@@ -326,6 +344,8 @@ class RIMACPlanner(AntColonyPlanner):
             phi_max=p.phi_max,
             j_floor=utility_floor(ctx),
             rel_deposit=p.deposit == "relative",
+            scale_deposit=p.deposit_unit == "incumbent",
+            elite=p.elite,
         )
 
     def _maps(self, ctx, obs) -> AcoMaps:

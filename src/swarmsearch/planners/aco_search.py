@@ -77,6 +77,8 @@ class AcoConfig(NamedTuple):
     phi_max: float
     j_floor: float
     rel_deposit: bool
+    scale_deposit: bool
+    elite: float
 
 
 def typed_config(cfg: AcoConfig) -> AcoConfig:
@@ -233,8 +235,10 @@ def construct_ants_nb(ctx, cfg, maps, tau, i, u, acts, pos, hid, vis, wts):
 
 
 @njit(cache=True)
-def update_pheromone_nb(ctx, cfg, maps, tau, i, ant_cells, ant_j, rho):
-    """Eq 25-30 for colony i after its ants (cells -1 mark margin positions)."""
+def update_pheromone_nb(ctx, cfg, maps, tau, i, ant_cells, ant_j, rho, j_best, inc_cells):
+    """Eq 25-30 for colony i after its ants (cells -1 mark margin positions); ``j_best`` is
+    the colony's incumbent utility (the deposit's unit with ``scale_deposit``) and
+    ``inc_cells`` [H] its plan's cells (the elitist deposit)."""
     ncell = tau.shape[1]
     h_len = ant_cells.shape[1]
     hpcell = ctx.hpcell
@@ -250,14 +254,24 @@ def update_pheromone_nb(ctx, cfg, maps, tau, i, ant_cells, ant_j, rho):
         if ant_j[a] < ant_j[worst]:
             worst = a
     ref = ant_j[worst] if cfg.rel_deposit else cfg.j_floor
+    unit = 1.0
+    if cfg.scale_deposit and j_best - ref > 0.0:
+        unit = j_best - ref
     for a in range(m):
         if not cfg.all_ants and a != best:
             continue
-        amt = cfg.r * cfg.q * cfg.delta0 * (ant_j[a] - ref) / h_len
+        amt = cfg.r * cfg.q * cfg.delta0 * ((ant_j[a] - ref) / unit) / h_len
         for h in range(h_len):
             c = ant_cells[a, h]
             if c >= 0 and not thr_mask[c]:
                 tau[i, c] += amt
+    if cfg.elite > 0.0:
+        amt = cfg.r * cfg.q * cfg.delta0 * cfg.elite * ((j_best - ref) / unit) / h_len
+        if amt > 0.0:
+            for h in range(h_len):
+                c = inc_cells[h]
+                if c >= 0 and not thr_mask[c]:
+                    tau[i, c] += amt
     if cfg.rule_deposit:
         for a in range(m):
             if not cfg.all_ants and a != best:
@@ -269,7 +283,7 @@ def update_pheromone_nb(ctx, cfg, maps, tau, i, ant_cells, ant_j, rho):
                     n_hp += 1
             if n_hp == 0:
                 continue
-            amt = cfg.r * cfg.q * cfg.delta1 * (ant_j[a] - ref) / n_hp
+            amt = cfg.r * cfg.q * cfg.delta1 * ((ant_j[a] - ref) / unit) / n_hp
             for h in range(h_len):
                 c = ant_cells[a, h]
                 if c >= 0 and hpcell[c] and not thr_mask[c]:
@@ -301,6 +315,7 @@ def aco_search_nb(ctx, cfg, maps, tau, warm, unif):
     a_pos = np.empty((m, h_len, 2))
     a_hid = np.empty((m, h_len), dtype=np.int64)
     a_cells = np.empty((m, h_len), dtype=np.int64)
+    inc_cells = np.empty(h_len, dtype=np.int64)
     a_j = np.empty(m)
     a_t = np.empty((m, 4))
     rho = np.full(n, cfg.rho0)
@@ -335,7 +350,11 @@ def aco_search_nb(ctx, cfg, maps, tau, warm, unif):
                 pos[i, :, :] = a_pos[best]
                 hid[i, :] = a_hid[best]
             occ_update_nb(ctx, occ, pos[i], 1)
-            update_pheromone_nb(ctx, cfg, maps, tau, i, a_cells, a_j, rho[i])
+            for h in range(h_len):
+                inc_cells[h] = cell_at(pos[i, h, 0], pos[i, h, 1], ctx.cell, ctx.nx, ctx.ny)
+            update_pheromone_nb(
+                ctx, cfg, maps, tau, i, a_cells, a_j, rho[i], inc_j[i], inc_cells
+            )
             if cfg.rho_adaptive:
                 s = 0
                 for a in range(m):
@@ -431,22 +450,30 @@ def construct_ants_np(ctx: Context, cfg: AcoConfig, maps: AcoMaps, tau, i, u):
     return acts, pos, hid
 
 
-def update_pheromone_np(ctx: Context, cfg: AcoConfig, maps: AcoMaps, tau, i, ant_cells, ant_j, rho):
+def update_pheromone_np(
+    ctx: Context, cfg: AcoConfig, maps: AcoMaps, tau, i, ant_cells, ant_j, rho, j_best, inc_cells
+):
     """Vectorised :func:`update_pheromone_nb` (np.add.at keeps the kernel's order)."""
     m, h_len = ant_cells.shape
     tau[i] = tau[i] * (1.0 - rho)
     best = int(np.argmax(ant_j))
     ref = float(ant_j[int(np.argmin(ant_j))]) if cfg.rel_deposit else cfg.j_floor
+    unit = j_best - ref if cfg.scale_deposit and j_best - ref > 0.0 else 1.0
     ants = range(m) if cfg.all_ants else [best]
     idx, amt = [], []
     for a in ants:
-        v = cfg.r * cfg.q * cfg.delta0 * (ant_j[a] - ref) / h_len
+        v = cfg.r * cfg.q * cfg.delta0 * ((ant_j[a] - ref) / unit) / h_len
         for h in range(h_len):
             c = ant_cells[a, h]
             if c >= 0 and not maps.thr_mask[c]:
                 idx.append(c)
                 amt.append(v)
     np.add.at(tau[i], np.asarray(idx, dtype=np.int64), np.asarray(amt, dtype=float))
+    if cfg.elite > 0.0:
+        v = cfg.r * cfg.q * cfg.delta0 * cfg.elite * ((j_best - ref) / unit) / h_len
+        if v > 0.0:
+            ok = (inc_cells >= 0) & ~maps.thr_mask[np.where(inc_cells >= 0, inc_cells, 0)]
+            np.add.at(tau[i], inc_cells[ok], np.full(int(ok.sum()), v))
     if cfg.rule_deposit:
         idx, amt = [], []
         for a in ants:
@@ -454,7 +481,7 @@ def update_pheromone_np(ctx: Context, cfg: AcoConfig, maps: AcoMaps, tau, i, ant
             n_hp = int(sum(1 for c in cells if c >= 0 and ctx.hpcell[c]))
             if n_hp == 0:
                 continue
-            v = cfg.r * cfg.q * cfg.delta1 * (ant_j[a] - ref) / n_hp
+            v = cfg.r * cfg.q * cfg.delta1 * ((ant_j[a] - ref) / unit) / n_hp
             for c in cells:
                 if c >= 0 and ctx.hpcell[c] and not maps.thr_mask[c]:
                     idx.append(c)
@@ -490,7 +517,8 @@ def aco_search_np(ctx: Context, cfg: AcoConfig, maps: AcoMaps, tau, warm, unif):
                 inc_j[i] = a_j[b]
                 acts[i], pos[i], hid[i] = a_acts[b], a_pos[b], a_hid[b]
             occ_update_np(ctx, occ, pos[i], 1)
-            update_pheromone_np(ctx, cfg, maps, tau, i, a_cells, a_j, rho[i])
+            inc_cells = cells_np(ctx, pos[i, :, 0], pos[i, :, 1])
+            update_pheromone_np(ctx, cfg, maps, tau, i, a_cells, a_j, rho[i], inc_j[i], inc_cells)
             if cfg.rho_adaptive:
                 vis = a_cells[a_cells >= 0]
                 s = int(np.unique(vis[ctx.rulecell[vis]]).size)

@@ -1,8 +1,10 @@
 """``abc``: artificial bee colony with the distribution-based update rule (Babaoglu 2015,
 Appl. Soft Comput. 34:851-861).
 
-A food source is a plan encoded as H motion values in [-1, 1] (as for ``pso``), decoded into
-feasible discrete moves.  One colony of SN sources per UAV.  Each cycle:
+A food source is a plan encoded as H motion vectors in the map's frame (2H values in [-1, 1],
+as for ``pso``; the encoding of heading changes before issue 8 asked for U-turns at the bounds
+with wide turn sets), decoded into feasible discrete moves.  One colony of SN sources per UAV.
+Each cycle:
 
 * employed bees: for source s, a random partner k != s and a random dimension j; the candidate
   takes x_j ~ N(mu, sd) with mu = (x_sj + x_kj)/2 and sd = |x_sj - x_kj|, floored at the
@@ -25,7 +27,7 @@ import numpy as np
 from numba import njit
 from pydantic import Field
 
-from ..core.paths import decode_many_nb, decode_np, to_action_nb, to_action_np
+from ..core.paths import decode_many_nb, decode_np
 from ..core.utility import Context, utility_batch_np, utility_floor, utility_many_nb
 from .base import register
 from .fleet import (
@@ -42,7 +44,7 @@ from .fleet import (
     score_warm_nb,
     score_warm_np,
 )
-from .pso import warm_motion
+from .pso import motion_actions_nb, motion_actions_np, random_motion, warm_motion
 from .swarm import SearchResult, SwarmParams, SwarmPlanner
 
 
@@ -85,19 +87,19 @@ def abc_search_nb(ctx, cfg, warm_u, init_u, emp_u, emp_z, onl_u, onl_z, scout_u,
         scout_u: [T, N, H].  warm: [N, H] actions.
     """
     n, h_len = warm.shape
+    dim = 2 * h_len
     sn = cfg.sources
-    kk = ctx.n_actions
     acts, pos, hid, occ = init_incumbents_nb(ctx, warm)
     vis = np.zeros(ctx.nx * ctx.ny, dtype=np.int64)
     buf = np.empty(max(1, ctx.foot_size), dtype=np.int64)
     one_j = np.empty(1)
     one_t = np.empty((1, 4))
-    x = np.zeros((n, sn, h_len))
+    x = np.zeros((n, sn, dim))
     fit = np.full((n, sn), -np.inf)
     trials = np.zeros((n, sn), dtype=np.int64)
-    g = np.zeros((n, h_len))
+    g = np.zeros((n, dim))
     gj = np.full(n, -np.inf)
-    cand = np.empty((sn, h_len))
+    cand = np.empty((sn, dim))
     c_in = np.empty((sn, h_len), dtype=np.int64)
     c_acts = np.empty((sn, h_len), dtype=np.int64)
     c_pos = np.empty((sn, h_len, 2))
@@ -113,9 +115,9 @@ def abc_search_nb(ctx, cfg, warm_u, init_u, emp_u, emp_z, onl_u, onl_z, scout_u,
             continue
         n_alive += 1
         for s in range(sn):
-            for h in range(h_len):
-                x[i, s, h] = warm_u[i, h] if s == 0 else -1.0 + 2.0 * init_u[i, s, h]
-                c_in[s, h] = to_action_nb(x[i, s, h], kk)
+            for d in range(dim):
+                x[i, s, d] = warm_u[i, d] if s == 0 else init_u[i, s, d]
+        motion_actions_nb(ctx, i, x[i], c_in)
         occ_update_nb(ctx, occ, pos[i], -1)
         decode_many_nb(ctx, i, c_in, c_acts, c_pos, c_hid)
         utility_many_nb(
@@ -147,7 +149,7 @@ def abc_search_nb(ctx, cfg, warm_u, init_u, emp_u, emp_z, onl_u, onl_z, scout_u,
                         k = min(int(emp_u[t, i, s, 0] * (sn - 1)), sn - 2)
                         if k >= s:
                             k += 1
-                        j = min(int(emp_u[t, i, s, 1] * h_len), h_len - 1)
+                        j = min(int(emp_u[t, i, s, 1] * dim), dim - 1)
                         other = x[i, k, j]
                         z = emp_z[t, i, s]
                     else:  # onlooker: a source by roulette on the shifted utility, and gbest
@@ -162,18 +164,17 @@ def abc_search_nb(ctx, cfg, warm_u, init_u, emp_u, emp_z, onl_u, onl_z, scout_u,
                             if acc >= target:
                                 src = q
                                 break
-                        j = min(int(onl_u[t, i, s, 1] * h_len), h_len - 1)
+                        j = min(int(onl_u[t, i, s, 1] * dim), dim - 1)
                         other = g[i, j]
                         z = onl_z[t, i, s]
                     sel[s] = src
                     mine = x[i, src, j]
                     mu = (mine + other) / 2.0
                     sd = max(abs(mine - other), cfg.tsd)
-                    for h in range(h_len):
-                        cand[s, h] = x[i, src, h]
+                    for d in range(dim):
+                        cand[s, d] = x[i, src, d]
                     cand[s, j] = min(max(mu + sd * z, -1.0), 1.0)
-                    for h in range(h_len):
-                        c_in[s, h] = to_action_nb(cand[s, h], kk)
+                motion_actions_nb(ctx, i, cand, c_in)
                 decode_many_nb(ctx, i, c_in, c_acts, c_pos, c_hid)
                 utility_many_nb(ctx, i, c_pos, c_hid, c_acts, occ, pos, oon, vis, buf, cj, ct)
                 evals += sn
@@ -193,9 +194,9 @@ def abc_search_nb(ctx, cfg, warm_u, init_u, emp_u, emp_z, onl_u, onl_z, scout_u,
                 if trials[i, s] > trials[i, worst]:
                     worst = s
             if trials[i, worst] > cfg.limit:  # scout: abandon the source for a random one
-                for h in range(h_len):
-                    x[i, worst, h] = -1.0 + 2.0 * scout_u[t, i, h]
-                    c_in[0, h] = to_action_nb(x[i, worst, h], kk)
+                for d in range(dim):
+                    x[i, worst, d] = scout_u[t, i, d]
+                motion_actions_nb(ctx, i, x[i, worst : worst + 1], c_in[:1])
                 decode_many_nb(ctx, i, c_in[:1], c_acts[:1], c_pos[:1], c_hid[:1])
                 utility_many_nb(
                     ctx,
@@ -236,13 +237,13 @@ def abc_search_np(
 ):
     """NumPy reference of :func:`abc_search_nb` (same inputs, same results)."""
     n, h_len = warm.shape
+    dim = 2 * h_len
     sn = cfg.sources
-    kk = ctx.n_actions
     acts, pos, hid, occ = init_incumbents_np(ctx, warm)
-    x = np.zeros((n, sn, h_len))
+    x = np.zeros((n, sn, dim))
     fit = np.full((n, sn), -np.inf)
     trials = np.zeros((n, sn), dtype=np.int64)
-    g = np.zeros((n, h_len))
+    g = np.zeros((n, dim))
     gj = np.full(n, -np.inf)
     conv = np.zeros(cfg.iters)
     evals = 0
@@ -250,7 +251,7 @@ def abc_search_np(
     rows = np.arange(sn)
 
     def score(i, cand):
-        ca, cp, ch = decode_np(ctx, i, to_action_np(cand, kk))
+        ca, cp, ch = decode_np(ctx, i, motion_actions_np(ctx, i, cand))
         cj, _ = utility_batch_np(ctx, i, cp, ch, ca, occ, pos, others_mask_np(ctx, i))
         return ca, cp, ch, cj
 
@@ -262,7 +263,7 @@ def abc_search_np(
             acts[i], pos[i], hid[i] = ca[b], cp[b], ch[b]
 
     for i in alive:
-        x[i] = -1.0 + 2.0 * init_u[i]
+        x[i] = init_u[i]
         x[i, 0] = warm_u[i]
         occ_update_np(ctx, occ, pos[i], -1)
         ca, cp, ch, cj = score(i, x[i])
@@ -281,7 +282,7 @@ def abc_search_np(
                     src = rows.copy()
                     k = np.minimum((emp_u[t, i, :, 0] * (sn - 1)).astype(np.int64), sn - 2)
                     k = np.where(k >= rows, k + 1, k)
-                    j = np.minimum((emp_u[t, i, :, 1] * h_len).astype(np.int64), h_len - 1)
+                    j = np.minimum((emp_u[t, i, :, 1] * dim).astype(np.int64), dim - 1)
                     other = x[i, k, j]
                     z = emp_z[t, i]
                 else:
@@ -290,7 +291,7 @@ def abc_search_np(
                     target = onl_u[t, i, :, 0] * cum[-1]
                     hit = cum[None, :] >= target[:, None]
                     src = np.where(hit.any(axis=1), np.argmax(hit, axis=1), sn - 1)
-                    j = np.minimum((onl_u[t, i, :, 1] * h_len).astype(np.int64), h_len - 1)
+                    j = np.minimum((onl_u[t, i, :, 1] * dim).astype(np.int64), dim - 1)
                     other = g[i, j]
                     z = onl_z[t, i]
                 mine = x[i, src, j]
@@ -310,7 +311,7 @@ def abc_search_np(
                 take_best(i, cand, ca, cp, ch, cj)
             worst = int(np.argmax(trials[i]))
             if trials[i, worst] > cfg.limit:
-                x[i, worst] = -1.0 + 2.0 * scout_u[t, i]
+                x[i, worst] = scout_u[t, i]
                 ca, cp, ch, cj = score(i, x[i, worst : worst + 1])
                 evals += 1
                 fit[i, worst] = cj[0]
@@ -357,12 +358,12 @@ class ABCPlanner(SwarmPlanner):
         n, h = warm.shape
         cfg = AbcConfig(int(pop), int(iters), int(p.limit), float(p.tsd), float(utility_floor(ctx)))
         r = self.rng
-        init_u = r.random((n, pop, h))
+        init_u = random_motion(r.random((n, pop, h)))
         emp_u = r.random((iters, n, pop, 2))
         emp_z = r.standard_normal((iters, n, pop))
         onl_u = r.random((iters, n, pop, 2))
         onl_z = r.standard_normal((iters, n, pop))
-        scout_u = r.random((iters, n, h))
+        scout_u = random_motion(r.random((iters, n, h)))
         fn = abc_search_nb if nb else abc_search_np
         acts, pos, util, terms, conv, ev = fn(
             ctx, cfg, warm_motion(ctx, warm), init_u, emp_u, emp_z, onl_u, onl_z, scout_u, warm

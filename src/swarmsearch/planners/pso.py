@@ -1,9 +1,12 @@
 """``pso``: motion-encoded particle swarm optimisation (Phung & Ha 2020, Appl. Soft Comput. 97).
 
-A particle is a sequence of H motion values, the heading change of each step in units of the
-maximum turn (u in [-1, 1]); it is decoded into feasible discrete moves by taking the nearest
-of the model's turns and flying it out with the repair of :mod:`swarmsearch.core.paths`.  One
-sub-swarm per UAV; the standard velocity update::
+A particle is a sequence of H motion vectors m_h = (m_x, m_y) in the map's frame, each
+component in [-1, 1] (Phung & Ha's encoding: the authors decode a motion vector by the octant
+of its angle).  Here step h asks for the heading atan2(m_y, m_x): the requested action is the
+turn nearest to the heading change that takes the UAV's heading (after the requested turns of
+the steps before) to it, clipped to the largest turn; the plan is then flown out with the
+repair of :mod:`swarmsearch.core.paths`.  One sub-swarm per UAV; the standard velocity update
+per component::
 
     v <- w·v + c1·r1·(pbest - x) + c2·r2·(gbest - x),   |v| <= vmax,   x <- clip(x + v, -1, 1)
 
@@ -11,10 +14,20 @@ with the inertia damped w <- w·w_damp after each iteration (reset every decisio
 are those of the authors' public implementation (w = 1, w_damp = 0.98, c1 = c2 = 2.5,
 vmax = 2 x the range).  Particles move synchronously (all velocities from the bests at the
 start of the iteration), so the compiled kernel and the NumPy reference are the same algorithm.
+A random initial particle asks for a uniformly random heading at every step (the authors'
+random octants).
+
+Why the map frame and not heading changes (the encoding before issue 8): a heading change
+rotates every later step of the path, so one component's move scrambles the rest of the plan;
+and a component clipped at its bound asks for the largest turn, which with wide turn sets
+(``max_turn_deg=180``) is a U-turn: the swarm returned U-turn-heavy plans of detection ~0.  In
+the map frame a component changes one step's direction, and a clipped component asks for a
+diagonal heading.
 """
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -67,8 +80,67 @@ class PsoConfig(NamedTuple):
 
 
 def warm_motion(ctx: Context, acts: np.ndarray) -> np.ndarray:
-    """Actions as motion values in [-1, 1] (their heading change over max_turn)."""
-    return ctx.hu[acts] / max(1, ctx.n_actions - 1)
+    """[N, 2H] plans as motion vectors: the unit vector of the heading after each step."""
+    hid = ctx.joff + np.cumsum(ctx.hu[np.asarray(acts, dtype=np.int64)], axis=1)
+    n, h = hid.shape
+    out = np.empty((n, 2 * h))
+    for i in range(n):
+        out[i, 0::2] = ctx.cos_t[i, hid[i]]
+        out[i, 1::2] = ctx.sin_t[i, hid[i]]
+    return out
+
+
+def random_motion(u: np.ndarray) -> np.ndarray:
+    """[..., 2H] motion vectors of uniformly random headings, from uniforms u [..., H]."""
+    ang = 2.0 * np.pi * u
+    out = np.empty(u.shape[:-1] + (2 * u.shape[-1],))
+    out[..., 0::2] = np.cos(ang)
+    out[..., 1::2] = np.sin(ang)
+    return out
+
+
+@njit(cache=True)
+def motion_actions_nb(ctx, i, x, out):
+    """Requested actions out [P, H] of the motion vectors x [P, 2H] of UAV i (see the module
+    docstring); the heading is tracked along the requested turns, before any repair."""
+    n_p, h_len = out.shape
+    kk = ctx.n_actions
+    hu = ctx.hu
+    cos_r = ctx.cos_t[i]
+    sin_r = ctx.sin_t[i]
+    mt = ctx.max_turn
+    for q in range(n_p):
+        hidx = ctx.joff
+        for h in range(h_len):
+            mx = x[q, 2 * h]
+            my = x[q, 2 * h + 1]
+            c = cos_r[hidx]
+            s = sin_r[hidx]
+            d = math.atan2(c * my - s * mx, mx * c + my * s)
+            u = min(max(d / mt, -1.0), 1.0) if mt > 0.0 else 0.0
+            a = to_action_nb(u, kk)
+            out[q, h] = a
+            hidx = hidx + hu[a]
+
+
+def motion_actions_np(ctx: Context, i: int, x: np.ndarray) -> np.ndarray:
+    """NumPy reference of :func:`motion_actions_nb`: [P, H] from x [P, 2H]."""
+    n_p = x.shape[0]
+    h_len = x.shape[1] // 2
+    out = np.empty((n_p, h_len), dtype=np.int64)
+    hidx = np.full(n_p, ctx.joff, dtype=np.int64)
+    for h in range(h_len):
+        mx, my = x[:, 2 * h], x[:, 2 * h + 1]
+        c, s = ctx.cos_t[i, hidx], ctx.sin_t[i, hidx]
+        d = np.arctan2(c * my - s * mx, mx * c + my * s)
+        if ctx.max_turn > 0.0:
+            u = np.minimum(np.maximum(d / ctx.max_turn, -1.0), 1.0)
+        else:
+            u = np.zeros(n_p)
+        a = to_action_np(u, ctx.n_actions)
+        out[:, h] = a
+        hidx = hidx + ctx.hu[a]
+    return out
 
 
 @njit(cache=True)
@@ -76,22 +148,22 @@ def pso_search_nb(ctx, cfg, warm_u, init_u, r1, r2, warm):
     """The motion-encoded PSO of one decision (see the module docstring).
 
     Args:
-        warm_u: [N, H] the warm start as motion values.  init_u: [N, S, H] uniforms for the
-            other initial particles.  r1, r2: [T, N, S, H] uniforms.  warm: [N, H] actions.
+        warm_u: [N, 2H] the warm start as motion vectors.  init_u: [N, S, 2H] the other initial
+            particles.  r1, r2: [T, N, S, 2H] uniforms.  warm: [N, H] actions.
     """
     n, h_len = warm.shape
     s_n = cfg.particles
-    kk = ctx.n_actions
+    dim = 2 * h_len
     acts, pos, hid, occ = init_incumbents_nb(ctx, warm)
     vis = np.zeros(ctx.nx * ctx.ny, dtype=np.int64)
     buf = np.empty(max(1, ctx.foot_size), dtype=np.int64)
     one_j = np.empty(1)
     one_t = np.empty((1, 4))
-    x = np.zeros((n, s_n, h_len))
-    v = np.zeros((n, s_n, h_len))
-    pb = np.zeros((n, s_n, h_len))
+    x = np.zeros((n, s_n, dim))
+    v = np.zeros((n, s_n, dim))
+    pb = np.zeros((n, s_n, dim))
     pbj = np.full((n, s_n), -np.inf)
-    g = np.zeros((n, h_len))
+    g = np.zeros((n, dim))
     gj = np.full(n, -np.inf)
     c_in = np.empty((s_n, h_len), dtype=np.int64)
     c_acts = np.empty((s_n, h_len), dtype=np.int64)
@@ -107,9 +179,9 @@ def pso_search_nb(ctx, cfg, warm_u, init_u, r1, r2, warm):
             continue
         n_alive += 1
         for s in range(s_n):
-            for h in range(h_len):
-                x[i, s, h] = warm_u[i, h] if s == 0 else -1.0 + 2.0 * init_u[i, s, h]
-                c_in[s, h] = to_action_nb(x[i, s, h], kk)
+            for d in range(dim):
+                x[i, s, d] = warm_u[i, d] if s == 0 else init_u[i, s, d]
+        motion_actions_nb(ctx, i, x[i], c_in)
         occ_update_nb(ctx, occ, pos[i], -1)
         decode_many_nb(ctx, i, c_in, c_acts, c_pos, c_hid)
         utility_many_nb(
@@ -136,16 +208,16 @@ def pso_search_nb(ctx, cfg, warm_u, init_u, r1, r2, warm):
             gj[i] = rescore_nb(ctx, i, acts, pos, hid, occ, vis, buf, one_j, one_t)
             evals += 1
             for s in range(s_n):
-                for h in range(h_len):
+                for d in range(dim):
                     vv = (
-                        w * v[i, s, h]
-                        + cfg.c1 * r1[t, i, s, h] * (pb[i, s, h] - x[i, s, h])
-                        + cfg.c2 * r2[t, i, s, h] * (g[i, h] - x[i, s, h])
+                        w * v[i, s, d]
+                        + cfg.c1 * r1[t, i, s, d] * (pb[i, s, d] - x[i, s, d])
+                        + cfg.c2 * r2[t, i, s, d] * (g[i, d] - x[i, s, d])
                     )
                     vv = min(max(vv, -cfg.vmax), cfg.vmax)
-                    v[i, s, h] = vv
-                    x[i, s, h] = min(max(x[i, s, h] + vv, -1.0), 1.0)
-                    c_in[s, h] = to_action_nb(x[i, s, h], kk)
+                    v[i, s, d] = vv
+                    x[i, s, d] = min(max(x[i, s, d] + vv, -1.0), 1.0)
+            motion_actions_nb(ctx, i, x[i], c_in)
             decode_many_nb(ctx, i, c_in, c_acts, c_pos, c_hid)
             utility_many_nb(
                 ctx, i, c_pos, c_hid, c_acts, occ, pos, others_mask_nb(ctx, i), vis, buf, cj, ct
@@ -180,25 +252,25 @@ def pso_search_np(ctx: Context, cfg: PsoConfig, warm_u, init_u, r1, r2, warm):
     """NumPy reference of :func:`pso_search_nb` (same inputs, same results)."""
     n, h_len = warm.shape
     s_n = cfg.particles
-    kk = ctx.n_actions
+    dim = 2 * h_len
     acts, pos, hid, occ = init_incumbents_np(ctx, warm)
-    x = np.zeros((n, s_n, h_len))
-    v = np.zeros((n, s_n, h_len))
-    pb = np.zeros((n, s_n, h_len))
+    x = np.zeros((n, s_n, dim))
+    v = np.zeros((n, s_n, dim))
+    pb = np.zeros((n, s_n, dim))
     pbj = np.full((n, s_n), -np.inf)
-    g = np.zeros((n, h_len))
+    g = np.zeros((n, dim))
     gj = np.full(n, -np.inf)
     conv = np.zeros(cfg.iters)
     evals = 0
     alive = np.flatnonzero(ctx.alive)
 
     def score(i):
-        ca, cp, ch = decode_np(ctx, i, to_action_np(x[i], kk))
+        ca, cp, ch = decode_np(ctx, i, motion_actions_np(ctx, i, x[i]))
         cj, _ = utility_batch_np(ctx, i, cp, ch, ca, occ, pos, others_mask_np(ctx, i))
         return ca, cp, ch, cj
 
     for i in alive:
-        x[i] = -1.0 + 2.0 * init_u[i]
+        x[i] = init_u[i]
         x[i, 0] = warm_u[i]
         occ_update_np(ctx, occ, pos[i], -1)
         ca, cp, ch, cj = score(i)
@@ -274,9 +346,9 @@ class PSOPlanner(SwarmPlanner):
             float(p.c2),
             float(p.vmax),
         )
-        init_u = self.rng.random((n, pop, h))
-        r1 = self.rng.random((iters, n, pop, h))
-        r2 = self.rng.random((iters, n, pop, h))
+        init_u = random_motion(self.rng.random((n, pop, h)))
+        r1 = self.rng.random((iters, n, pop, 2 * h))
+        r2 = self.rng.random((iters, n, pop, 2 * h))
         warm_u = warm_motion(ctx, warm)
         fn = pso_search_nb if nb else pso_search_np
         acts, pos, util, terms, conv, ev = fn(ctx, cfg, warm_u, init_u, r1, r2, warm)
