@@ -20,7 +20,7 @@ from swarmsearch.runner import planner_rng
 
 from .conftest import small_dict
 
-SWARM = ["ri-mac", "mac", "abc", "pso"]
+SWARM = ["ri-mac", "mac", "abc", "pso", "beam"]
 
 
 def fly(scenario, name, seed=0, steps=6, overrides=None):

@@ -28,18 +28,20 @@ import numpy as np
 from pydantic import Field
 
 from ..core.state import Observation
-from ..core.utility import Context, look_values, utility_floor, value_to_go
+from ..core.utility import Context, look_values, smooth_value, utility_floor, value_to_go
 from .aco_search import AcoConfig, AcoMaps, aco_search_nb, aco_search_np, typed_config
 from .base import register
 from .fleet import score_warm_nb, score_warm_np
+from .pso import auto_size
 from .swarm import SearchResult, SwarmParams, SwarmPlanner
 
 
 class MACParams(SwarmParams):
     """Multi-colony ACO after Zhen, Xing & Gao (2018)."""
 
-    ants: int = Field(default=10, ge=1, le=1000)
-    """Ants per UAV sub-colony per iteration (M)."""
+    ants: int | None = Field(default=None, ge=1, le=1000)
+    """Ants per UAV sub-colony per iteration (M); default:
+    :func:`~swarmsearch.planners.pso.auto_size` of the budget (10 before issue 8)."""
     alpha: float = Field(default=1.0, ge=0.0)
     """Weight of the pheromone in the transition."""
     beta: float = Field(default=2.0, ge=0.0)
@@ -54,6 +56,10 @@ class MACParams(SwarmParams):
     tau_max: float = Field(default=10.0, gt=0.0)
     eta_floor: float = Field(default=0.05, gt=0.0)
     """Heuristic of a worthless cell (and of the turning margin), relative to the best cell's 1."""
+    eta_smooth: float | None = Field(default=0.5, ge=0.0, le=1.0)
+    """Share of the heuristic given to the probability mass nearby (a smoothed map); None: the
+    utility's terminal_share and value-to-go map (before issue 8: with terminal_share = 0 the
+    ants saw only the next cell's value and wandered the empty water)."""
     elite: float = Field(default=1.0, ge=0.0)
     """Elitist deposit: the colony's best plan so far also lays elite x its deposit each
     iteration (0: off, the behaviour before issue 8)."""
@@ -67,8 +73,9 @@ class MACParams(SwarmParams):
 class RIMACParams(SwarmParams):
     """Rule-inspired multi-ant colony (Section 3)."""
 
-    ants: int = Field(default=10, ge=1, le=1000)
-    """Ants per UAV sub-colony per iteration (M)."""
+    ants: int | None = Field(default=None, ge=1, le=1000)
+    """Ants per UAV sub-colony per iteration (M); default:
+    :func:`~swarmsearch.planners.pso.auto_size` of the budget (10 before issue 8)."""
     alpha: float = Field(default=1.0, ge=0.0)
     """Importance of the pheromone (eq 23)."""
     beta: float = Field(default=2.0, ge=0.0)
@@ -115,14 +122,24 @@ class RIMACParams(SwarmParams):
     heuristic: Literal["revenue", "paper"] = "revenue"
     """``revenue``: cell-dependent expected detection revenue; ``paper``: eq 24 literally."""
     eta_floor: float = Field(default=0.05, gt=0.0)
+    eta_smooth: float | None = Field(default=0.5, ge=0.0, le=1.0)
+    """Share of the heuristic given to the probability mass nearby (a smoothed map); None: the
+    utility's terminal_share and value-to-go map (before issue 8: with terminal_share = 0 the
+    ants saw only the next cell's value and wandered the empty water)."""
     phi_min: float = Field(default=0.1, gt=0.0)
     phi_max: float = Field(default=10.0, gt=0.0)
 
 
 def revenue_heuristic(
-    planner: SwarmPlanner, obs: Observation, ctx: Context, floor: float
+    planner: SwarmPlanner, obs: Observation, ctx: Context, floor: float, smooth: float | None = None
 ) -> np.ndarray:
-    """[N, ncell] eta: unweighted look value blended with its smoothed map, in [floor, 1+floor]."""
+    """[N, ncell] eta: unweighted look value blended with a smoothed map, in [floor, 1+floor].
+
+    ``smooth`` is the smoothed map's share; None: the utility's terminal_share with the map the
+    utility reads beyond the horizon (the reading before issue 8); a number: that share of the
+    probability mass nearby (``sum`` kernel at terminal_scale_km), whatever the utility, so the
+    ants are drawn across empty water towards the mass even when the utility has no value to go.
+    """
     m = planner.model
     spec = planner.planning.utility
     tpm = np.asarray(obs.tpm, dtype=float)
@@ -138,15 +155,23 @@ def revenue_heuristic(
     ).reshape(tpm.shape[0], -1)
     vsum = ctx.carries.astype(float) @ val
     eta = np.empty_like(vsum)
-    zeta = ctx.zeta
+    share = ctx.zeta if smooth is None else smooth
     done: dict[bytes, np.ndarray] = {}
     for i in range(vsum.shape[0]):
         key = ctx.carries[i].tobytes()  # UAVs with the same sensors share one map
         if key not in done:
             top = vsum[i].max()
             v = vsum[i] / top if top > 0 else vsum[i]
-            sm = value_to_go(vsum[i].reshape(ctx.nx, ctx.ny), ctx.cell, spec).reshape(-1)
-            done[key] = floor + (1.0 - zeta) * v + zeta * sm
+            grid = vsum[i].reshape(ctx.nx, ctx.ny)
+            if smooth is None:
+                sm = value_to_go(grid, ctx.cell, spec).reshape(-1)
+            elif share > 0.0:
+                sm = smooth_value(grid, ctx.cell, spec.terminal_scale_km, "sum").reshape(-1)
+                top_s = sm.max()
+                sm = sm / top_s if top_s > 0 else sm
+            else:
+                sm = np.zeros_like(v)
+            done[key] = floor + (1.0 - share) * v + share * sm
         eta[i] = done[key]
     return eta
 
@@ -189,7 +214,8 @@ class AntColonyPlanner(SwarmPlanner):
         self._regions_key: int | None = None
 
     def population(self) -> int:
-        return int(self.params.ants)  # type: ignore[attr-defined]
+        p = self.params.ants  # type: ignore[attr-defined]
+        return int(p) if p else auto_size(self.planning.budget, self.model.n_uavs)
 
     def costs(self, pop: int) -> tuple[int, int]:
         return 0, pop + 1  # the ants and the incumbent's re-scoring
@@ -273,7 +299,7 @@ class MACPlanner(AntColonyPlanner):
 
     def _maps(self, ctx, obs) -> AcoMaps:
         p: MACParams = self.params  # type: ignore[assignment]
-        eta = revenue_heuristic(self, obs, ctx, p.eta_floor)
+        eta = revenue_heuristic(self, obs, ctx, p.eta_floor, p.eta_smooth)
         ncell = ctx.nx * ctx.ny
         return AcoMaps(
             eta_b=eta**p.beta,
@@ -357,7 +383,7 @@ class RIMACPlanner(AntColonyPlanner):
             eta = np.full((ctx.n_uavs, ncell), eta_c)
             margin = eta_c
         else:
-            eta = revenue_heuristic(self, obs, ctx, p.eta_floor)
+            eta = revenue_heuristic(self, obs, ctx, p.eta_floor, p.eta_smooth)
             margin = p.eta_floor
         lam = self._lambda(ctx, obs)
         cells, fac, mask = threatened_cells(ctx, p.dtau0, p.threat_decrement)

@@ -257,10 +257,11 @@ def update_pheromone_nb(ctx, cfg, maps, tau, i, ant_cells, ant_j, rho, j_best, i
     unit = 1.0
     if cfg.scale_deposit and j_best - ref > 0.0:
         unit = j_best - ref
+    share = unit * m if cfg.scale_deposit and cfg.all_ants else unit  # per ant: 1/M of the unit
     for a in range(m):
         if not cfg.all_ants and a != best:
             continue
-        amt = cfg.r * cfg.q * cfg.delta0 * ((ant_j[a] - ref) / unit) / h_len
+        amt = cfg.r * cfg.q * cfg.delta0 * ((ant_j[a] - ref) / share) / h_len
         for h in range(h_len):
             c = ant_cells[a, h]
             if c >= 0 and not thr_mask[c]:
@@ -283,7 +284,7 @@ def update_pheromone_nb(ctx, cfg, maps, tau, i, ant_cells, ant_j, rho, j_best, i
                     n_hp += 1
             if n_hp == 0:
                 continue
-            amt = cfg.r * cfg.q * cfg.delta1 * ((ant_j[a] - ref) / unit) / n_hp
+            amt = cfg.r * cfg.q * cfg.delta1 * ((ant_j[a] - ref) / share) / n_hp
             for h in range(h_len):
                 c = ant_cells[a, h]
                 if c >= 0 and hpcell[c] and not thr_mask[c]:
@@ -459,10 +460,11 @@ def update_pheromone_np(
     best = int(np.argmax(ant_j))
     ref = float(ant_j[int(np.argmin(ant_j))]) if cfg.rel_deposit else cfg.j_floor
     unit = j_best - ref if cfg.scale_deposit and j_best - ref > 0.0 else 1.0
+    share = unit * m if cfg.scale_deposit and cfg.all_ants else unit
     ants = range(m) if cfg.all_ants else [best]
     idx, amt = [], []
     for a in ants:
-        v = cfg.r * cfg.q * cfg.delta0 * ((ant_j[a] - ref) / unit) / h_len
+        v = cfg.r * cfg.q * cfg.delta0 * ((ant_j[a] - ref) / share) / h_len
         for h in range(h_len):
             c = ant_cells[a, h]
             if c >= 0 and not maps.thr_mask[c]:
@@ -481,7 +483,7 @@ def update_pheromone_np(
             n_hp = int(sum(1 for c in cells if c >= 0 and ctx.hpcell[c]))
             if n_hp == 0:
                 continue
-            v = cfg.r * cfg.q * cfg.delta1 * ((ant_j[a] - ref) / unit) / n_hp
+            v = cfg.r * cfg.q * cfg.delta1 * ((ant_j[a] - ref) / share) / n_hp
             for c in cells:
                 if c >= 0 and ctx.hpcell[c] and not maps.thr_mask[c]:
                     idx.append(c)

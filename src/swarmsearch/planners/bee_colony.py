@@ -21,6 +21,7 @@ applied in order, so the compiled kernel and the NumPy reference are the same al
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -44,17 +45,22 @@ from .fleet import (
     score_warm_nb,
     score_warm_np,
 )
-from .pso import motion_actions_nb, motion_actions_np, random_motion, warm_motion
+from .pso import auto_size, motion_actions_nb, motion_actions_np, random_motion, warm_motion
 from .swarm import SearchResult, SwarmParams, SwarmPlanner
 
 
 class ABCParams(SwarmParams):
-    food_sources: int = Field(default=8, ge=2, le=1000)
-    """Food sources (= employed bees = onlooker bees) per UAV colony (SN)."""
+    food_sources: int | None = Field(default=None, ge=2, le=1000)
+    """Food sources (= employed bees = onlooker bees) per UAV colony (SN); default: half of
+    :func:`~swarmsearch.planners.pso.auto_size` of the budget, at least 8 (each cycle scores
+    2·SN candidates); 8 before issue 8."""
     limit: int = Field(default=5, ge=1)
     """Failed trials after which a source is abandoned to a scout."""
     tsd: float = Field(default=0.1, gt=0.0)
-    """Threshold on the standard deviation of the distribution (units of max_turn)."""
+    """Threshold on the standard deviation of the distribution (motion-vector units)."""
+    init_turn_sd_deg: float = Field(default=30.0, ge=0.0, le=360.0)
+    """Initial and scout sources: random walks whose heading turns by N(0, this) degrees per
+    step (see :func:`~swarmsearch.planners.pso.random_motion`); 0: uniform headings."""
 
 
 class AbcConfig(NamedTuple):
@@ -336,7 +342,10 @@ class ABCPlanner(SwarmPlanner):
     Params = ABCParams
 
     def population(self) -> int:
-        return int(self.params.food_sources)  # type: ignore[attr-defined]
+        p = self.params.food_sources  # type: ignore[attr-defined]
+        if p:
+            return int(p)
+        return max(8, auto_size(self.planning.budget, self.model.n_uavs) // 2)
 
     def costs(self, pop: int) -> tuple[int, int]:
         # the initial sources; per cycle the gbest re-scoring, employed, onlookers, one scout
@@ -358,12 +367,13 @@ class ABCPlanner(SwarmPlanner):
         n, h = warm.shape
         cfg = AbcConfig(int(pop), int(iters), int(p.limit), float(p.tsd), float(utility_floor(ctx)))
         r = self.rng
-        init_u = random_motion(r.random((n, pop, h)))
+        sd = math.radians(p.init_turn_sd_deg)
+        init_u = random_motion(r.random((n, pop, h)), r.standard_normal((n, pop, h)), sd)
         emp_u = r.random((iters, n, pop, 2))
         emp_z = r.standard_normal((iters, n, pop))
         onl_u = r.random((iters, n, pop, 2))
         onl_z = r.standard_normal((iters, n, pop))
-        scout_u = random_motion(r.random((iters, n, h)))
+        scout_u = random_motion(r.random((iters, n, h)), r.standard_normal((iters, n, h)), sd)
         fn = abc_search_nb if nb else abc_search_np
         acts, pos, util, terms, conv, ev = fn(
             ctx, cfg, warm_motion(ctx, warm), init_u, emp_u, emp_z, onl_u, onl_z, scout_u, warm

@@ -54,9 +54,19 @@ from .fleet import (
 from .swarm import SearchResult, SwarmParams, SwarmPlanner
 
 
+def auto_size(budget: int, n_uavs: int, lo: int = 10, hi: int = 1000) -> int:
+    """A population that grows with the budget: sqrt(evaluations per UAV), within [lo, hi].
+
+    As many candidates per iteration as iterations: 12 at paper-s2's 600 evaluations for 4
+    UAVs, 100 at 10^4 for one (Phung & Ha run 1000 particles x 100 iterations).
+    """
+    return int(min(max(round(math.sqrt(max(1, budget) / max(1, n_uavs))), lo), hi))
+
+
 class PSOParams(SwarmParams):
-    particles: int = Field(default=10, ge=1, le=1000)
-    """Particles per UAV sub-swarm."""
+    particles: int | None = Field(default=None, ge=1, le=1000)
+    """Particles per UAV sub-swarm; default: :func:`auto_size` of the budget (10 before
+    issue 8, too few to search 19 moves with 10^4 evaluations)."""
     w: float = Field(default=1.0, ge=0.0)
     """Inertia weight at the first iteration of a decision."""
     w_damp: float = Field(default=0.98, gt=0.0, le=1.0)
@@ -66,7 +76,10 @@ class PSOParams(SwarmParams):
     c2: float = Field(default=2.5, ge=0.0)
     """Global learning coefficient."""
     vmax: float = Field(default=4.0, gt=0.0)
-    """Velocity bound in units of max_turn (2 x the range [-1, 1])."""
+    """Velocity bound per component (2 x the range [-1, 1])."""
+    init_turn_sd_deg: float = Field(default=30.0, ge=0.0, le=360.0)
+    """Initial particles: random walks whose heading turns by N(0, this) degrees per step; 0:
+    a uniform heading at every step (the authors' random octants)."""
 
 
 class PsoConfig(NamedTuple):
@@ -90,9 +103,19 @@ def warm_motion(ctx: Context, acts: np.ndarray) -> np.ndarray:
     return out
 
 
-def random_motion(u: np.ndarray) -> np.ndarray:
-    """[..., 2H] motion vectors of uniformly random headings, from uniforms u [..., H]."""
+def random_motion(u: np.ndarray, z: np.ndarray | None = None, turn_sd: float = 0.0) -> np.ndarray:
+    """[..., 2H] motion vectors of random headings.
+
+    With ``turn_sd`` = 0, the heading of every step is uniform (from the uniforms u [..., H];
+    the authors' random octants).  Otherwise a correlated random walk: the first heading is
+    uniform and each later one turns by z·turn_sd (radians) from the one before (z [..., H]
+    standard normals), so a random plan goes somewhere instead of milling about its start.
+    """
     ang = 2.0 * np.pi * u
+    if turn_sd > 0.0 and z is not None and u.shape[-1] > 1:
+        ang = ang[..., :1] + np.concatenate(
+            [np.zeros(u.shape[:-1] + (1,)), np.cumsum(turn_sd * z[..., 1:], axis=-1)], axis=-1
+        )
     out = np.empty(u.shape[:-1] + (2 * u.shape[-1],))
     out[..., 0::2] = np.cos(ang)
     out[..., 1::2] = np.sin(ang)
@@ -322,7 +345,8 @@ class PSOPlanner(SwarmPlanner):
     Params = PSOParams
 
     def population(self) -> int:
-        return int(self.params.particles)  # type: ignore[attr-defined]
+        p = self.params.particles  # type: ignore[attr-defined]
+        return int(p) if p else auto_size(self.planning.budget, self.model.n_uavs)
 
     def costs(self, pop: int) -> tuple[int, int]:
         return pop, pop + 1  # the initial swarm; each iteration the swarm and the gbest re-scoring
@@ -346,7 +370,11 @@ class PSOPlanner(SwarmPlanner):
             float(p.c2),
             float(p.vmax),
         )
-        init_u = random_motion(self.rng.random((n, pop, h)))
+        init_u = random_motion(
+            self.rng.random((n, pop, h)),
+            self.rng.standard_normal((n, pop, h)),
+            math.radians(p.init_turn_sd_deg),
+        )
         r1 = self.rng.random((iters, n, pop, 2 * h))
         r2 = self.rng.random((iters, n, pop, 2 * h))
         warm_u = warm_motion(ctx, warm)
