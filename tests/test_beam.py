@@ -86,8 +86,9 @@ def test_exhaustive_width_is_the_brute_force_optimum(seed, n, h, k, wide):
     vis = np.zeros(ctx.nx * ctx.ny, dtype=np.int64)
     buf = np.empty(max(1, ctx.foot_size), dtype=np.int64)
     w = exhaustive_width(h, k)
-    _, _, _, j_nb, ev = beam_one_nb(ctx, 0, w, h, occ, pos, vis, buf)
-    _, _, _, j_np, ev_np = beam_one_np(ctx, 0, w, h, occ, pos)
+    big = 10**9
+    _, _, _, j_nb, ev = beam_one_nb(ctx, 0, w, big, h, occ, pos, vis, buf)
+    _, _, _, j_np, ev_np = beam_one_np(ctx, 0, w, big, h, occ, pos)
     assert j_nb == pytest.approx(best, abs=1e-12)
     assert j_np == j_nb and ev_np == ev
     assert ev <= beam_cost(w, h, k) - 1  # duplicates from repairs are skipped, never extra
@@ -116,14 +117,17 @@ def test_planner_at_exhaustive_budget_finds_the_optimum_of_a_single_uav():
     h=st.integers(1, 5),
     k=st.integers(2, 5),
     width=st.integers(1, 6),
+    budget=st.integers(10, 400),
 )
-def test_beam_kernel_equals_reference(seed, n, h, k, width):
+def test_beam_kernel_equals_reference(seed, n, h, k, width, budget):
     rng, model, obs, ctx = context(seed, n, h, k, 90.0)
     warm = rng.integers(0, k, (n, h))
-    a = beam_search_np(ctx, width, warm)
-    b = beam_search_nb(ctx, width, warm)
+    budget = max(budget, n * (1 + beam_cost(1, h, k)))  # what the planner checks first
+    a = beam_search_np(ctx, width, budget, warm)
+    b = beam_search_nb(ctx, width, budget, warm)
     for x, y in zip(a, b, strict=True):
         np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+    assert a[-1] <= budget
 
 
 @settings(max_examples=10, deadline=None)

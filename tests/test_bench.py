@@ -42,3 +42,43 @@ def test_bench_table_and_bad_planner():
     assert out.exit_code == 0 and "mac" in out.output and "machine:" in out.output
     bad = CliRunner().invoke(main, ["bench", "-p", "nope"])
     assert bad.exit_code == 2 and "nope" in bad.output
+
+
+def test_bench_optimality_reports_fractions_of_the_beam_reference():
+    out = CliRunner().invoke(
+        main,
+        [
+            "bench",
+            "--optimality",
+            "--json",
+            "-p",
+            "pso",
+            "-p",
+            "beam",
+            "-p",
+            "greedy",
+            "--budget",
+            "300",
+            "--ref-budget",
+            "3000",
+            "--horizon",
+            "4",
+            "--seeds",
+            "1",
+        ],
+    )
+    assert out.exit_code == 0, out.output
+    rep = json.loads(out.output)
+    assert {r["planner"] for r in rep["rows"]} == {"pso", "beam", "greedy"}
+    assert len(rep["rows"]) == 3 * 3 * 2  # planners x maps x turn sets
+    for r in rep["rows"]:
+        assert r["fraction_mean"] > 0.0 and r["evaluations"] <= 300
+        if r["planner"] == "beam":  # the reference is the better of beam's two runs
+            assert r["fraction_mean"] <= 1.0
+    for e in rep["exact"]:
+        assert e["horizon"] == 4 and 0.0 < e["beam_at_budget"] <= 1.0 + 1e-12
+    table = CliRunner().invoke(
+        main, ["bench", "--optimality", "-p", "beam", "--budget", "200", "--ref-budget",
+               "400", "--horizon", "3", "--seeds", "1"],
+    )
+    assert table.exit_code == 0 and "fraction of the beam reference" in table.output

@@ -136,15 +136,25 @@ def run_optimality(
     horizon: int = 19,
     seeds: int = 3,
     exact_horizons: tuple[int, ...] = (10, 6),
+    maps: Sequence[str] | None = None,
 ) -> dict[str, Any]:
     """The two tables: ``rows`` (planner x map x turn set: mean, min fraction of the reference
     over the seeds) and ``exact`` (beam at ``budget`` vs the exhaustive search, on the horizon
-    ``exact_horizons`` gives per turn set)."""
+    ``exact_horizons`` gives per turn set, at most ``horizon``).
+
+    The reference of a map and turn set is the better of beam at ``ref_budget`` and at
+    ``budget`` (a beam search is not monotone in its width: a wider beam can prune a prefix a
+    narrower one kept).
+    """
     rows: list[dict[str, Any]] = []
     exact: list[dict[str, Any]] = []
     for mname, (prob, start, hd) in optimality_maps().items():
-        for turn, exact_horizon in zip(TURN_SETS, exact_horizons, strict=True):
+        if maps is not None and mname not in maps:
+            continue
+        for turn, exact_h in zip(TURN_SETS, exact_horizons, strict=True):
+            exact_horizon = min(exact_h, horizon)
             ref, _, ref_s = plan_utility("beam", prob, start, hd, turn, horizon, ref_budget)
+            ref = max(ref, plan_utility("beam", prob, start, hd, turn, horizon, budget)[0])
             for name in planners:
                 fr, ev, secs = [], [], []
                 for s in range(seeds if name not in ("beam", "greedy") else 1):

@@ -7,6 +7,7 @@ import json
 import click
 
 from ..bench import SWARM, format_report, run_bench
+from ..optimality import CONTESTANTS, format_optimality, run_optimality
 from ..planners import get_planner_class
 
 
@@ -35,6 +36,40 @@ from ..planners import get_planner_class
 )
 @click.option("--scenario", default="paper-s2", show_default=True, help="scenario to time on")
 @click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0))
+@click.option(
+    "--optimality",
+    is_flag=True,
+    help="instead of timing: each optimiser's plan as a fraction of the beam reference on "
+    "single-UAV static maps (see docs/performance.md)",
+)
+@click.option(
+    "--budget",
+    default=10_000,
+    show_default=True,
+    type=click.IntRange(min=1, max=10_000_000),
+    help="--optimality: evaluations per decision of the contestants",
+)
+@click.option(
+    "--ref-budget",
+    default=1_000_000,
+    show_default=True,
+    type=click.IntRange(min=1, max=10_000_000),
+    help="--optimality: evaluations of the beam reference",
+)
+@click.option(
+    "--horizon",
+    default=19,
+    show_default=True,
+    type=click.IntRange(min=1, max=50),
+    help="--optimality: moves per plan",
+)
+@click.option(
+    "--seeds",
+    default=3,
+    show_default=True,
+    type=click.IntRange(min=1),
+    help="--optimality: seeds per randomised planner",
+)
 def bench(
     as_json: bool,
     planners: tuple[str, ...],
@@ -42,12 +77,24 @@ def bench(
     reference_decisions: int,
     scenario: str,
     seed: int,
+    optimality: bool,
+    budget: int,
+    ref_budget: int,
+    horizon: int,
+    seeds: int,
 ) -> None:
     """Time the planners: ms per decision (median, p90), ns per candidate-path step, and the
-    speed-up of the compiled kernels over the NumPy reference, with the machine."""
-    names = planners or SWARM
+    speed-up of the compiled kernels over the NumPy reference, with the machine.  With
+    --optimality: how close each optimiser gets to the best plan instead."""
+    names = planners or (CONTESTANTS if optimality else SWARM)
     for n in names:
         get_planner_class(n)  # unknown names: exit 2 with the registered list
+    if optimality:
+        rep = run_optimality(
+            names, budget=budget, ref_budget=ref_budget, horizon=horizon, seeds=seeds
+        )
+        click.echo(json.dumps(rep) if as_json else format_optimality(rep))
+        return
     rep = run_bench(names, scenario, decisions, reference_decisions, seed)
     if as_json:
         click.echo(json.dumps(rep))

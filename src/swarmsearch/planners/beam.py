@@ -19,10 +19,13 @@ the repaired action; it is skipped and not scored (nor counted).
 
 Budget (``planning.budget`` evaluations per decision, one evaluation = one plan or prefix
 scored, as for the other optimisers): per UAV 1 (the incumbent) + sum over l = 1..H of
-min(W, K^(l-1))·K children, plus the final pass of one evaluation per UAV.  Without ``width``
-the beam is the widest that fits the budget (at most K^(H-1), the exhaustive width); a given
-``width`` is a cap, narrowed when the budget cannot pay for it.  Skipped duplicates leave part
-of the budget unspent.  Same inputs, same plan: beam search has no randomness.
+min(W, K^(l-1))·K children, plus the final pass of one evaluation per UAV.  The width is
+derived from the budget: at each level, as wide as the evaluations left to this UAV pay for at
+the worst case of the levels still to grow (so never over budget), at most ``width`` when given
+and at most K^(H-1), the exhaustive width.  Duplicates skipped at one level widen the next; what
+one UAV leaves unspent goes to the next.  :meth:`BeamPlanner.width` is the width the worst case
+guarantees at every level (0: the budget cannot pay for a beam of 1, and the warm start is
+flown).  Same inputs, same plan: beam search has no randomness.
 """
 
 from __future__ import annotations
@@ -79,6 +82,15 @@ def beam_cost(width: int, horizon: int, k: int) -> int:
 def exhaustive_width(horizon: int, k: int) -> int:
     """The width from which the beam keeps every prefix: K^(H-1)."""
     return int(k ** (horizon - 1))
+
+
+@njit(cache=True)
+def next_width(cap, left, levels, k):
+    """The width of the next level: as wide as the evaluations ``left`` pay for over the
+    ``levels`` still to grow (K children per kept prefix each), at most ``cap``, at least 1."""
+    if levels <= 0:
+        return cap
+    return max(1, min(cap, left // (levels * k)))
 
 
 def width_for_budget(budget: int, n_uavs: int, horizon: int, k: int, cap: int | None) -> int:
@@ -212,8 +224,9 @@ def greedy_tail_nb(ctx, i, acts, pos, hid, ln, seen, out):
 
 
 @njit(cache=True)
-def beam_one_nb(ctx, i, width, h_len, occ, opos, vis, buf):
-    """Beam search of UAV i's plan against ``occ``/``opos`` (i's own plan taken out).
+def beam_one_nb(ctx, i, cap, budget, h_len, occ, opos, vis, buf):
+    """Beam search of UAV i's plan against ``occ``/``opos`` (i's own plan taken out), with at
+    most ``budget`` evaluations and widths at most ``cap`` (see :func:`next_width`).
 
     Returns (acts [H], pos [H, 2], hid [H], J, evaluations).
     """
@@ -266,6 +279,7 @@ def beam_one_nb(ctx, i, width, h_len, occ, opos, vis, buf):
             best_a[:] = f_acts[q]
             best_p[:, :] = f_pos[q]
             best_h[:] = f_hid[q]
+        width = next_width(cap, budget - evals, h_len - ln, kk)
         if m > width:  # pruning: keep the best prefix per end state (cell, heading) first
             order = distinct_first_nb(
                 order, c_pos[:m], c_hid[:m], ctx.cell, ctx.nx, ctx.ny, ctx.joff
@@ -280,8 +294,9 @@ def beam_one_nb(ctx, i, width, h_len, occ, opos, vis, buf):
 
 
 @njit(cache=True)
-def beam_search_nb(ctx, width, warm):
-    """The beam search of one decision (see the module docstring).
+def beam_search_nb(ctx, cap, budget, warm):
+    """The beam search of one decision with at most ``budget`` evaluations (see the module
+    docstring); the evaluations one UAV leaves unspent go to the next ones.
 
     Returns (plan [N, H], pos [N, H, 2], J [N], terms [N, 4], convergence [1], evaluations).
     """
@@ -293,11 +308,16 @@ def beam_search_nb(ctx, width, warm):
     one_t = np.empty((1, 4))
     evals = 0
     n_alive = 0
+    for i in range(n):
+        if ctx.alive[i]:
+            n_alive += 1
+    left = n_alive
     tot = 0.0
     for i in range(n):
         if not ctx.alive[i]:
             continue
-        n_alive += 1
+        mine = (budget - n_alive - evals) // left - 1  # the final pass, then the incumbent
+        left -= 1
         occ_update_nb(ctx, occ, pos[i], -1)
         oon = others_mask_nb(ctx, i)
         utility_many_nb(
@@ -315,7 +335,9 @@ def beam_search_nb(ctx, width, warm):
             one_t,
         )
         evals += 1
-        b_acts, b_pos, b_hid, bj, ev = beam_one_nb(ctx, i, width, h_len, occ, pos, vis, buf)
+        b_acts, b_pos, b_hid, bj, ev = beam_one_nb(
+            ctx, i, cap, mine, h_len, occ, pos, vis, buf
+        )
         evals += ev
         if bj >= one_j[0]:
             acts[i, :] = b_acts
@@ -384,7 +406,7 @@ def greedy_tail_np(ctx: Context, i: int, acts, pos, hid, h_len: int) -> np.ndarr
     return out
 
 
-def beam_one_np(ctx: Context, i: int, width: int, h_len: int, occ, opos):
+def beam_one_np(ctx: Context, i: int, cap: int, budget: int, h_len: int, occ, opos):
     """NumPy reference of :func:`beam_one_nb`."""
     kk = ctx.n_actions
     oon = others_mask_np(ctx, i)
@@ -392,7 +414,7 @@ def beam_one_np(ctx: Context, i: int, width: int, h_len: int, occ, opos):
     evals = 0
     best = None
     best_j = -np.inf
-    for _ln in range(1, h_len + 1):
+    for ln in range(1, h_len + 1):
         c_in = np.concatenate(
             [np.repeat(beam, kk, axis=0), np.tile(np.arange(kk), beam.shape[0])[:, None]], axis=1
         )
@@ -409,6 +431,7 @@ def beam_one_np(ctx: Context, i: int, width: int, h_len: int, occ, opos):
             q = order[0]
             best_j = float(cj[q])
             best = (f_acts[q].copy(), f_pos[q].copy(), f_hid[q].copy())
+        width = next_width(cap, budget - evals, h_len - ln, kk)
         if order.shape[0] > width:
             order = distinct_first_np(ctx, order, c_pos, c_hid)
         beam = c_acts[order[:width]]
@@ -416,14 +439,17 @@ def beam_one_np(ctx: Context, i: int, width: int, h_len: int, occ, opos):
     return best[0], best[1], best[2], best_j, evals
 
 
-def beam_search_np(ctx: Context, width: int, warm: np.ndarray):
+def beam_search_np(ctx: Context, cap: int, budget: int, warm: np.ndarray):
     """NumPy reference of :func:`beam_search_nb` (same inputs, same results)."""
     n, h_len = warm.shape
     acts, pos, hid, occ = init_incumbents_np(ctx, warm)
     evals = 0
     alive = np.flatnonzero(ctx.alive)
+    left = alive.size
     tot = 0.0
     for i in alive:
+        mine = (budget - alive.size - evals) // left - 1
+        left -= 1
         occ_update_np(ctx, occ, pos[i], -1)
         wj, _ = utility_batch_np(
             ctx,
@@ -436,7 +462,7 @@ def beam_search_np(ctx: Context, width: int, warm: np.ndarray):
             others_mask_np(ctx, i),
         )
         evals += 1
-        b_acts, b_pos, b_hid, bj, ev = beam_one_np(ctx, i, width, h_len, occ, pos)
+        b_acts, b_pos, b_hid, bj, ev = beam_one_np(ctx, i, cap, mine, h_len, occ, pos)
         evals += ev
         if bj >= wj[0]:
             acts[i], pos[i], hid[i] = b_acts, b_pos, b_hid
@@ -470,6 +496,12 @@ class BeamPlanner(SwarmPlanner):
             self.params.width,  # type: ignore[attr-defined]
         )
 
+    def cap(self) -> int:
+        """The widest beam this planner may use: ``width``, else K^(H-1)."""
+        top = exhaustive_width(self.planning.horizon, self.model.n_actions)
+        w = self.params.width  # type: ignore[attr-defined]
+        return min(w, top) if w else top
+
     def schedule(self) -> tuple[int, int]:
         w = self.width()
         return w, 1 if w else 0
@@ -483,5 +515,5 @@ class BeamPlanner(SwarmPlanner):
                 acts, pos, util, terms, np.zeros(0), int(ctx.alive.sum()) if final else 0
             )
         fn = beam_search_nb if nb else beam_search_np
-        acts, pos, util, terms, conv, ev = fn(ctx, int(pop), warm)
+        acts, pos, util, terms, conv, ev = fn(ctx, self.cap(), int(self.planning.budget), warm)
         return SearchResult(acts, pos, util, terms, conv, int(ev))
