@@ -1,0 +1,133 @@
+"""Issue 8's optimiser defects, pinned: PSO's motion decoding, the ant colonies' pheromone that
+steers, populations that grow with the budget, and (slow) each optimiser near the beam optimum."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import swarmsearch
+from swarmsearch.api import build_model, build_observation
+from swarmsearch.config import UtilitySpec
+from swarmsearch.core.utility import build_context
+from swarmsearch.optimality import PURE_DETECTION, optimality_maps, plan_utility
+from swarmsearch.planners.pso import (
+    auto_size,
+    motion_actions_nb,
+    motion_actions_np,
+    random_motion,
+    warm_motion,
+)
+
+
+def wide_context(horizon=3):
+    model = build_model(10, 10, 1, cell_km=1.0, turn_choices=9, max_turn_deg=180.0, margin_km=3.0)
+    obs = build_observation(model, np.zeros((1, 10, 10)), np.array([[5.0, 5.0]]), [math.pi / 2])
+    return model, build_context(model, obs, UtilitySpec(), horizon)
+
+
+def test_motion_vectors_ask_for_headings_in_the_map_frame():
+    """Heading north with turns -180..180 in 45° steps (index 4 straight): east is a -90° turn
+    (index 2); then, heading east, north-east is +45° (index 5); then (0, 0) keeps the heading."""
+    model, ctx = wide_context()
+    x = np.array([[1.0, 0.0, 0.7, 0.7, 0.0, 0.0]])
+    out = np.empty((1, 3), dtype=np.int64)
+    motion_actions_nb(ctx, 0, x, out)
+    assert out.tolist() == [[2, 5, 4]]
+    np.testing.assert_array_equal(motion_actions_np(ctx, 0, x), out)
+    # a bound-clipped component asks for a diagonal, never for a U-turn by itself
+    x = np.array([[1.0, 1.0, -1.0, 1.0, -1.0, -1.0]])
+    motion_actions_nb(ctx, 0, x, out)
+    assert out.tolist() == [[3, 6, 6]]  # NE (-45°), NW (+90°), SW (+90°)
+
+
+def test_warm_motion_round_trips_a_plan():
+    model, ctx = wide_context(5)
+    acts = np.array([[4, 2, 6, 5, 3]])
+    out = np.empty((1, 5), dtype=np.int64)
+    motion_actions_nb(ctx, 0, warm_motion(ctx, acts), out)
+    np.testing.assert_array_equal(out, acts)
+
+
+def test_random_motion_walks_turn_gradually():
+    rng = np.random.default_rng(0)
+    m = random_motion(rng.random((200, 6)), rng.standard_normal((200, 6)), math.radians(10.0))
+    ang = np.arctan2(m[:, 1::2], m[:, 0::2])
+    turn = np.abs((np.diff(ang, axis=1) + np.pi) % (2 * np.pi) - np.pi)
+    assert np.median(turn) < math.radians(15.0)  # N(0, 10°) per step, not uniform headings
+    np.testing.assert_allclose(np.hypot(m[:, 0::2], m[:, 1::2]), 1.0)
+    flat = random_motion(rng.random((200, 6)))
+    turn_u = np.abs((np.diff(np.arctan2(flat[:, 1::2], flat[:, 0::2]), axis=1) + np.pi) % 6.2832)
+    assert np.median(turn_u) > math.radians(45.0)
+
+
+def test_populations_grow_with_the_budget():
+    assert auto_size(600, 4) == 12
+    assert auto_size(10_000, 1) == 100
+    assert auto_size(10, 4) == 10 and auto_size(10**7, 1) == 1000
+
+
+def two_blobs():
+    prob, start, hd = optimality_maps()["two-gaussian"]
+    return prob, start, hd
+
+
+@pytest.mark.parametrize("name", ["mac", "ri-mac"])
+def test_the_pheromone_steers_the_ants(name):
+    """alpha = 0 (pheromone ignored) and alpha = 1 give different plans, and after a decision
+    the incumbent's cells hold far more pheromone than tau_min."""
+    prob, start, hd = two_blobs()
+    kw = dict(max_turn_deg=180.0, turn_choices=9, horizon=10, budget=3000, utility=PURE_DETECTION)
+    a = swarmsearch.plan(prob, [start], [hd], planner=name, params={"alpha": 0.0}, **kw)
+    b = swarmsearch.plan(prob, [start], [hd], planner=name, **kw)
+    assert not np.array_equal(a.plan, b.plan)
+    tau = b.planner._tau[0]
+    assert tau.max() > 5 * b.planner.params.tau_min
+    # more ants change the result too (each ant's path is not a function of its random numbers
+    # alone)
+    c = swarmsearch.plan(prob, [start], [hd], planner=name, params={"ants": 20}, **kw)
+    assert not np.array_equal(c.plan, b.plan)
+
+
+def test_pso_plans_are_not_u_turn_heavy_with_wide_turn_sets():
+    prob, start, hd = two_blobs()
+    res = swarmsearch.plan(
+        prob,
+        [start],
+        [hd],
+        planner="pso",
+        max_turn_deg=180.0,
+        turn_choices=9,
+        horizon=19,
+        budget=10_000,
+        utility=PURE_DETECTION,
+    )
+    u_turns = np.isin(res.plan[0], [0, 8]).sum()
+    assert u_turns <= 2, res.plan
+    beam = swarmsearch.plan(
+        prob,
+        [start],
+        [hd],
+        planner="beam",
+        max_turn_deg=180.0,
+        turn_choices=9,
+        horizon=19,
+        budget=10_000,
+        utility=PURE_DETECTION,
+    )
+    assert res.utility > 0.75 * beam.utility  # 0.36 before issue 8
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "name,target", [("pso", 0.9), ("abc", 0.85), ("mac", 0.9), ("ri-mac", 0.8)]
+)
+def test_each_optimiser_near_the_beam_optimum_at_1e4_evaluations(name, target):
+    """The optimality benchmark's hardest case (two blobs, all 8 headings), 3 seeds."""
+    prob, start, hd = two_blobs()
+    turn = (180.0, 9)
+    ref = max(plan_utility("beam", prob, start, hd, turn, 19, b)[0] for b in (10_000, 200_000))
+    got = [plan_utility(name, prob, start, hd, turn, 19, 10_000, seed=s)[0] for s in range(3)]
+    assert np.mean(got) / ref >= target, (np.array(got) / ref).round(3)
