@@ -318,9 +318,9 @@ def test_abc_kernel_equals_reference(seed, n, h, k):
         warm_motion(ctx, warm),
         random_motion(rng.random((n, 4, h))),
         rng.random((3, n, 4, 2)),
-        rng.standard_normal((3, n, 4)),
+        rng.standard_normal((3, n, 4, 2)),
         rng.random((3, n, 4, 2)),
-        rng.standard_normal((3, n, 4)),
+        rng.standard_normal((3, n, 4, 2)),
         random_motion(rng.random((3, n, h))),
         warm,
     )

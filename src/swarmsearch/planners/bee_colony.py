@@ -6,9 +6,11 @@ as for ``pso``; the encoding of heading changes before issue 8 asked for U-turns
 with wide turn sets), decoded into feasible discrete moves.  One colony of SN sources per UAV.
 Each cycle:
 
-* employed bees: for source s, a random partner k != s and a random dimension j; the candidate
-  takes x_j ~ N(mu, sd) with mu = (x_sj + x_kj)/2 and sd = |x_sj - x_kj|, floored at the
-  threshold ``tsd`` so that a converged pair still moves (Babaoglu's TSD); greedy replacement;
+* employed bees: for source s, a random partner k != s and a random step j; each component of
+  step j's motion vector takes x ~ N(mu, sd) with mu = (x_sj + x_kj)/2 and sd = |x_sj - x_kj|,
+  floored at the threshold ``tsd`` so that a converged pair still moves (Babaoglu's TSD); greedy
+  replacement.  (A dimension of the problem is a step; drawing one component at a time, or a
+  heading change as before issue 8, moved a plan too little or, with wide turn sets, to U-turns);
 * onlooker bees: SN onlookers pick sources in proportion to their (shifted) utility and draw the
   candidate from N((x_sj + g_j)/2, max(|x_sj - g_j|, tsd)), g the colony's global best
   (the global-best guidance of the onlooker phase); greedy replacement;
@@ -89,7 +91,7 @@ def abc_search_nb(ctx, cfg, warm_u, init_u, emp_u, emp_z, onl_u, onl_z, scout_u,
 
     Args:
         warm_u: [N, H].  init_u: [N, SN, H].  emp_u: [T, N, SN, 2] (partner, dimension);
-        emp_z: [T, N, SN] standard normals; onl_u: [T, N, SN, 2] (source, dimension); onl_z;
+        emp_z: [T, N, SN, 2] standard normals; onl_u: [T, N, SN, 2] (source, step); onl_z;
         scout_u: [T, N, H].  warm: [N, H] actions.
     """
     n, h_len = warm.shape
@@ -113,6 +115,7 @@ def abc_search_nb(ctx, cfg, warm_u, init_u, emp_u, emp_z, onl_u, onl_z, scout_u,
     cj = np.empty(sn)
     ct = np.empty((sn, 4))
     sel = np.empty(sn, dtype=np.int64)
+    other2 = np.empty(2)
     conv = np.zeros(cfg.iters)
     evals = 0
     n_alive = 0
@@ -155,9 +158,9 @@ def abc_search_nb(ctx, cfg, warm_u, init_u, emp_u, emp_z, onl_u, onl_z, scout_u,
                         k = min(int(emp_u[t, i, s, 0] * (sn - 1)), sn - 2)
                         if k >= s:
                             k += 1
-                        j = min(int(emp_u[t, i, s, 1] * dim), dim - 1)
-                        other = x[i, k, j]
-                        z = emp_z[t, i, s]
+                        j = min(int(emp_u[t, i, s, 1] * h_len), h_len - 1)
+                        for c in range(2):
+                            other2[c] = x[i, k, 2 * j + c]
                     else:  # onlooker: a source by roulette on the shifted utility, and gbest
                         tot = 0.0
                         for q in range(sn):
@@ -170,16 +173,18 @@ def abc_search_nb(ctx, cfg, warm_u, init_u, emp_u, emp_z, onl_u, onl_z, scout_u,
                             if acc >= target:
                                 src = q
                                 break
-                        j = min(int(onl_u[t, i, s, 1] * dim), dim - 1)
-                        other = g[i, j]
-                        z = onl_z[t, i, s]
+                        j = min(int(onl_u[t, i, s, 1] * h_len), h_len - 1)
+                        for c in range(2):
+                            other2[c] = g[i, 2 * j + c]
                     sel[s] = src
-                    mine = x[i, src, j]
-                    mu = (mine + other) / 2.0
-                    sd = max(abs(mine - other), cfg.tsd)
                     for d in range(dim):
                         cand[s, d] = x[i, src, d]
-                    cand[s, j] = min(max(mu + sd * z, -1.0), 1.0)
+                    for c in range(2):  # both components of step j's motion vector
+                        mine = x[i, src, 2 * j + c]
+                        mu = (mine + other2[c]) / 2.0
+                        sd = max(abs(mine - other2[c]), cfg.tsd)
+                        z = emp_z[t, i, s, c] if phase == 0 else onl_z[t, i, s, c]
+                        cand[s, 2 * j + c] = min(max(mu + sd * z, -1.0), 1.0)
                 motion_actions_nb(ctx, i, cand, c_in)
                 decode_many_nb(ctx, i, c_in, c_acts, c_pos, c_hid)
                 utility_many_nb(ctx, i, c_pos, c_hid, c_acts, occ, pos, oon, vis, buf, cj, ct)
@@ -288,8 +293,8 @@ def abc_search_np(
                     src = rows.copy()
                     k = np.minimum((emp_u[t, i, :, 0] * (sn - 1)).astype(np.int64), sn - 2)
                     k = np.where(k >= rows, k + 1, k)
-                    j = np.minimum((emp_u[t, i, :, 1] * dim).astype(np.int64), dim - 1)
-                    other = x[i, k, j]
+                    j = np.minimum((emp_u[t, i, :, 1] * h_len).astype(np.int64), h_len - 1)
+                    other = np.stack([x[i, k, 2 * j], x[i, k, 2 * j + 1]], axis=1)
                     z = emp_z[t, i]
                 else:
                     w = fit[i] - cfg.j_floor
@@ -297,14 +302,15 @@ def abc_search_np(
                     target = onl_u[t, i, :, 0] * cum[-1]
                     hit = cum[None, :] >= target[:, None]
                     src = np.where(hit.any(axis=1), np.argmax(hit, axis=1), sn - 1)
-                    j = np.minimum((onl_u[t, i, :, 1] * dim).astype(np.int64), dim - 1)
-                    other = g[i, j]
+                    j = np.minimum((onl_u[t, i, :, 1] * h_len).astype(np.int64), h_len - 1)
+                    other = np.stack([g[i, 2 * j], g[i, 2 * j + 1]], axis=1)
                     z = onl_z[t, i]
-                mine = x[i, src, j]
-                mu = (mine + other) / 2.0
-                sd = np.maximum(np.abs(mine - other), cfg.tsd)
                 cand = x[i, src].copy()
-                cand[rows, j] = np.minimum(np.maximum(mu + sd * z, -1.0), 1.0)
+                for c in range(2):
+                    mine = x[i, src, 2 * j + c]
+                    mu = (mine + other[:, c]) / 2.0
+                    sd = np.maximum(np.abs(mine - other[:, c]), cfg.tsd)
+                    cand[rows, 2 * j + c] = np.minimum(np.maximum(mu + sd * z[:, c], -1.0), 1.0)
                 ca, cp, ch, cj = score(i, cand)
                 evals += sn
                 for s in range(sn):
@@ -370,9 +376,9 @@ class ABCPlanner(SwarmPlanner):
         sd = math.radians(p.init_turn_sd_deg)
         init_u = random_motion(r.random((n, pop, h)), r.standard_normal((n, pop, h)), sd)
         emp_u = r.random((iters, n, pop, 2))
-        emp_z = r.standard_normal((iters, n, pop))
+        emp_z = r.standard_normal((iters, n, pop, 2))
         onl_u = r.random((iters, n, pop, 2))
-        onl_z = r.standard_normal((iters, n, pop))
+        onl_z = r.standard_normal((iters, n, pop, 2))
         scout_u = random_motion(r.random((iters, n, h)), r.standard_normal((iters, n, h)), sd)
         fn = abc_search_nb if nb else abc_search_np
         acts, pos, util, terms, conv, ev = fn(
