@@ -1,18 +1,24 @@
 """``beam``: deterministic beam search over action sequences, the strong reference optimiser.
 
 For each living UAV in turn (Gauss-Seidel, against the other UAVs' incumbent plans, as the
-swarm planners do), the plans are grown one step at a time: every kept prefix of length l is
-extended by every one of the K actions, the children are decoded into feasible paths
-(:mod:`swarmsearch.core.paths`) and scored by the utility of the prefix, and the W best
-children (W the beam width) are kept for the next step.  After H steps the best full plan is
-compared with the incumbent (the warm start) and the better one is kept.
+swarm planners do), plans are grown one step at a time: every kept prefix of length l is
+extended by every one of the K actions and the children are decoded into feasible paths
+(:mod:`swarmsearch.core.paths`).  Each child is completed to H steps by a greedy tail (at each
+later step the allowed move whose cell adds the most look value, earlier looks of the plan
+discounted: :func:`greedy_tail_nb`) and the completed plan is scored, so prefixes are ranked by
+the utility of a whole plan they can lead to: a lower bound on their best completion, in the
+same units at every length, whatever the utility.  The W best children (W the beam width) are
+kept, the best child of each end state (cell, heading) first (:func:`distinct_first_nb`) so that
+the beam holds diverse prefixes rather than near-copies.  The best completed plan scored at any
+level is the result, kept when it beats the incumbent (the warm start).
 
-Prefixes of one length are compared by the utility of the prefix itself: the utility kernel
-scores a plan of any length l <= H with the same normalisers (the revenue by the horizon's
-H x best look, the costs per step), so two prefixes of equal length are ranked as their full
-utilities would be if the plan stopped there.  With W >= K^(H-1) every prefix is kept and the
-search is exhaustive: the result is the best plan of the UAV against the others' plans (exact;
-tested against brute force).
+Ranking a prefix by the utility of the prefix alone (the kernel scores plans of any length with
+the same normalisers, so equal lengths are comparable) was the first version: it kept the
+prefixes that grabbed value early and missed plans that cross empty water first (0.39 of a 0.47
+optimum even at 10^6 evaluations on the two-Gaussian map of ``bench --optimality``).
+
+With W >= K^(H-1) nothing is pruned and the search is exhaustive: the result is the best plan
+of the UAV against the others' plans (exact; tested against brute force).
 
 A child whose last action the decoder had to repair decodes to the same path as its sibling with
 the repaired action; it is skipped and not scored (nor counted).
