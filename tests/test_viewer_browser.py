@@ -50,7 +50,8 @@ if _missing:
     pytestmark = pytest.mark.skip(reason=_missing)
 
 # a noisy world with a low confirmation threshold: within 40 steps RI-MAC declares true and false
-# contacts and selects rules, so the panel's counts are put to the test
+# contacts and selects rules, so the panel's counts are put to the test (seed 3: with issue 8's
+# optimiser fixes, seed 1's RI-MAC declares only false contacts by step 40)
 NOISY = (
     "--set", "prior.background=0.1", "--set", "sensors.camera.pf=0.2",
     "--set", "sensors.mad.pf=0.2", "--set", "tpm.confirm_threshold=0.6",
@@ -61,7 +62,7 @@ STEPS = 40
 def _run(out: Path, planner: str) -> Path:
     r = CliRunner().invoke(
         main,
-        ["run", "paper-s2", "-p", planner, "--seed", "1", "--steps", str(STEPS), *NOISY,
+        ["run", "paper-s2", "-p", planner, "--seed", "3", "--steps", str(STEPS), *NOISY,
          "--out", str(out), "--view", "-q"],
         catch_exceptions=False,
     )  # fmt: skip
