@@ -28,18 +28,20 @@ import numpy as np
 from pydantic import Field
 
 from ..core.state import Observation
-from ..core.utility import Context, look_values, utility_floor, value_to_go
+from ..core.utility import Context, look_values, smooth_value, utility_floor, value_to_go
 from .aco_search import AcoConfig, AcoMaps, aco_search_nb, aco_search_np, typed_config
 from .base import register
 from .fleet import score_warm_nb, score_warm_np
+from .pso import auto_size
 from .swarm import SearchResult, SwarmParams, SwarmPlanner
 
 
 class MACParams(SwarmParams):
     """Multi-colony ACO after Zhen, Xing & Gao (2018)."""
 
-    ants: int = Field(default=10, ge=1, le=1000)
-    """Ants per UAV sub-colony per iteration (M)."""
+    ants: int | None = Field(default=None, ge=1, le=1000)
+    """Ants per UAV sub-colony per iteration (M); default:
+    :func:`~swarmsearch.planners.pso.auto_size` of the budget (10 before issue 8)."""
     alpha: float = Field(default=1.0, ge=0.0)
     """Weight of the pheromone in the transition."""
     beta: float = Field(default=2.0, ge=0.0)
@@ -54,13 +56,26 @@ class MACParams(SwarmParams):
     tau_max: float = Field(default=10.0, gt=0.0)
     eta_floor: float = Field(default=0.05, gt=0.0)
     """Heuristic of a worthless cell (and of the turning margin), relative to the best cell's 1."""
+    eta_smooth: float | None = Field(default=0.5, ge=0.0, le=1.0)
+    """Share of the heuristic given to the probability mass nearby (a smoothed map); None: the
+    utility's terminal_share and value-to-go map (before issue 8: with terminal_share = 0 the
+    ants saw only the next cell's value and wandered the empty water)."""
+    elite: float = Field(default=1.0, ge=0.0)
+    """Elitist deposit: the colony's best plan so far also lays elite x its deposit each
+    iteration (0: off, the behaviour before issue 8)."""
+    deposit_unit: Literal["incumbent", "utility"] = "incumbent"
+    """Unit of the deposit's utility difference: ``incumbent``: the colony's best plan's
+    difference (so the best plan lays Q/H a cell whatever the utility's scale); ``utility``: 1
+    (the literal reading, before issue 8: with utilities ~0.1-0.5 the deposit was so small
+    against tau_0 and evaporation that the pheromone sat at tau_min and did not steer)."""
 
 
 class RIMACParams(SwarmParams):
     """Rule-inspired multi-ant colony (Section 3)."""
 
-    ants: int = Field(default=10, ge=1, le=1000)
-    """Ants per UAV sub-colony per iteration (M)."""
+    ants: int | None = Field(default=None, ge=1, le=1000)
+    """Ants per UAV sub-colony per iteration (M); default:
+    :func:`~swarmsearch.planners.pso.auto_size` of the budget (10 before issue 8)."""
     alpha: float = Field(default=1.0, ge=0.0)
     """Importance of the pheromone (eq 23)."""
     beta: float = Field(default=2.0, ge=0.0)
@@ -89,6 +104,14 @@ class RIMACParams(SwarmParams):
     """delta_0 of eq 27: weight of the deposit on the whole plan."""
     delta1: float = Field(default=1.0, ge=0.0)
     """delta_1 of eq 27: weight of the extra deposit on hp cells while a rule is active."""
+    elite: float = Field(default=1.0, ge=0.0)
+    """Elitist deposit: the colony's best plan so far also lays elite x its deposit each
+    iteration (0: off, the behaviour before issue 8)."""
+    deposit_unit: Literal["incumbent", "utility"] = "incumbent"
+    """Unit of the deposit's utility difference: ``incumbent``: the colony's best plan's
+    difference (so the best plan lays Q/H a cell whatever the utility's scale); ``utility``: 1
+    (the literal reading, before issue 8: with utilities ~0.1-0.5 the deposit was so small
+    against tau_0 and evaporation that the pheromone sat at tau_min and did not steer)."""
     deposit: Literal["relative", "paper"] = "relative"
     """What an ant's deposit is proportional to (eq 27): ``paper``: J - J_floor (its utility made
     non-negative); ``relative``: J minus the iteration's worst ant (which deposits nothing)."""
@@ -99,14 +122,24 @@ class RIMACParams(SwarmParams):
     heuristic: Literal["revenue", "paper"] = "revenue"
     """``revenue``: cell-dependent expected detection revenue; ``paper``: eq 24 literally."""
     eta_floor: float = Field(default=0.05, gt=0.0)
+    eta_smooth: float | None = Field(default=0.5, ge=0.0, le=1.0)
+    """Share of the heuristic given to the probability mass nearby (a smoothed map); None: the
+    utility's terminal_share and value-to-go map (before issue 8: with terminal_share = 0 the
+    ants saw only the next cell's value and wandered the empty water)."""
     phi_min: float = Field(default=0.1, gt=0.0)
     phi_max: float = Field(default=10.0, gt=0.0)
 
 
 def revenue_heuristic(
-    planner: SwarmPlanner, obs: Observation, ctx: Context, floor: float
+    planner: SwarmPlanner, obs: Observation, ctx: Context, floor: float, smooth: float | None = None
 ) -> np.ndarray:
-    """[N, ncell] eta: unweighted look value blended with its smoothed map, in [floor, 1+floor]."""
+    """[N, ncell] eta: unweighted look value blended with a smoothed map, in [floor, 1+floor].
+
+    ``smooth`` is the smoothed map's share; None: the utility's terminal_share with the map the
+    utility reads beyond the horizon (the reading before issue 8); a number: that share of the
+    probability mass nearby (``sum`` kernel at terminal_scale_km), whatever the utility, so the
+    ants are drawn across empty water towards the mass even when the utility has no value to go.
+    """
     m = planner.model
     spec = planner.planning.utility
     tpm = np.asarray(obs.tpm, dtype=float)
@@ -122,15 +155,23 @@ def revenue_heuristic(
     ).reshape(tpm.shape[0], -1)
     vsum = ctx.carries.astype(float) @ val
     eta = np.empty_like(vsum)
-    zeta = ctx.zeta
+    share = ctx.zeta if smooth is None else smooth
     done: dict[bytes, np.ndarray] = {}
     for i in range(vsum.shape[0]):
         key = ctx.carries[i].tobytes()  # UAVs with the same sensors share one map
         if key not in done:
             top = vsum[i].max()
             v = vsum[i] / top if top > 0 else vsum[i]
-            sm = value_to_go(vsum[i].reshape(ctx.nx, ctx.ny), ctx.cell, spec).reshape(-1)
-            done[key] = floor + (1.0 - zeta) * v + zeta * sm
+            grid = vsum[i].reshape(ctx.nx, ctx.ny)
+            if smooth is None:
+                sm = value_to_go(grid, ctx.cell, spec).reshape(-1)
+            elif share > 0.0:
+                sm = smooth_value(grid, ctx.cell, spec.terminal_scale_km, "sum").reshape(-1)
+                top_s = sm.max()
+                sm = sm / top_s if top_s > 0 else sm
+            else:
+                sm = np.zeros_like(v)
+            done[key] = floor + (1.0 - share) * v + share * sm
         eta[i] = done[key]
     return eta
 
@@ -173,7 +214,8 @@ class AntColonyPlanner(SwarmPlanner):
         self._regions_key: int | None = None
 
     def population(self) -> int:
-        return int(self.params.ants)  # type: ignore[attr-defined]
+        p = self.params.ants  # type: ignore[attr-defined]
+        return int(p) if p else auto_size(self.planning.budget, self.model.n_uavs)
 
     def costs(self, pop: int) -> tuple[int, int]:
         return 0, pop + 1  # the ants and the incumbent's re-scoring
@@ -251,11 +293,13 @@ class MACPlanner(AntColonyPlanner):
             phi_max=1.0,
             j_floor=utility_floor(ctx),
             rel_deposit=False,
+            scale_deposit=p.deposit_unit == "incumbent",
+            elite=p.elite,
         )
 
     def _maps(self, ctx, obs) -> AcoMaps:
         p: MACParams = self.params  # type: ignore[assignment]
-        eta = revenue_heuristic(self, obs, ctx, p.eta_floor)
+        eta = revenue_heuristic(self, obs, ctx, p.eta_floor, p.eta_smooth)
         ncell = ctx.nx * ctx.ny
         return AcoMaps(
             eta_b=eta**p.beta,
@@ -326,6 +370,8 @@ class RIMACPlanner(AntColonyPlanner):
             phi_max=p.phi_max,
             j_floor=utility_floor(ctx),
             rel_deposit=p.deposit == "relative",
+            scale_deposit=p.deposit_unit == "incumbent",
+            elite=p.elite,
         )
 
     def _maps(self, ctx, obs) -> AcoMaps:
@@ -337,7 +383,7 @@ class RIMACPlanner(AntColonyPlanner):
             eta = np.full((ctx.n_uavs, ncell), eta_c)
             margin = eta_c
         else:
-            eta = revenue_heuristic(self, obs, ctx, p.eta_floor)
+            eta = revenue_heuristic(self, obs, ctx, p.eta_floor, p.eta_smooth)
             margin = p.eta_floor
         lam = self._lambda(ctx, obs)
         cells, fac, mask = threatened_cells(ctx, p.dtau0, p.threat_decrement)

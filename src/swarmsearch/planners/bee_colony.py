@@ -1,12 +1,16 @@
 """``abc``: artificial bee colony with the distribution-based update rule (Babaoglu 2015,
 Appl. Soft Comput. 34:851-861).
 
-A food source is a plan encoded as H motion values in [-1, 1] (as for ``pso``), decoded into
-feasible discrete moves.  One colony of SN sources per UAV.  Each cycle:
+A food source is a plan encoded as H motion vectors in the map's frame (2H values in [-1, 1],
+as for ``pso``; the encoding of heading changes before issue 8 asked for U-turns at the bounds
+with wide turn sets), decoded into feasible discrete moves.  One colony of SN sources per UAV.
+Each cycle:
 
-* employed bees: for source s, a random partner k != s and a random dimension j; the candidate
-  takes x_j ~ N(mu, sd) with mu = (x_sj + x_kj)/2 and sd = |x_sj - x_kj|, floored at the
-  threshold ``tsd`` so that a converged pair still moves (Babaoglu's TSD); greedy replacement;
+* employed bees: for source s, a random partner k != s and a random step j; each component of
+  step j's motion vector takes x ~ N(mu, sd) with mu = (x_sj + x_kj)/2 and sd = |x_sj - x_kj|,
+  floored at the threshold ``tsd`` so that a converged pair still moves (Babaoglu's TSD); greedy
+  replacement.  (A dimension of the problem is a step; drawing one component at a time, or a
+  heading change as before issue 8, moved a plan too little or, with wide turn sets, to U-turns);
 * onlooker bees: SN onlookers pick sources in proportion to their (shifted) utility and draw the
   candidate from N((x_sj + g_j)/2, max(|x_sj - g_j|, tsd)), g the colony's global best
   (the global-best guidance of the onlooker phase); greedy replacement;
@@ -19,13 +23,14 @@ applied in order, so the compiled kernel and the NumPy reference are the same al
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 from pydantic import Field
 
-from ..core.paths import decode_many_nb, decode_np, to_action_nb, to_action_np
+from ..core.paths import decode_many_nb, decode_np
 from ..core.utility import Context, utility_batch_np, utility_floor, utility_many_nb
 from .base import register
 from .fleet import (
@@ -42,17 +47,22 @@ from .fleet import (
     score_warm_nb,
     score_warm_np,
 )
-from .pso import warm_motion
+from .pso import auto_size, motion_actions_nb, motion_actions_np, random_motion, warm_motion
 from .swarm import SearchResult, SwarmParams, SwarmPlanner
 
 
 class ABCParams(SwarmParams):
-    food_sources: int = Field(default=8, ge=2, le=1000)
-    """Food sources (= employed bees = onlooker bees) per UAV colony (SN)."""
+    food_sources: int | None = Field(default=None, ge=2, le=1000)
+    """Food sources (= employed bees = onlooker bees) per UAV colony (SN); default: half of
+    :func:`~swarmsearch.planners.pso.auto_size` of the budget, at least 8 (each cycle scores
+    2·SN candidates); 8 before issue 8."""
     limit: int = Field(default=5, ge=1)
     """Failed trials after which a source is abandoned to a scout."""
     tsd: float = Field(default=0.1, gt=0.0)
-    """Threshold on the standard deviation of the distribution (units of max_turn)."""
+    """Threshold on the standard deviation of the distribution (motion-vector units)."""
+    init_turn_sd_deg: float = Field(default=30.0, ge=0.0, le=360.0)
+    """Initial and scout sources: random walks whose heading turns by N(0, this) degrees per
+    step (see :func:`~swarmsearch.planners.pso.random_motion`); 0: uniform headings."""
 
 
 class AbcConfig(NamedTuple):
@@ -81,23 +91,23 @@ def abc_search_nb(ctx, cfg, warm_u, init_u, emp_u, emp_z, onl_u, onl_z, scout_u,
 
     Args:
         warm_u: [N, H].  init_u: [N, SN, H].  emp_u: [T, N, SN, 2] (partner, dimension);
-        emp_z: [T, N, SN] standard normals; onl_u: [T, N, SN, 2] (source, dimension); onl_z;
+        emp_z: [T, N, SN, 2] standard normals; onl_u: [T, N, SN, 2] (source, step); onl_z;
         scout_u: [T, N, H].  warm: [N, H] actions.
     """
     n, h_len = warm.shape
+    dim = 2 * h_len
     sn = cfg.sources
-    kk = ctx.n_actions
     acts, pos, hid, occ = init_incumbents_nb(ctx, warm)
     vis = np.zeros(ctx.nx * ctx.ny, dtype=np.int64)
     buf = np.empty(max(1, ctx.foot_size), dtype=np.int64)
     one_j = np.empty(1)
     one_t = np.empty((1, 4))
-    x = np.zeros((n, sn, h_len))
+    x = np.zeros((n, sn, dim))
     fit = np.full((n, sn), -np.inf)
     trials = np.zeros((n, sn), dtype=np.int64)
-    g = np.zeros((n, h_len))
+    g = np.zeros((n, dim))
     gj = np.full(n, -np.inf)
-    cand = np.empty((sn, h_len))
+    cand = np.empty((sn, dim))
     c_in = np.empty((sn, h_len), dtype=np.int64)
     c_acts = np.empty((sn, h_len), dtype=np.int64)
     c_pos = np.empty((sn, h_len, 2))
@@ -105,6 +115,7 @@ def abc_search_nb(ctx, cfg, warm_u, init_u, emp_u, emp_z, onl_u, onl_z, scout_u,
     cj = np.empty(sn)
     ct = np.empty((sn, 4))
     sel = np.empty(sn, dtype=np.int64)
+    other2 = np.empty(2)
     conv = np.zeros(cfg.iters)
     evals = 0
     n_alive = 0
@@ -113,9 +124,9 @@ def abc_search_nb(ctx, cfg, warm_u, init_u, emp_u, emp_z, onl_u, onl_z, scout_u,
             continue
         n_alive += 1
         for s in range(sn):
-            for h in range(h_len):
-                x[i, s, h] = warm_u[i, h] if s == 0 else -1.0 + 2.0 * init_u[i, s, h]
-                c_in[s, h] = to_action_nb(x[i, s, h], kk)
+            for d in range(dim):
+                x[i, s, d] = warm_u[i, d] if s == 0 else init_u[i, s, d]
+        motion_actions_nb(ctx, i, x[i], c_in)
         occ_update_nb(ctx, occ, pos, hid, i, -1)
         decode_many_nb(ctx, i, c_in, c_acts, c_pos, c_hid)
         utility_many_nb(
@@ -148,8 +159,8 @@ def abc_search_nb(ctx, cfg, warm_u, init_u, emp_u, emp_z, onl_u, onl_z, scout_u,
                         if k >= s:
                             k += 1
                         j = min(int(emp_u[t, i, s, 1] * h_len), h_len - 1)
-                        other = x[i, k, j]
-                        z = emp_z[t, i, s]
+                        for c in range(2):
+                            other2[c] = x[i, k, 2 * j + c]
                     else:  # onlooker: a source by roulette on the shifted utility, and gbest
                         tot = 0.0
                         for q in range(sn):
@@ -163,17 +174,18 @@ def abc_search_nb(ctx, cfg, warm_u, init_u, emp_u, emp_z, onl_u, onl_z, scout_u,
                                 src = q
                                 break
                         j = min(int(onl_u[t, i, s, 1] * h_len), h_len - 1)
-                        other = g[i, j]
-                        z = onl_z[t, i, s]
+                        for c in range(2):
+                            other2[c] = g[i, 2 * j + c]
                     sel[s] = src
-                    mine = x[i, src, j]
-                    mu = (mine + other) / 2.0
-                    sd = max(abs(mine - other), cfg.tsd)
-                    for h in range(h_len):
-                        cand[s, h] = x[i, src, h]
-                    cand[s, j] = min(max(mu + sd * z, -1.0), 1.0)
-                    for h in range(h_len):
-                        c_in[s, h] = to_action_nb(cand[s, h], kk)
+                    for d in range(dim):
+                        cand[s, d] = x[i, src, d]
+                    for c in range(2):  # both components of step j's motion vector
+                        mine = x[i, src, 2 * j + c]
+                        mu = (mine + other2[c]) / 2.0
+                        sd = max(abs(mine - other2[c]), cfg.tsd)
+                        z = emp_z[t, i, s, c] if phase == 0 else onl_z[t, i, s, c]
+                        cand[s, 2 * j + c] = min(max(mu + sd * z, -1.0), 1.0)
+                motion_actions_nb(ctx, i, cand, c_in)
                 decode_many_nb(ctx, i, c_in, c_acts, c_pos, c_hid)
                 utility_many_nb(ctx, i, c_pos, c_hid, c_acts, occ, pos, oon, vis, buf, cj, ct)
                 evals += sn
@@ -193,9 +205,9 @@ def abc_search_nb(ctx, cfg, warm_u, init_u, emp_u, emp_z, onl_u, onl_z, scout_u,
                 if trials[i, s] > trials[i, worst]:
                     worst = s
             if trials[i, worst] > cfg.limit:  # scout: abandon the source for a random one
-                for h in range(h_len):
-                    x[i, worst, h] = -1.0 + 2.0 * scout_u[t, i, h]
-                    c_in[0, h] = to_action_nb(x[i, worst, h], kk)
+                for d in range(dim):
+                    x[i, worst, d] = scout_u[t, i, d]
+                motion_actions_nb(ctx, i, x[i, worst : worst + 1], c_in[:1])
                 decode_many_nb(ctx, i, c_in[:1], c_acts[:1], c_pos[:1], c_hid[:1])
                 utility_many_nb(
                     ctx,
@@ -236,13 +248,13 @@ def abc_search_np(
 ):
     """NumPy reference of :func:`abc_search_nb` (same inputs, same results)."""
     n, h_len = warm.shape
+    dim = 2 * h_len
     sn = cfg.sources
-    kk = ctx.n_actions
     acts, pos, hid, occ = init_incumbents_np(ctx, warm)
-    x = np.zeros((n, sn, h_len))
+    x = np.zeros((n, sn, dim))
     fit = np.full((n, sn), -np.inf)
     trials = np.zeros((n, sn), dtype=np.int64)
-    g = np.zeros((n, h_len))
+    g = np.zeros((n, dim))
     gj = np.full(n, -np.inf)
     conv = np.zeros(cfg.iters)
     evals = 0
@@ -250,7 +262,7 @@ def abc_search_np(
     rows = np.arange(sn)
 
     def score(i, cand):
-        ca, cp, ch = decode_np(ctx, i, to_action_np(cand, kk))
+        ca, cp, ch = decode_np(ctx, i, motion_actions_np(ctx, i, cand))
         cj, _ = utility_batch_np(ctx, i, cp, ch, ca, occ, pos, others_mask_np(ctx, i))
         return ca, cp, ch, cj
 
@@ -262,7 +274,7 @@ def abc_search_np(
             acts[i], pos[i], hid[i] = ca[b], cp[b], ch[b]
 
     for i in alive:
-        x[i] = -1.0 + 2.0 * init_u[i]
+        x[i] = init_u[i]
         x[i, 0] = warm_u[i]
         occ_update_np(ctx, occ, pos, hid, i, -1)
         ca, cp, ch, cj = score(i, x[i])
@@ -282,7 +294,7 @@ def abc_search_np(
                     k = np.minimum((emp_u[t, i, :, 0] * (sn - 1)).astype(np.int64), sn - 2)
                     k = np.where(k >= rows, k + 1, k)
                     j = np.minimum((emp_u[t, i, :, 1] * h_len).astype(np.int64), h_len - 1)
-                    other = x[i, k, j]
+                    other = np.stack([x[i, k, 2 * j], x[i, k, 2 * j + 1]], axis=1)
                     z = emp_z[t, i]
                 else:
                     w = fit[i] - cfg.j_floor
@@ -291,13 +303,14 @@ def abc_search_np(
                     hit = cum[None, :] >= target[:, None]
                     src = np.where(hit.any(axis=1), np.argmax(hit, axis=1), sn - 1)
                     j = np.minimum((onl_u[t, i, :, 1] * h_len).astype(np.int64), h_len - 1)
-                    other = g[i, j]
+                    other = np.stack([g[i, 2 * j], g[i, 2 * j + 1]], axis=1)
                     z = onl_z[t, i]
-                mine = x[i, src, j]
-                mu = (mine + other) / 2.0
-                sd = np.maximum(np.abs(mine - other), cfg.tsd)
                 cand = x[i, src].copy()
-                cand[rows, j] = np.minimum(np.maximum(mu + sd * z, -1.0), 1.0)
+                for c in range(2):
+                    mine = x[i, src, 2 * j + c]
+                    mu = (mine + other[:, c]) / 2.0
+                    sd = np.maximum(np.abs(mine - other[:, c]), cfg.tsd)
+                    cand[rows, 2 * j + c] = np.minimum(np.maximum(mu + sd * z[:, c], -1.0), 1.0)
                 ca, cp, ch, cj = score(i, cand)
                 evals += sn
                 for s in range(sn):
@@ -310,7 +323,7 @@ def abc_search_np(
                 take_best(i, cand, ca, cp, ch, cj)
             worst = int(np.argmax(trials[i]))
             if trials[i, worst] > cfg.limit:
-                x[i, worst] = -1.0 + 2.0 * scout_u[t, i]
+                x[i, worst] = scout_u[t, i]
                 ca, cp, ch, cj = score(i, x[i, worst : worst + 1])
                 evals += 1
                 fit[i, worst] = cj[0]
@@ -335,7 +348,10 @@ class ABCPlanner(SwarmPlanner):
     Params = ABCParams
 
     def population(self) -> int:
-        return int(self.params.food_sources)  # type: ignore[attr-defined]
+        p = self.params.food_sources  # type: ignore[attr-defined]
+        if p:
+            return int(p)
+        return max(8, auto_size(self.planning.budget, self.model.n_uavs) // 2)
 
     def costs(self, pop: int) -> tuple[int, int]:
         # the initial sources; per cycle the gbest re-scoring, employed, onlookers, one scout
@@ -357,12 +373,13 @@ class ABCPlanner(SwarmPlanner):
         n, h = warm.shape
         cfg = AbcConfig(int(pop), int(iters), int(p.limit), float(p.tsd), float(utility_floor(ctx)))
         r = self.rng
-        init_u = r.random((n, pop, h))
+        sd = math.radians(p.init_turn_sd_deg)
+        init_u = random_motion(r.random((n, pop, h)), r.standard_normal((n, pop, h)), sd)
         emp_u = r.random((iters, n, pop, 2))
-        emp_z = r.standard_normal((iters, n, pop))
+        emp_z = r.standard_normal((iters, n, pop, 2))
         onl_u = r.random((iters, n, pop, 2))
-        onl_z = r.standard_normal((iters, n, pop))
-        scout_u = r.random((iters, n, h))
+        onl_z = r.standard_normal((iters, n, pop, 2))
+        scout_u = random_motion(r.random((iters, n, h)), r.standard_normal((iters, n, h)), sd)
         fn = abc_search_nb if nb else abc_search_np
         acts, pos, util, terms, conv, ev = fn(
             ctx, cfg, warm_motion(ctx, warm), init_u, emp_u, emp_z, onl_u, onl_z, scout_u, warm
