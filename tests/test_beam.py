@@ -48,7 +48,7 @@ def context(seed: int, n_uavs: int, horizon: int, k: int, max_turn: float = 45.0
 def brute_force(ctx, i, warm):
     """The best utility of UAV i over every action sequence, against the others' warm plans."""
     acts, pos, hid, occ = init_incumbents_np(ctx, warm)
-    occ_update_np(ctx, occ, pos[i], -1)
+    occ_update_np(ctx, occ, pos, hid, i, -1)
     h = warm.shape[1]
     every = np.array(list(itertools.product(range(ctx.n_actions), repeat=h)), dtype=np.int64)
     ra, rp, rh = decode_np(ctx, i, every)

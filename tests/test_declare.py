@@ -28,7 +28,13 @@ from swarmsearch.planners.fleet import (
     occ_update_nb,
     occ_update_np,
 )
-from swarmsearch.planners.pso import PsoConfig, pso_search_nb, pso_search_np, warm_motion
+from swarmsearch.planners.pso import (
+    PsoConfig,
+    pso_search_nb,
+    pso_search_np,
+    random_motion,
+    warm_motion,
+)
 from swarmsearch.runner import run_episode
 
 DECLARE = UtilitySpec(objective="declare")
@@ -173,8 +179,8 @@ def test_pso_kernel_equals_reference_under_declare(seed, n, h, k):
     rng, model, obs, ctx = declare_random_context(seed, n, h, k)
     warm = rng.integers(0, k, (n, h))
     c = PsoConfig(4, 3, 1.0, 0.98, 2.5, 2.5, 4.0)
-    args = (warm_motion(ctx, warm), rng.random((n, 4, h)), rng.random((3, n, 4, h)),
-            rng.random((3, n, 4, h)), warm)
+    args = (warm_motion(ctx, warm), random_motion(rng.random((n, 4, h))),
+            rng.random((3, n, 4, 2 * h)), rng.random((3, n, 4, 2 * h)), warm)
     for x, y in zip(pso_search_np(ctx, c, *args), pso_search_nb(ctx, c, *args), strict=True):
         np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
 

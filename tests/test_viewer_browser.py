@@ -62,7 +62,7 @@ STEPS = 40
 def _run(out: Path, planner: str) -> Path:
     r = CliRunner().invoke(
         main,
-        ["run", "paper-s2", "-p", planner, "--seed", "6", "--steps", str(STEPS), *NOISY,
+        ["run", "paper-s2", "-p", planner, "--seed", "3", "--steps", str(STEPS), *NOISY,
          "--out", str(out), "--view", "-q"],
         catch_exceptions=False,
     )  # fmt: skip
