@@ -59,22 +59,32 @@ NOISY = (
 STEPS = 40
 
 
-def _run(out: Path, planner: str) -> Path:
+def _run(out: Path, planner: str, seed: int) -> Path:
     r = CliRunner().invoke(
         main,
-        ["run", "paper-s2", "-p", planner, "--seed", "3", "--steps", str(STEPS), *NOISY,
-         "--out", str(out), "--view", "-q"],
+        ["run", "paper-s2", "-p", planner, "--seed", str(seed), "--steps", str(STEPS), *NOISY,
+         "--out", str(out), "--view", "-q", "--force"],
         catch_exceptions=False,
     )  # fmt: skip
     assert r.exit_code == 0, r.output
     return out
 
 
+def _exercises_contacts(summary: dict) -> bool:
+    kinds = {c["kind"] for c in summary["contacts"]}
+    return {"true", "false"} <= kinds and bool(summary["rule_events"])
+
+
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
     base = tmp_path_factory.mktemp("view")
-    a = _run(base / "ri-mac", "ri-mac")
-    b = _run(base / "greedy", "greedy")
+    # the first seed whose world makes RI-MAC declare true and false contacts and fire rules
+    # (worlds change with the scenario's content, so no fixed seed stays right for ever)
+    for seed in range(20):
+        a = _run(base / "ri-mac", "ri-mac", seed)
+        if _exercises_contacts(json.loads((a / "summary.json").read_text())):
+            break
+    b = _run(base / "greedy", "greedy", seed)
     r = CliRunner().invoke(main, ["view", str(a), str(b), "--out", str(base / "both.html"), "-q"])
     assert r.exit_code == 0, r.output
     sa = json.loads((a / "summary.json").read_text())

@@ -316,6 +316,10 @@ class PriorSpec(_Frozen):
 
     kind: Literal["reports", "uniform", "file"] = "reports"
     background: Prob = 0.001
+    background_mode: Literal["fixed", "calibrated"] = "fixed"
+    """``fixed``: ``background`` per cell.  ``calibrated``: the mass the reports' blobs (and
+    rules) leave unplaced — the formations' member count per class minus that mass — spread
+    evenly, so the map sums to the expected number of targets (``background`` is then unused)."""
     report_noise_km: Km = 0.75
     surface: BlobSpec = BlobSpec(mass=0.9, sigma_km=0.75)
     subsurface: BlobSpec = BlobSpec(mass=0.9, sigma_km=1.5)
@@ -472,8 +476,13 @@ class UtilitySpec(_Frozen):
     tail_kernel: Literal["max", "sum"] = "max"
     """``max``: the best cell, discounted by distance; ``sum``: the distance-discounted sum of the
     cells' values (the value of the neighbourhood a UAV would search next)."""
-    tail_partition: bool = True
-    """Each UAV's tail counts only the cells nearer to it than to any other UAV (Voronoi)."""
+    tail_partition: Literal["claims", "voronoi", "none"] = "claims"
+    """How the fleet's tails share the map.  ``claims``: a greedy auction per decision — the
+    UAV with the best reachable cell (value x exp(-distance / tail_far_km)) claims it, its value
+    and that of the cells around it (a Gaussian of sd ``tail_claim_km``) is taken out for the
+    others, and so on; each UAV's tail counts the map less the other UAVs' claims.  ``voronoi``:
+    only the cells nearer to the UAV than to any other.  ``none``: the whole map for each."""
+    tail_claim_km: PosKm = 1.5
     tail_scale_km: PosKm = 1.0
     tail_far_km: PosKm = 10.0
     tail_far_share: Annotated[float, finite(ge=0.0, le=1.0)] = 0.5

@@ -107,7 +107,26 @@ def build_prior(
                 p = rule_prior(sc, model, p, reports)
             else:
                 p[1] += len(reports) * pr.subsurface.mass / (model.nx * model.ny)
+    if pr.background_mode == "calibrated":
+        p = calibrate_background(sc, p, pr.background)
     return np.clip(p, 0.0, 1.0), reports
+
+
+def calibrate_background(sc: Scenario, p: np.ndarray, background: float) -> np.ndarray:
+    """Replace the fixed background by the mass the blobs leave unplaced, per layer.
+
+    The scenario says how many targets of each class its formations hold; the reports' blobs
+    (and rules) place most of that mass.  What is left, max(0, n_k − placed_k), is spread evenly,
+    so the map's sum is the expected number of targets (a fixed 0.001 on 1 600 cells alone adds
+    1.6 phantom targets per layer, and every false alarm in empty water then looks worth chasing).
+    """
+    ncell = p.shape[1] * p.shape[2]
+    out = p.copy()
+    for k, name in enumerate(CLASSES):
+        n_k = sum(1 for f in sc.formations for mb in f.members if mb.target_class == name)
+        placed = float(p[k].sum()) - background * ncell
+        out[k] += max(0.0, n_k - placed) / ncell - background
+    return out
 
 
 def rule_prior(

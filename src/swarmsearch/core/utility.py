@@ -363,20 +363,66 @@ def declare_tail(
     dy = cy[None, None, :] - xy[:, 1, None, None]
     d2 = dx**2 + dy**2
     d2 = np.where(alive[:, None, None], d2, np.inf).reshape(n, -1)
-    owner = np.argmin(d2, axis=0)
+    gs = np.maximum(np.einsum("nk,kc->nc", carries.astype(float), vtab[:, :, looks]), 0.0)
+    keep = np.ones((n, nx * ny))
+    if spec.tail_partition == "voronoi":
+        owner = np.argmin(d2, axis=0)
+        keep = (owner[None, :] == np.arange(n)[:, None]).astype(float)
+    elif spec.tail_partition == "claims":
+        keep = tail_claims(gs, d2, alive, cx, cy, spec.tail_far_km, spec.tail_claim_km)
     for i in range(n):
         if not alive[i]:
             continue
-        g = np.maximum((carries[i][:, None].astype(float) * vtab[:, :, looks]).sum(0), 0.0)
-        if spec.tail_partition:
-            g = np.where(owner == i, g, 0.0)
-        g2 = g.reshape(nx, ny)
+        g2 = (gs[i] * keep[i]).reshape(nx, ny)
         far = spec.tail_far_share
         sm = (1.0 - far) * smooth_value(g2, cell_km, spec.tail_scale_km, spec.tail_kernel)
         if far > 0.0:
             sm = sm + far * smooth_value(g2, cell_km, spec.tail_far_km, spec.tail_kernel)
         out[i] = spec.tail_weight * sm.reshape(-1)
     return out
+
+
+def tail_claims(
+    g: np.ndarray,
+    d2: np.ndarray,
+    alive: np.ndarray,
+    cx: np.ndarray,
+    cy: np.ndarray,
+    reach_km: float,
+    claim_km: float,
+) -> np.ndarray:
+    """[N, ncell] the share of each cell's value left to each UAV by the others' claims.
+
+    A greedy auction: among the UAVs without a claim, the one whose best cell scores highest
+    (value x exp(-distance / reach_km)) claims it; the claimed cell and its surroundings (a
+    Gaussian of sd ``claim_km``) lose that share of their value for every later bidder.  Each UAV
+    then keeps the map less the claims of all the *other* UAVs (its own claim stays its own).
+    """
+    n, ncell = g.shape
+    dist = np.sqrt(np.where(np.isfinite(d2), d2, 0.0))
+    reach = np.where(np.isfinite(d2), np.exp(-dist / reach_km), 0.0)
+    px = np.repeat(cx, cy.shape[0])
+    py = np.tile(cy, cx.shape[0])
+    left = np.ones(ncell)
+    kernels = np.zeros((n, ncell))
+    todo = [i for i in range(n) if alive[i]]
+    while todo:
+        scores = [(g[i] * left * reach[i]) for i in todo]
+        best = [float(s.max()) for s in scores]
+        k = int(np.argmax(best))
+        i = todo.pop(k)
+        if best[k] <= 0.0:
+            continue
+        c = int(np.argmax(scores[k]))
+        ker = np.exp(-((px - px[c]) ** 2 + (py - py[c]) ** 2) / (2.0 * claim_km**2))
+        kernels[i] = ker
+        left = left * (1.0 - ker)
+    keep = np.ones((n, ncell))
+    for i in range(n):
+        for j in range(n):
+            if j != i:
+                keep[i] *= 1.0 - kernels[j]
+    return keep
 
 
 def explained_cells(

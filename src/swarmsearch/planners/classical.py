@@ -93,14 +93,81 @@ class GreedyParams(PlannerParams):
 
 @register
 class GreedyPlanner(Planner):
+    """Greedy with value-to-go: each UAV in turn takes the feasible next move whose *simple
+    continuation* scores best under the planners' own utility (``planning.utility``, horizon H):
+    the move, then either straight on or the same turn held (a loop), H steps in all — so the
+    value of the looks and the same value beyond the horizon the optimisers see are counted, and
+    the costs are spread over H steps as theirs are.  Against the plans the UAVs before it chose
+    (the others' straight lines).  At most 2K - 1 evaluations per UAV.  Ties break at random.
+    The one-step form without value-to-go is ``myopic``."""
+
+    name = "greedy"
+    description = "best next move under the shared utility incl. its value-to-go, UAVs in turn"
+    Params = GreedyParams
+
+    def _plan(self, obs: Observation) -> Decision:
+        from ..core.paths import decode_batch_nb
+        from ..core.utility import build_context, utility_batch_nb
+        from .fleet import init_incumbents_nb, occ_update_nb
+
+        m = self.model
+        k = m.n_actions
+        h = self.planning.horizon
+        ctx = build_context(m, obs, self.planning.utility, h, m.tau_hp, m.tau_lp)
+        warm = np.full((m.n_uavs, h), m.straight_action, dtype=np.int64)
+        acts, pos, hid, occ = init_incumbents_nb(ctx, warm)
+        every = continuations(k, h, m.straight_action)
+        if m.n_uavs * every.shape[0] > self.planning.budget:  # tiny budgets: straight on only
+            every = every[every[:, -1] == m.straight_action] if h > 1 else every
+        if m.n_uavs * every.shape[0] > self.planning.budget:
+            return MyopicPlanner._plan(self, obs)  # type: ignore[arg-type]
+        evals = 0
+        for i in range(m.n_uavs):
+            if not ctx.alive[i]:
+                continue
+            occ_update_nb(ctx, occ, pos, hid, i, -1)
+            a, p, hh = decode_batch_nb(ctx, i, every)
+            oon = ctx.alive.copy()
+            oon[i] = False
+            j, _ = utility_batch_nb(ctx, i, p, hh, a, occ, pos, oon)
+            evals += every.shape[0]
+            feas = np.asarray(obs.feasible[i])
+            ok = feas[a[:, 0]] if feas.any() else np.ones(every.shape[0], dtype=bool)
+            j = np.where(ok, j, -np.inf)
+            best = np.flatnonzero(j >= j.max() - 1e-15)
+            b = int(best[self.rng.integers(best.size)]) if best.size > 1 else int(best[0])
+            acts[i], pos[i], hid[i] = a[b], p[b], hh[b]
+            occ_update_nb(ctx, occ, pos, hid, i, 1)
+        xy0 = np.asarray(obs.uav_xy, dtype=float)
+        paths = np.concatenate([xy0[:, None, :], pos], axis=1)
+        return Decision(acts[:, 0].copy(), paths=paths, evaluations=evals)
+
+
+def continuations(k: int, h: int, straight: int) -> np.ndarray:
+    """[P, h] every first action followed by straight flight, or by the same turn held."""
+    rows = []
+    for a in range(k):
+        rows.append([a] + [straight] * (h - 1))
+        if a != straight and h > 1:
+            rows.append([a] * h)
+    return np.array(rows, dtype=np.int64)
+
+
+class MyopicParams(PlannerParams):
+    pass
+
+
+@register
+class MyopicPlanner(Planner):
     """One-step greedy: each UAV in turn takes the feasible move whose footprint has the highest
     expected detection, sum over carried classes and sensed cells of pd·p (cells explained by a
     declared contact count zero).  Cells already claimed this step by an earlier UAV count with
-    (1 - pd) of their value, the chance the earlier reading missed.  Ties break at random."""
+    (1 - pd) of their value, the chance the earlier reading missed.  Ties break at random.  No
+    value beyond the next cell: across empty water it random-walks (a floor, not a reference)."""
 
-    name = "greedy"
-    description = "best expected detection on the next step, UAVs in turn"
-    Params = GreedyParams
+    name = "myopic"
+    description = "best expected detection on the next step only, UAVs in turn"
+    Params = MyopicParams
 
     def _plan(self, obs: Observation) -> Decision:
         m = self.model
@@ -272,7 +339,7 @@ class OraclePlanner(Planner):
             raise RuntimeError("the oracle needs ground truth (needs_truth=True)")
         todo = np.flatnonzero(~np.asarray(truth.found))
         if todo.size == 0:
-            return GreedyPlanner._plan(self, obs)  # type: ignore[arg-type]
+            return MyopicPlanner._plan(self, obs)  # type: ignore[arg-type]
         acts = np.full(m.n_uavs, m.straight_action, dtype=np.int64)
         depth = self.params.lookahead  # type: ignore[attr-defined]
         taken: set[int] = set()
