@@ -14,6 +14,7 @@ from swarmsearch.config import UtilitySpec
 from swarmsearch.core.utility import (
     build_context,
     smooth_value,
+    smooth_value_dense,
     utility_batch_nb,
     utility_batch_np,
     utility_floor,
@@ -198,3 +199,19 @@ def test_kernel_equals_reference_on_random_plans(seed, n_uavs, horizon, swath, p
     j_nb, t_nb = utility_batch_nb(ctx, 0, pos, hid, acts, occ, opos, oon)
     np.testing.assert_array_equal(j_np, j_nb)
     np.testing.assert_array_equal(t_np, t_nb)
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    nx=st.integers(1, 30),
+    ny=st.integers(1, 30),
+    scale=st.floats(0.1, 50.0),
+    kernel=st.sampled_from(["sum", "max"]),
+    seed=st.integers(0, 1000),
+)
+def test_recursive_smoothing_equals_the_kernel_matrices(nx, ny, scale, kernel, seed):
+    v = np.random.default_rng(seed).random((nx, ny)) ** 3
+    np.testing.assert_allclose(
+        smooth_value(v, 0.5, scale, kernel), smooth_value_dense(v, 0.5, scale, kernel),
+        rtol=1e-10, atol=1e-13,
+    )  # fmt: skip

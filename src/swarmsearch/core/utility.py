@@ -164,8 +164,47 @@ def smooth_value(
 
     ``sum``: the convolution, sum_c' v(c')·k(c - c').  ``max``: max_c' v(c')·k(c - c'), the best
     value reachable discounted by its distance.  The L1 kernel factorises per axis and both sum
-    and max distribute over the non-negative factors, so each is two passes over one axis.
+    and max distribute over the non-negative factors, and along one axis r^|i-j| is a
+    first-order recursion forwards and backwards: O(cells), no matrix products (and so no BLAS
+    threads).  :func:`smooth_value_dense` is the plain reference the tests compare it with.
     """
+    r = math.exp(-cell_km / scale_km)
+    v = np.ascontiguousarray(vsum, dtype=float)
+    return smooth_l1_nb(v, r, kernel == "max")
+
+
+@njit(cache=True)
+def smooth_l1_nb(v, r, use_max):
+    """Two-pass recursive filter of :func:`smooth_value` along y, then along x."""
+    nx, ny = v.shape
+    tmp = np.empty((nx, ny))
+    out = np.empty((nx, ny))
+    fwd = np.empty(max(nx, ny))
+    for m in range(nx):  # along y
+        acc = 0.0
+        for n in range(ny):
+            acc = max(v[m, n], r * acc) if use_max else v[m, n] + r * acc
+            fwd[n] = acc
+        acc = 0.0
+        for n in range(ny - 1, -1, -1):
+            acc = max(v[m, n], r * acc) if use_max else v[m, n] + r * acc
+            tmp[m, n] = max(fwd[n], acc) if use_max else fwd[n] + acc - v[m, n]
+    for n in range(ny):  # along x
+        acc = 0.0
+        for m in range(nx):
+            acc = max(tmp[m, n], r * acc) if use_max else tmp[m, n] + r * acc
+            fwd[m] = acc
+        acc = 0.0
+        for m in range(nx - 1, -1, -1):
+            acc = max(tmp[m, n], r * acc) if use_max else tmp[m, n] + r * acc
+            out[m, n] = max(fwd[m], acc) if use_max else fwd[m] + acc - tmp[m, n]
+    return out
+
+
+def smooth_value_dense(
+    vsum: np.ndarray, cell_km: float, scale_km: float, kernel: str = "sum"
+) -> np.ndarray:
+    """Reference of :func:`smooth_value` by explicit kernel matrices (O(nx³); tests only)."""
     nx, ny = vsum.shape
     kx = np.exp(-np.abs(np.arange(nx)[:, None] - np.arange(nx)[None, :]) * cell_km / scale_km)
     ky = np.exp(-np.abs(np.arange(ny)[:, None] - np.arange(ny)[None, :]) * cell_km / scale_km)
@@ -467,7 +506,7 @@ def build_context(
     val = look_values(model, tpm, mask, regions, spec, tau_hp, tau_lp)
     carries = np.asarray(model.carries, dtype=bool)[:, :c]
     vflat = val.reshape(c, -1)
-    vsum = (carries.astype(float) @ vflat).reshape(n, -1)
+    vsum = np.einsum("nk,kc->nc", carries.astype(float), vflat).reshape(n, -1)  # no BLAS
     vmax = vsum.max(axis=1) if vsum.size else np.zeros(n)
     cells_across = np.maximum(1.0, np.round(np.asarray(model.swath_km) / model.cell_km))
     if model.footprint_kind == "cell":

@@ -153,7 +153,7 @@ def revenue_heuristic(
         0.0,
         weighted=False,
     ).reshape(tpm.shape[0], -1)
-    vsum = ctx.carries.astype(float) @ val
+    vsum = np.einsum("nk,kc->nc", ctx.carries.astype(float), val)  # no BLAS threads
     eta = np.empty_like(vsum)
     share = ctx.zeta if smooth is None else smooth
     done: dict[bytes, np.ndarray] = {}
