@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -23,7 +23,7 @@ from pydantic import ValidationError
 from .config import CLASSES, MAX_KM, MAX_UAVS, PlanningSpec, UtilitySpec, validation_problems
 from .core import kinematics as kin
 from .core.model import SearchModel
-from .core.state import Observation
+from .core.state import Observation, Truth
 from .planners import Planner, get_planner_class
 
 
@@ -60,7 +60,8 @@ def _check_plan_args(
     prob_map: Any, uav_xy: Any, uav_heading_deg: Any, *, cell_km: Any, speed_kmh: Any,
     max_turn_deg: Any, turn_choices: Any, margin_km: Any, horizon: Any, budget: Any, pd: Any,
     pf: Any, min_separation_km: Any, threats: Any, regions: Any, search_mask: Any, seed: Any,
-    utility: Any, previous: Any,
+    utility: Any, previous: Any, motion: Any = "turns", truth: Any = None,
+    planner: Any = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, UtilitySpec]:
     """Every argument of :func:`plan` checked before any work, each error naming the argument.
 
@@ -87,7 +88,18 @@ def _check_plan_args(
     n = xy.shape[0]
     if n > MAX_UAVS:
         raise ValueError(f"uav_xy holds {n} UAVs; at most {MAX_UAVS} are supported")
+    if motion not in kin.MOTIONS:
+        raise ValueError(f"motion must be one of {', '.join(kin.MOTIONS)}, got {motion!r}")
+    if isinstance(previous, PlanResult) and motion == PLAN_DEFAULTS["motion"]:
+        motion = previous.settings.get("motion", motion)
+    if uav_heading_deg is None:
+        if motion == "turns":
+            raise ValueError("uav_heading_deg is needed with motion='turns' (degrees "
+                             "counter-clockwise from east); only grid motions may omit it")
+        uav_heading_deg = np.zeros(n)
     hd = _array("uav_heading_deg", uav_heading_deg).reshape(-1)
+    if hd.shape[0] == 1 and n > 1:
+        hd = np.full(n, hd[0])
     if hd.shape[0] != n:
         raise ValueError(f"uav_heading_deg has {hd.shape[0]} values for {n} UAVs")
     cell = _number("cell_km", cell_km, 0.0, MAX_KM, "km", lo_open=True)
@@ -103,20 +115,39 @@ def _check_plan_args(
         raise ValueError(f"speed_kmh has {sp.shape[0]} values for {n} UAVs (give 1 or {n})")
     if (sp <= 0).any() or (sp > 5000).any():
         raise ValueError(f"speed_kmh must be in (0, 5000] km/h, got {sp.tolist()}")
+    sens = {}
     for name, v in (("pd", pd), ("pf", pf)):
         a = _array(name, v).reshape(-1)
         if a.shape[0] not in (1, c):
             give = "1" if c == 1 else f"1 or {c}"
             raise ValueError(f"{name} has {a.shape[0]} values for {c} map layer(s) (give {give})")
+        if (a < 0).any() or (a > 1).any():
+            raise ValueError(f"{name} must be a probability in [0, 1], got {_show(v)}")
+        sens[name] = np.broadcast_to(a, (c,))
+    bad = sens["pd"] <= sens["pf"]
+    if bad.any():
+        raise ValueError(
+            f"pd must exceed pf for a reading to carry information, got pd={_show(pd)} "
+            f"pf={_show(pf)} (pd = 1 and pf = 0, a perfect sensor, are allowed)"
+        )
     w, h = nx * cell, ny * cell
     off = ~((xy[:, 0] >= -margin) & (xy[:, 0] <= w + margin)
             & (xy[:, 1] >= -margin) & (xy[:, 1] <= h + margin))
     if off.any():
         i = int(np.flatnonzero(off)[0])
+        hint = ""
+        off_t = ~((xy[:, 0] >= -margin) & (xy[:, 0] <= h + margin)
+                  & (xy[:, 1] >= -margin) & (xy[:, 1] <= w + margin))
+        if nx != ny and not off_t.any():
+            hint = (
+                f"; the UAVs would fit a {ny} x {nx} map: prob_map is indexed [x, y] (axis 0 "
+                "east, axis 1 north), so a [row, col] image (MATLAB, imshow) needs prob_map.T, "
+                "flipped if its row 0 is the north edge"
+            )
         raise ValueError(
-            f"uav_xy[{i}] = {xy[i].tolist()} km is outside the airspace [{-margin:g}, "
-            f"{w + margin:g}] x [{-margin:g}, {h + margin:g}] km (the map of {nx} x {ny} cells "
-            f"of cell_km = {cell:g} plus margin_km)"
+            f"uav_xy[{i}] = {xy[i].tolist()} km is outside the airspace [{0.0 - margin + 0.0:g}, "
+            f"{w + margin:g}] x [{0.0 - margin + 0.0:g}, {h + margin:g}] km (the map of {nx} x {ny} cells "
+            f"of cell_km = {cell:g} plus margin_km){hint}"
         )
     if threats is not None:
         t = _array("threats", threats)
@@ -142,6 +173,18 @@ def _check_plan_args(
         raise ValueError(
             f"utility must be a mapping of UtilitySpec fields, got {utility!r}"
         ) from None
+    if truth is not None:
+        t = _array("truth", truth)
+        if t.ndim == 1 and t.shape[0] in (2, 3):
+            t = t[None]
+        if t.ndim != 2 or t.shape[1] not in (2, 3):
+            raise ValueError(
+                f"truth must be [M, 2] target positions km (or [M, 3] with the layer index), "
+                f"got shape {t.shape}"
+            )
+        if t.shape[1] == 3 and ((t[:, 2] < 0).any() or (t[:, 2] >= c).any()
+                                or (t[:, 2] != np.round(t[:, 2])).any()):
+            raise ValueError(f"truth[:, 2] must be layer indices 0..{c - 1}")
     if previous is not None:
         if not isinstance(previous, PlanResult):
             raise ValueError(f"previous must be the PlanResult of an earlier call, got "
@@ -152,7 +195,40 @@ def _check_plan_args(
                 f"previous was planned on a {m.nx} x {m.ny} map for {m.n_uavs} UAVs; this call "
                 f"has {nx} x {ny} and {n} UAVs: drop previous= to start a new planner"
             )
+        now = _settings(cell_km=cell_km, speed_kmh=speed_kmh, max_turn_deg=max_turn_deg,
+                        turn_choices=turn_choices, margin_km=margin_km, horizon=horizon,
+                        budget=budget, pd=pd, pf=pf, min_separation_km=min_separation_km,
+                        motion=motion, utility=utility, planner=planner)
+        base = _settings(**{k: PLAN_DEFAULTS[k] for k in now})
+        # an argument left at plan()'s default continues the previous call's value
+        changed = [k for k, v in now.items() if v != base[k] and previous.settings.get(k) != v]
+        if changed:
+            k = changed[0]
+            raise ValueError(
+                f"previous was planned with {k}={previous.settings.get(k)!r}; this call has "
+                f"{k}={now[k]!r}: previous= continues the same planner, so the motion, sensor "
+                "and planning arguments must not change (drop previous= to start a new one)"
+            )
     return prob, xy, np.radians(hd), util
+
+
+def _show(v: Any) -> str:
+    """A user's value as they gave it (a scalar stays a scalar)."""
+    a = np.asarray(v, dtype=float)
+    return f"{float(a):g}" if a.ndim == 0 else str(a.tolist())
+
+
+def _settings(**kw: Any) -> dict[str, Any]:
+    """The arguments a continued planner (``previous=``) must keep, in comparable form."""
+    out: dict[str, Any] = {}
+    for k, v in kw.items():
+        if isinstance(v, Mapping):
+            out[k] = tuple(sorted((str(a), repr(b)) for a, b in v.items()))
+        elif v is None or isinstance(v, str):
+            out[k] = v
+        else:
+            out[k] = tuple(np.asarray(v, dtype=float).reshape(-1).tolist())
+    return out
 
 
 def build_model(
@@ -174,21 +250,27 @@ def build_model(
     swath_km: float | None = None,
     tau_hp: float = 1.0,
     tau_lp: float = 0.5,
+    motion: str = "turns",
 ) -> SearchModel:
     """A :class:`SearchModel` from plain numbers (one sensor class per entry of ``pd``).
 
-    A step moves the fastest UAV one cell (dt = cell / v_max), as in a scenario.
+    A step moves the fastest UAV one cell (dt = cell / v_max), as in a scenario.  With a grid
+    ``motion`` the turn arguments are ignored (:func:`swarmsearch.core.kinematics.grid_motion`).
     """
     speeds = np.broadcast_to(np.asarray(speed_kmh, dtype=float), (n_uavs,)).copy()
     if not (speeds > 0).all():
         raise ValueError(f"speed_kmh must be > 0, got {speeds.tolist()}")
+    if motion not in kin.MOTIONS:
+        raise ValueError(f"motion must be one of {', '.join(kin.MOTIONS)}, got {motion!r}")
     if turn_choices < 2:
         raise ValueError(f"turn_choices must be >= 2, got {turn_choices}")
+    if not 0.0 < max_turn_deg <= 180.0:
+        raise ValueError(f"max_turn_deg must be in (0, 180] degrees, got {max_turn_deg!r}")
     pd_a = np.asarray(pd, dtype=float)
     pf_a = np.asarray(pf, dtype=float)
-    if pd_a.shape != pf_a.shape or not ((0 < pf_a) & (pf_a < pd_a) & (pd_a < 1)).all():
+    if pd_a.shape != pf_a.shape or not ((0 <= pf_a) & (pf_a < pd_a) & (pd_a <= 1)).all():
         raise ValueError(
-            f"need 0 < pf < pd < 1 per class, got pd={pd_a.tolist()} pf={pf_a.tolist()}"
+            f"need 0 <= pf < pd <= 1 per class, got pd={pd_a.tolist()} pf={pf_a.tolist()}"
         )
     c = pd_a.shape[0]
     car = np.ones((n_uavs, c), dtype=bool) if carries is None else np.asarray(carries, dtype=bool)
@@ -214,6 +296,7 @@ def build_model(
         comm_range_km=comm_range_km,
         tau_hp=tau_hp,
         tau_lp=tau_lp,
+        motion=motion,
     )
 
 
@@ -228,10 +311,18 @@ def build_observation(
     threats: np.ndarray | None = None,
     alive: np.ndarray | None = None,
     step: int = 0,
+    truth: Truth | None = None,
 ) -> Observation:
     """An :class:`Observation` from arrays (headings in radians)."""
     xy = np.asarray(uav_xy, dtype=float).reshape(model.n_uavs, 2)
     hd = np.asarray(uav_heading, dtype=float).reshape(model.n_uavs)
+    if model.grid:
+        feas = kin.grid_feasible(xy, hd, model.step_km, model.n_actions, model.motion,
+                                 model.airspace)
+    else:
+        feas = kin.feasible_mask(
+            xy, hd, model.step_km, model.turns, model.max_turn_rad, model.airspace
+        )
     return Observation(
         step=step,
         tpm=prob,
@@ -245,10 +336,9 @@ def build_observation(
         uav_xy=xy,
         uav_heading=hd,
         uav_alive=np.ones(model.n_uavs, bool) if alive is None else np.asarray(alive, bool),
-        feasible=kin.feasible_mask(
-            xy, hd, model.step_km, model.turns, model.max_turn_rad, model.airspace
-        ),
+        feasible=feas,
         threats=np.zeros((0, 3)) if threats is None else np.asarray(threats, float).reshape(-1, 3),
+        truth=truth,
     )
 
 
@@ -257,12 +347,18 @@ class PlanResult:
     """The answer of :func:`plan`.
 
     Attributes:
-        actions: [N] indices into ``turns`` for the next step.  turn_rad: [N] those heading changes.
+        actions: [N] the next move of each UAV: an index into ``turns`` (``motion="turns"``), or
+            the absolute grid direction (``grid4``: 0 east, 1 north, 2 west, 3 south; ``grid8``:
+            0 east, 1 north-east, ..., 7 south-east; see ``moves``).
+        turn_rad: [N] the heading changes of those moves.
         next_xy: [N, 2] km and next_heading_rad: [N] after the next step.
-        plan: [N, H] the whole planned action sequences.  paths: [N, H+1, 2] planned positions
-            (index 0 the current one).  utility: mean normalised utility of the plan (eq 21).
+        plan: [N, H] the whole planned action sequences (the same encoding as ``actions``).
+        paths: [N, H+1, 2] planned positions (index 0 the current one).
+        utility: mean normalised utility of the plan (eq 21).
         evaluations: utility evaluations spent.  convergence: best utility per iteration.
-        turns: [K] the discrete heading changes.  planner: the planner, for ``previous=``.
+        turns: [K] the discrete heading changes the planner chooses among.
+        moves: [D, 2] cell offsets of the grid directions (None for ``turns``).
+        planner: the planner, for ``previous=``.  settings: the arguments it was made with.
     """
 
     actions: np.ndarray
@@ -276,19 +372,29 @@ class PlanResult:
     convergence: np.ndarray | None
     turns: np.ndarray
     planner: Planner
+    moves: np.ndarray | None = None
+    settings: dict[str, Any] = field(default_factory=dict)
+
+
+PLAN_DEFAULTS: dict[str, Any] = dict(
+    cell_km=0.5, speed_kmh=100.0, max_turn_deg=45.0, turn_choices=3, margin_km=0.0, horizon=6,
+    budget=600, pd=0.89, pf=0.05, min_separation_km=0.05, motion="turns", utility=None,
+    planner="ri-mac",
+)
 
 
 def plan(
     prob_map: np.ndarray,
     uav_xy: Sequence[Sequence[float]] | np.ndarray,
-    uav_heading_deg: Sequence[float] | np.ndarray,
+    uav_heading_deg: Sequence[float] | np.ndarray | None = None,
     planner: str = "ri-mac",
     *,
+    motion: str = "turns",
     cell_km: float = 0.5,
     speed_kmh: float | Sequence[float] = 100.0,
     max_turn_deg: float = 45.0,
     turn_choices: int = 3,
-    margin_km: float = 1.0,
+    margin_km: float = 0.0,
     horizon: int = 6,
     budget: int = 600,
     pd: float | Sequence[float] = 0.89,
@@ -297,6 +403,7 @@ def plan(
     threats: np.ndarray | None = None,
     regions: np.ndarray | None = None,
     search_mask: np.ndarray | None = None,
+    truth: np.ndarray | None = None,
     params: Mapping[str, Any] | None = None,
     utility: Mapping[str, Any] | None = None,
     seed: int = 0,
@@ -307,22 +414,32 @@ def plan(
     Args:
         prob_map: [nx, ny] probability that a cell holds a target, or a stack [C, nx, ny] of
             class layers (every UAV carries a sensor for every layer).  Cell (m, n) covers
-            x in [m·cell, (m+1)·cell), y in [n·cell, (n+1)·cell), km.
+            x in [m·cell, (m+1)·cell), y in [n·cell, (n+1)·cell), km: axis 0 is x (east),
+            axis 1 is y (north).  A [row, col] image is ``prob_map.T`` here.
         uav_xy: [N, 2] positions km.  uav_heading_deg: [N] headings, degrees counter-clockwise
-            from +x (east).
+            from +x (east); optional with a grid motion (the direction of the last move).
         planner: a registered planner name (``ri-mac``, ``mac``, ``abc``, ``pso``, ``greedy``...).
-        cell_km, speed_kmh, max_turn_deg, turn_choices, margin_km: motion limits: one step flies
-            one cell at the top speed after a heading change among ``turn_choices`` evenly spaced
-            values in [-max_turn, +max_turn]; UAVs stay within ``margin_km`` of the map.
+        motion: ``turns`` (turn by one of ``turn_choices`` evenly spaced angles in
+            [-max_turn_deg, max_turn_deg], then fly one cell at the top speed), ``grid4`` (one
+            cell east, north, west or south) or ``grid8`` (king moves, diagonals √2 cells long).
+            On a grid, start the UAVs at cell centres to keep them there.
+        cell_km, speed_kmh, max_turn_deg, turn_choices: the motion limits (the turns only).
+        margin_km: how far outside the map the UAVs may fly (sensing nothing there); 0, the
+            default, keeps every plan on the map.
         horizon, budget: planning horizon H (steps) and utility evaluations per decision.
-        pd, pf: detection and false-alarm probability (one value, or one per layer).
+        pd, pf: detection and false-alarm probability (one value, or one per layer); pd = 1
+            and pf = 0 (a perfect sensor) are allowed.
         threats: [M, 3] (x, y, safe radius km) threat disks (eq 20).
         regions: [C, nx, ny] int rule regions (1 hp, 2 lp) for the rule terms of eq 17.
         search_mask: [C, nx, ny] bool, False on cells whose targets are already accounted for.
+        truth: [M, 2] true target positions km ([M, 3] with the layer index), for the
+            ``oracle`` bound only (every target given counts as not yet found).
         params: the planner's parameters (its ``[planners.<name>]`` table).
         utility: the utility's parameters (``[planning.utility]``, see UtilitySpec).
         seed: seeds the planner's random generator.
-        previous: the result of the previous call, to continue with the same planner.
+        previous: the result of the previous call, to continue with the same planner (warm
+            start, pheromone memory).  Arguments left at their defaults continue the previous
+            call's values; changing one (the motion, the sensor, the horizon...) is refused.
 
     Returns:
         :class:`PlanResult` with the next actions and the planned paths.
@@ -330,13 +447,20 @@ def plan(
     Raises:
         ValueError: malformed inputs (the message names the argument).
     """
+    if uav_heading_deg is None and isinstance(previous, PlanResult):
+        if len(previous.next_heading_rad) == np.shape(uav_xy)[0]:
+            uav_heading_deg = np.degrees(previous.next_heading_rad)
     prob, xy, hd, util = _check_plan_args(
         prob_map, uav_xy, uav_heading_deg, cell_km=cell_km, speed_kmh=speed_kmh,
         max_turn_deg=max_turn_deg, turn_choices=turn_choices, margin_km=margin_km,
         horizon=horizon, budget=budget, pd=pd, pf=pf, min_separation_km=min_separation_km,
         threats=threats, regions=regions, search_mask=search_mask, seed=seed, utility=utility,
-        previous=previous,
+        previous=previous, motion=motion, truth=truth, planner=planner,
     )
+    settings = _settings(cell_km=cell_km, speed_kmh=speed_kmh, max_turn_deg=max_turn_deg,
+                         turn_choices=turn_choices, margin_km=margin_km, horizon=horizon,
+                         budget=budget, pd=pd, pf=pf, min_separation_km=min_separation_km,
+                         motion=motion, utility=utility, planner=planner)
     n = xy.shape[0]
     c = prob.shape[0]
     pd_a = np.broadcast_to(np.asarray(pd, dtype=float), (c,))
@@ -362,6 +486,7 @@ def plan(
     if previous is not None:
         pl = previous.planner
         model = pl.model
+        settings = previous.settings
     else:
         model = build_model(
             prob.shape[1],
@@ -376,23 +501,43 @@ def plan(
             pf=pf_a,
             carries=carries,
             min_separation_km=min_separation_km,
+            motion=motion,
         )
         planning = PlanningSpec(horizon=horizon, budget=budget, utility=util)
-        pl = get_planner_class(planner)(model, params, planning, np.random.default_rng(seed))
+        cls = get_planner_class(planner)
+        _warn_cold_start(cls)
+        pl = cls(model, params, planning, np.random.default_rng(seed))
         pl.reset()
-    if pl.needs_truth:
-        raise ValueError(f"planner {pl.name!r} needs ground truth; it cannot plan on a map alone")
+    if model.grid:
+        hd = np.asarray(kin.grid_direction(hd, model.motion) * (2 * math.pi / _dirs(model)),
+                        dtype=float)
     obs = build_observation(
-        model, prob, xy, hd, search_mask=search_mask, regions=regions, threats=threats
+        model, prob, xy, hd, search_mask=search_mask, regions=regions, threats=threats,
+        truth=_truth(truth) if truth is not None else None,
     )
+    if pl.needs_truth and obs.truth is None:
+        raise ValueError(
+            f"planner {pl.name!r} needs ground truth: pass truth=[[x, y], ...] (the true target "
+            "positions km) to draw the bound on your map"
+        )
     dec = pl.plan(obs)
     acts = np.asarray(dec.actions)
     turn = model.turns[acts]
-    nxy, nh = kin.step_pose(xy, hd, turn, model.step_km)
-    plan_acts = dec.extras.get("plan", acts[:, None])
+    if model.grid:
+        nxy, nh = kin.grid_step(xy, hd, acts, model.step_km, model.motion)
+    else:
+        nxy, nh = kin.step_pose(xy, hd, turn, model.step_km)
+    plan_acts = np.asarray(dec.extras.get("plan", acts[:, None]))
     paths = (
         dec.paths if dec.paths is not None else np.concatenate([xy[:, None], nxy[:, None]], axis=1)
     )
+    moves = None
+    if model.grid:
+        hh = np.concatenate([hd[:, None], np.cumsum(model.turns[plan_acts], axis=1)[:, :-1]
+                             + hd[:, None]], axis=1)
+        plan_acts = kin.grid_absolute(plan_acts, hh, model.motion)
+        acts = kin.grid_absolute(acts, hd, model.motion)
+        moves = kin.grid_offsets(model.motion)
     return PlanResult(
         actions=acts,
         turn_rad=turn,
@@ -405,4 +550,58 @@ def plan(
         convergence=dec.convergence,
         turns=model.turns.copy(),
         planner=pl,
+        moves=moves,
+        settings=settings,
     )
+
+
+def _dirs(model: SearchModel) -> int:
+    return kin.GRID_DIRECTIONS[model.motion]
+
+
+def _truth(truth: Any) -> Truth:
+    t = np.asarray(truth, dtype=float)
+    if t.ndim == 1:
+        t = t[None]
+    cls = t[:, 2].astype(np.int64) if t.shape[1] == 3 else np.zeros(len(t), dtype=np.int64)
+    return Truth(target_xy=t[:, :2].copy(), target_class=cls, found=np.zeros(len(t), bool))
+
+
+_WARNED: set[str] = set()
+
+
+class CompileWarning(UserWarning):
+    """The first call of a planner in a fresh install compiles its kernels."""
+
+
+def _warn_cold_start(cls: type[Planner]) -> None:
+    """Warn once per planner when its compiled kernels are not cached on disk yet.
+
+    numba writes the machine code of every ``cache=True`` kernel next to its module
+    (``__pycache__/*.nbi`` / ``*.nbc``); a later process loads it in about a second.  With no
+    index file for the planner's module the first call compiles, which takes tens of seconds.
+    """
+    import importlib
+    from pathlib import Path
+
+    if cls.name in _WARNED:
+        return
+    _WARNED.add(cls.name)
+    mod = importlib.import_module(cls.__module__)
+    f = getattr(mod, "__file__", None)
+    if not f:
+        return
+    pairs = [(Path(kin.__file__).parent, "utility"), (Path(kin.__file__).parent, "paths")]
+    if "@njit" in Path(f).read_text(encoding="utf-8"):
+        pairs.append((Path(f).parent, Path(f).stem))
+    have = all(any((d / "__pycache__").glob(f"{s}.*.nbi")) for d, s in pairs)
+    if not have:
+        import warnings
+
+        warnings.warn(
+            f"swarmsearch: the first {cls.name!r} plan compiles its kernels (numba), about "
+            "20-60 s on 2 cores; they are cached on disk, so later calls and later processes "
+            "start in about a second (docs/api.md, 'Cold start')",
+            CompileWarning,
+            stacklevel=3,
+        )

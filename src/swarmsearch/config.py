@@ -168,7 +168,11 @@ class AreaSpec(_Frozen):
 
 # --------------------------------------------------------------------------- sensors
 class SensorSpec(_Frozen):
-    """A sensor model (eq 7, 11): a Bernoulli reading per sensed cell for one target class."""
+    """A sensor model (eq 7, 11): a Bernoulli reading per sensed cell for one target class.
+
+    The limits are exact: with pd = 1 a miss empties the cell (p' = 0), with pf = 0 a detection
+    confirms it (p' = 1); a pair of readings the model calls impossible leaves the cell as it was.
+    """
 
     target_class: ClassName = Field(alias="class")
     pd: Prob = 0.89
@@ -179,11 +183,6 @@ class SensorSpec(_Frozen):
         if self.pd <= self.pf:
             raise ValueError(
                 f"pd ({self.pd}) must exceed pf ({self.pf}) for a reading to carry information"
-            )
-        if self.pf <= 0.0 or self.pd >= 1.0:
-            raise ValueError(
-                f"pf ({self.pf}) must be > 0 and pd ({self.pd}) < 1: a certain reading would make "
-                "the Bayes update of eq 7/11 degenerate"
             )
         return self
 

@@ -131,7 +131,8 @@ def fallback_action(
 
 
 def rollout_sequences(
-    xy: np.ndarray, heading: float, step_km: float, turns: np.ndarray, depth: int
+    xy: np.ndarray, heading: float, step_km: float, turns: np.ndarray, depth: int,
+    motion: str = "turns",
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Every action sequence of length ``depth`` from one state, flown out.
 
@@ -140,7 +141,99 @@ def rollout_sequences(
     """
     k = len(turns)
     seqs = np.array(np.meshgrid(*[np.arange(k)] * depth, indexing="ij")).reshape(depth, -1).T
+    if motion != "turns":
+        p = np.broadcast_to(np.asarray(xy, dtype=float), (len(seqs), 2))
+        hh = np.full(len(seqs), float(heading))
+        pos = np.empty((len(seqs), depth, 2))
+        head = np.empty((len(seqs), depth))
+        for t in range(depth):
+            p, hh = grid_step(p, hh, seqs[:, t], np.full(len(seqs), step_km), motion)
+            pos[:, t], head[:, t] = p, hh
+        return seqs, pos, head
     ang = heading + np.cumsum(turns[seqs], axis=1)
     px = xy[0] + np.cumsum(step_km * np.cos(ang), axis=1)
     py = xy[1] + np.cumsum(step_km * np.sin(ang), axis=1)
     return seqs, np.stack([px, py], axis=-1), np.asarray(wrap_angle(ang))
+
+
+# --------------------------------------------------------------------------- motion models
+MOTIONS = ("turns", "grid4", "grid8")
+"""``turns``: turn by one of ``turn_choices`` evenly spaced angles in [-max_turn, max_turn], then
+fly one step (eq 12-15).  ``grid4``: move one cell east, north, west or south.  ``grid8``: the
+king moves, one cell along an axis or one diagonal (√2 cells long)."""
+
+GRID_DIRECTIONS = {"grid4": 4, "grid8": 8}
+
+
+def grid_motion(kind: str) -> tuple[float, int]:
+    """(max_turn rad, turn choices) that express a grid motion as turns.
+
+    A grid move to absolute direction d (of D, counter-clockwise from east) is, from a UAV whose
+    last move went in direction d0, the turn (d - d0)·360°/D.  With D + 1 evenly spaced turns in
+    [-180°, 180°] every absolute direction is one turn away (±180° both reverse), so the
+    planners' kernels, which accumulate heading indices, decode grid plans unchanged; only the
+    step tables differ (:func:`grid_step_tables`: exact cell offsets, √2 on the diagonals).
+    """
+    return math.pi, GRID_DIRECTIONS[kind] + 1
+
+
+def grid_direction(heading: np.ndarray | float, kind: str) -> np.ndarray:
+    """Index of the grid direction nearest to a heading (rad): 0 east, counter-clockwise."""
+    d = GRID_DIRECTIONS[kind]
+    return np.mod(np.rint(np.asarray(heading) / (2.0 * math.pi / d)), d).astype(np.int64)
+
+
+def grid_offsets(kind: str) -> np.ndarray:
+    """[D, 2] cell offsets of the absolute grid directions (east first, counter-clockwise)."""
+    d = GRID_DIRECTIONS[kind]
+    ang = np.arange(d) * (2.0 * math.pi / d)
+    return np.rint(np.stack([np.cos(ang), np.sin(ang)], axis=1)).astype(np.int64)
+
+
+def grid_absolute(actions: np.ndarray, heading: np.ndarray, kind: str) -> np.ndarray:
+    """Absolute directions of turn actions taken from the given (grid-aligned) headings."""
+    d = GRID_DIRECTIONS[kind]
+    return np.mod(grid_direction(heading, kind) + np.asarray(actions) - d // 2, d)
+
+
+def grid_step_tables(
+    heading: np.ndarray, n_actions: int, joff: int, kind: str
+) -> tuple[np.ndarray, np.ndarray]:
+    """The heading tables of :func:`swarmsearch.core.utility.heading_tables` for a grid motion:
+    entry j holds the cell offset (dx, dy) of the direction the index reaches (so a step of
+    ``step_km`` moves exactly one cell, a diagonal √2 cells)."""
+    d = GRID_DIRECTIONS[kind]
+    off = grid_offsets(kind).astype(float)
+    # K = D + 1 turns over [-pi, pi]: a heading half-unit is pi / D, half a direction step
+    half_units = np.arange(2 * joff + 1) - joff
+    d0 = grid_direction(heading, kind)
+    idx = np.mod(d0[:, None] + np.floor_divide(half_units, 2)[None, :], d)
+    return off[idx, 0], off[idx, 1]
+
+
+def grid_step(
+    xy: np.ndarray, heading: np.ndarray, actions: np.ndarray, step_km: np.ndarray, kind: str
+) -> tuple[np.ndarray, np.ndarray]:
+    """One grid move per UAV (turn actions from grid-aligned headings): (new_xy, new_heading)."""
+    dirs = grid_absolute(actions, heading, kind)
+    off = grid_offsets(kind)[dirs]
+    new_xy = np.asarray(xy, dtype=float) + np.asarray(step_km, dtype=float)[..., None] * off
+    return new_xy, np.asarray(wrap_angle(dirs * (2.0 * math.pi / GRID_DIRECTIONS[kind])))
+
+
+def grid_feasible(
+    xy: np.ndarray, heading: np.ndarray, step_km: np.ndarray, n_actions: int, kind: str,
+    box: tuple[float, float, float, float],
+) -> np.ndarray:
+    """[N, K] True where turn action k moves UAV i to a point inside the box (on a grid every
+    inside state is safe: the move back is always allowed).  The duplicate reverse (action 0,
+    -180°, the same move as action K-1) is left out so that each move has one action."""
+    acts = np.arange(n_actions)
+    xy = np.asarray(xy, dtype=float)
+    new_xy, _ = grid_step(
+        xy[:, None, :], np.asarray(heading)[:, None], acts[None, :],
+        np.asarray(step_km, dtype=float)[:, None], kind,
+    )
+    ok = inside(new_xy, box)
+    ok[:, 0] = False
+    return ok

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..config import CLASSES, Scenario
+from .kinematics import grid_motion
 
 
 @dataclass(frozen=True)
@@ -69,6 +70,11 @@ class SearchModel:
     target_speed_kmh: float = 0.0
     """Speed the TPM's motion model assumes for the targets (how far a declared contact can
     have moved since; read by the declare objective)."""
+    motion: str = "turns"
+    """``turns`` (eq 12-15), ``grid4`` or ``grid8`` (moves between cell centres, see
+    :data:`swarmsearch.core.kinematics.MOTIONS`).  A grid motion is expressed as D + 1 turns of
+    360°/D from the UAV's last move (``kinematics.grid_motion``), so actions stay indices into
+    ``turns``; ``kinematics.grid_absolute`` turns them into absolute directions."""
 
     @property
     def n_classes(self) -> int:
@@ -174,12 +180,15 @@ class SearchModel:
         tau_lp: float,
         confirm_threshold: float = 0.9,
         target_speed_kmh: float = 0.0,
+        motion: str = "turns",
     ) -> SearchModel:
         """The one place the derived arrays are made: the time step (the fastest UAV flies one
         cell, dt = cell / v_max), each UAV's step length, the airspace box, the discrete turns
         and the footprint capacity.  Used by :meth:`from_scenario` and by ``api.build_model``."""
         dt_h = cell_km / float(speed_kmh.max())
         m = margin_km
+        if motion != "turns":
+            max_turn_rad, turn_choices = grid_motion(motion)
         return cls(
             nx=nx,
             ny=ny,
@@ -207,7 +216,13 @@ class SearchModel:
             tau_lp=tau_lp,
             confirm_threshold=confirm_threshold,
             target_speed_kmh=target_speed_kmh,
+            motion=motion,
         )
+
+    @property
+    def grid(self) -> bool:
+        """True for the grid motions (``grid4``, ``grid8``)."""
+        return self.motion != "turns"
 
 
 def footprint_capacity(kind: str, swath_km: np.ndarray, cell_km: float) -> int:

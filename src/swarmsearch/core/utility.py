@@ -38,6 +38,7 @@ import numpy as np
 from numba import njit
 
 from ..config import UtilitySpec
+from . import kinematics as kin
 from .model import SearchModel
 from .state import Observation
 
@@ -252,6 +253,22 @@ def crossing_probs_nb(l0, a, b, thr, pd, pf, n_looks, out_pres, out_abs):
         out_abs[j + 1] = out_abs[j] + ca
 
 
+LOG_CERTAIN = 1.0e6
+"""Stands for an infinite log-likelihood ratio (a reading that is certain under one state): it
+crosses any threshold in one look, and the paths that would add +inf and -inf carry zero
+probability, so the crossing probabilities are the exact limits."""
+
+
+@njit(cache=True)
+def log_ratio_nb(num, den):
+    """log(num / den) for likelihoods in [0, 1], with the certain limits ±LOG_CERTAIN."""
+    if den <= 0.0:
+        return LOG_CERTAIN if num > 0.0 else 0.0
+    if num <= 0.0:
+        return -LOG_CERTAIN
+    return max(-LOG_CERTAIN, min(LOG_CERTAIN, math.log(num / den)))
+
+
 @njit(cache=True)
 def declare_table_nb(p, mask, pd, pf, thr, n_looks, w_decl, w_det, w_false):
     """[C, ncell, L+1]: the value of n looks at each cell under the declare objective.
@@ -265,8 +282,8 @@ def declare_table_nb(p, mask, pd, pf, thr, n_looks, w_decl, w_det, w_false):
     aa = np.zeros(n_looks + 1)
     lthr = math.log(thr / (1.0 - thr))
     for k in range(ncls):
-        a = math.log(pd[k] / pf[k])
-        b = math.log((1.0 - pd[k]) / (1.0 - pf[k]))
+        a = log_ratio_nb(pd[k], pf[k])
+        b = log_ratio_nb(1.0 - pd[k], 1.0 - pf[k])
         for c in range(ncell):
             if not mask[k, c]:
                 continue
@@ -301,8 +318,8 @@ def declare_table_np(
     for k in range(ncls):
         q = np.clip(p[k], 1e-12, 1.0 - 1e-12)
         l0 = np.log(q / (1.0 - q))
-        a = math.log(pd[k] / pf[k])
-        b = math.log((1.0 - pd[k]) / (1.0 - pf[k]))
+        a = log_ratio_nb(pd[k], pf[k])
+        b = log_ratio_nb(1.0 - pd[k], 1.0 - pf[k])
         alive_p = np.zeros((ncell, n_looks + 1))
         alive_a = np.zeros((ncell, n_looks + 1))
         alive_p[:, 0] = alive_a[:, 0] = 1.0
@@ -480,6 +497,11 @@ def build_context(
     cos_t, sin_t, joff = heading_tables(
         np.asarray(obs.uav_heading, dtype=float), model.max_turn_rad, k, horizon
     )
+    grid = getattr(model, "motion", "turns") != "turns"
+    if grid:  # exact cell offsets (√2 on a diagonal); a grid move costs no turning
+        cos_t, sin_t = kin.grid_step_tables(
+            np.asarray(obs.uav_heading, dtype=float), k, joff, model.motion
+        )
     x0, x1, y0, y1 = model.airspace
     th = np.asarray(obs.threats, dtype=float).reshape(-1, 3)
     fk = FOOT_CELL if model.footprint_kind == "cell" else FOOT_SWATH
@@ -498,7 +520,7 @@ def build_context(
         n_actions=k,
         joff=joff,
         hu=(2 * np.arange(k) - (k - 1)).astype(np.int64),
-        turn_abs=np.abs(turns),
+        turn_abs=np.zeros(k) if grid else np.abs(turns),
         max_turn=float(model.max_turn_rad),
         kmax=k - 1,
         step=np.asarray(model.step_km, dtype=float),

@@ -21,6 +21,11 @@ from .base import Decision, Planner, PlannerParams, register
 def candidate_moves(model: SearchModel, obs: Observation) -> tuple[np.ndarray, np.ndarray]:
     """Next positions and headings of every (UAV, action): ([N, K, 2], [N, K])."""
     turns = model.turns
+    if model.grid:
+        return kin.grid_step(
+            np.asarray(obs.uav_xy)[:, None, :], np.asarray(obs.uav_heading)[:, None],
+            np.arange(len(turns))[None, :], model.step_km[:, None], model.motion,
+        )
     xy, h = kin.step_pose(
         np.asarray(obs.uav_xy)[:, None, :],
         np.asarray(obs.uav_heading)[:, None],
@@ -48,7 +53,8 @@ def manoeuvre_to(model: SearchModel, obs: Observation, i: int, goal: np.ndarray,
     (exhaustive over ``K**depth`` sequences; ties: the sequence ending nearest the goal)."""
     m = model
     seqs, pos, _ = kin.rollout_sequences(
-        np.asarray(obs.uav_xy[i]), float(obs.uav_heading[i]), float(m.step_km[i]), m.turns, depth
+        np.asarray(obs.uav_xy[i]), float(obs.uav_heading[i]), float(m.step_km[i]), m.turns, depth,
+        m.motion,
     )
     cell = np.floor(goal / m.cell_km)
     hit = (np.floor(pos / m.cell_km) == cell).all(axis=-1)
