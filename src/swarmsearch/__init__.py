@@ -11,11 +11,13 @@ The library's main entry points::
 __version__ = "0.1.0"
 
 from .api import PlanResult, plan  # noqa: E402
+from .belief import BeliefMap  # noqa: E402
 from .config import Scenario, ScenarioError, builtin_names, load_scenario  # noqa: E402
 from .core.sim import Simulator  # noqa: E402
 from .runner import EpisodeResult, run_episode  # noqa: E402
 
 __all__ = [
+    "BeliefMap",
     "EpisodeResult",
     "PlanResult",
     "Scenario",

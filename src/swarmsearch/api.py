@@ -92,6 +92,13 @@ def _check_plan_args(
         raise ValueError(f"motion must be one of {', '.join(kin.MOTIONS)}, got {motion!r}")
     if isinstance(previous, PlanResult) and motion == PLAN_DEFAULTS["motion"]:
         motion = previous.settings.get("motion", motion)
+    if motion != "turns":
+        for name, v in (("max_turn_deg", max_turn_deg), ("turn_choices", turn_choices)):
+            if v != PLAN_DEFAULTS[name]:
+                raise ValueError(
+                    f"{name} applies to motion='turns' only; motion={motion!r} moves between "
+                    f"cell centres (drop {name}, got {v!r})"
+                )
     if uav_heading_deg is None:
         if motion == "turns":
             raise ValueError("uav_heading_deg is needed with motion='turns' (degrees "

@@ -221,8 +221,24 @@ class FleetSpec(_Frozen):
     max_turn_deg: Annotated[float, finite(gt=0.0, le=180.0, unit="degrees")] = 45.0
     turn_choices: Annotated[int, Field(ge=2, le=15)] = 3
     """Number of discrete heading changes evenly spread over [-max_turn, +max_turn]."""
+    motion: Literal["turns", "grid4", "grid8"] | None = None
+    """How a UAV moves per step: ``turns`` (unset: the default, eq 12-15: turn by one of
+    ``turn_choices`` angles, fly one cell length), ``grid4`` (one cell east, north, west or
+    south) or ``grid8`` (king moves, a diagonal √2 cells).  Grid motions take no turn limits."""
     min_separation_km: Km = 0.05
     comm_range_km: PosKm = 30.0
+
+    @model_validator(mode="after")
+    def _grid_takes_no_turns(self) -> FleetSpec:
+        if self.motion in ("grid4", "grid8"):
+            for name in ("max_turn_deg", "turn_choices"):
+                if getattr(self, name) != type(self).model_fields[name].default:
+                    raise ValueError(
+                        f"{name} applies to motion = 'turns' only; motion = {self.motion!r} "
+                        f"moves between cell centres (remove the field, got "
+                        f"{getattr(self, name)!r})"
+                    )
+        return self
 
     @model_validator(mode="after")
     def _separation_below_range(self) -> FleetSpec:

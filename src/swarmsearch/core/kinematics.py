@@ -117,12 +117,19 @@ def feasible_mask(
 
 
 def fallback_action(
-    xy: np.ndarray, heading: float, step_km: float, turns: np.ndarray, box: tuple[float, ...]
+    xy: np.ndarray, heading: float, step_km: float, turns: np.ndarray, box: tuple[float, ...],
+    motion: str = "turns",
 ) -> int:
     """When no action is feasible, the one whose next position is deepest inside the box."""
-    new_xy, _ = step_pose(
-        np.broadcast_to(xy, (len(turns), 2)), np.full(len(turns), heading), turns, step_km
-    )
+    if motion != "turns":
+        new_xy, _ = grid_step(
+            np.broadcast_to(xy, (len(turns), 2)), np.full(len(turns), heading),
+            np.arange(len(turns)), np.full(len(turns), step_km), motion,
+        )
+    else:
+        new_xy, _ = step_pose(
+            np.broadcast_to(xy, (len(turns), 2)), np.full(len(turns), heading), turns, step_km
+        )
     x0, x1, y0, y1 = box
     depth = np.minimum.reduce(
         [new_xy[:, 0] - x0, x1 - new_xy[:, 0], new_xy[:, 1] - y0, y1 - new_xy[:, 1]]

@@ -147,6 +147,7 @@ class SearchModel:
             tau_hp=sc.association.tau_hp,
             tau_lp=sc.association.tau_lp,
             confirm_threshold=sc.tpm.confirm_threshold,
+            motion=f.motion or "turns",
             target_speed_kmh=(
                 sc.tpm.diffusion_speed_kmh
                 if sc.tpm.diffusion_speed_kmh is not None

@@ -178,6 +178,7 @@ class Simulator:
             "nx": m.nx, "ny": m.ny, "paper_pred": int(sc.tpm.prediction == "paper"),
             "swath": int(m.footprint_kind == "swath"), "foot_r": m.footprint_radius,
             "foot_f": f, "threats_on": int(th.enabled),
+            "grid": kin.GRID_DIRECTIONS.get(m.motion, 0),
         }
         self._parf = np.array([parf[x] for x in nb.PAR_F], dtype=float)
         self._pari = np.array([pari[x] for x in nb.PAR_I], dtype=np.int64)
@@ -198,7 +199,7 @@ class Simulator:
         self._miss = np.zeros((c, m.nx * m.ny), dtype=np.int64)
         self._feasible = np.zeros((n, m.n_actions), dtype=bool)
         nb.feasible_nb(self.uav_xy, self.uav_heading, m.step_km, m.turns, self._parf,
-                       self._feasible)
+                       self._feasible, self._pari[nb.I_GRID])
         self._feasible_at = self.t
 
     # ----------------------------------------------------------------- recorder
@@ -261,9 +262,15 @@ class Simulator:
         """[N, K] feasible actions at the current step (computed once per step)."""
         if self._feasible_at != self.t:
             m = self.model
-            self._feasible = kin.feasible_mask(
-                self.uav_xy, self.uav_heading, m.step_km, m.turns, m.max_turn_rad, m.airspace
-            )
+            if m.grid:
+                self._feasible = kin.grid_feasible(
+                    self.uav_xy, self.uav_heading, m.step_km, m.n_actions, m.motion, m.airspace
+                )
+            else:
+                self._feasible = kin.feasible_mask(
+                    self.uav_xy, self.uav_heading, m.step_km, m.turns, m.max_turn_rad,
+                    m.airspace
+                )
             self._feasible_at = self.t
         return self._feasible
 
@@ -390,14 +397,21 @@ class Simulator:
                     acts[i] = ok[np.argmin(np.abs(ok - acts[i]))]
                 else:
                     acts[i] = kin.fallback_action(
-                        self.uav_xy[i], self.uav_heading[i], m.step_km[i], m.turns, m.airspace
+                        self.uav_xy[i], self.uav_heading[i], m.step_km[i], m.turns, m.airspace,
+                        m.motion,
                     )
         t = self.t
         info = StepInfo()
         alive = self.uav_alive
         turn = np.where(alive, m.turns[acts], 0.0)
         dist = np.where(alive, m.step_km, 0.0)
-        new_xy, new_h = kin.step_pose(self.uav_xy, self.uav_heading, turn, dist)
+        if m.grid:
+            new_xy, new_h = kin.grid_step(
+                self.uav_xy, self.uav_heading, np.where(alive, acts, m.n_actions // 2), dist,
+                m.motion,
+            )
+        else:
+            new_xy, new_h = kin.step_pose(self.uav_xy, self.uav_heading, turn, dist)
         self.airspace_violations += int((~kin.inside(new_xy, m.airspace) & alive).sum())
         self.path_km += np.hypot(*(new_xy - self.uav_xy).T)
         self.uav_xy, self.uav_heading = new_xy, np.asarray(new_h, dtype=float)

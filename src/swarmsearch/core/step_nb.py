@@ -34,7 +34,7 @@ PAR_F = (
     "min_sep", "comm", "max_turn", "loss_prob", "threat_r",
 )
 # int parameters
-PAR_I = ("nx", "ny", "paper_pred", "swath", "foot_r", "foot_f", "threats_on")
+PAR_I = ("nx", "ny", "paper_pred", "swath", "foot_r", "foot_f", "threats_on", "grid")
 # int64 state counters
 CNT = (
     "t", "false", "duplicate", "steps_in_threat", "uavs_lost", "separation", "comm",
@@ -42,7 +42,7 @@ CNT = (
 )
 (F_CELL, F_W, F_H, F_X0, F_X1, F_Y0, F_Y1, F_DT, F_Q, F_TAU1, F_THR, F_BG, F_MINSEP, F_COMM,
  F_MAXTURN, F_LOSS, F_THREATR) = range(len(PAR_F))
-I_NX, I_NY, I_PAPER, I_SWATH, I_FR, I_FF, I_THREATS = range(len(PAR_I))
+I_NX, I_NY, I_PAPER, I_SWATH, I_FR, I_FF, I_THREATS, I_GRID = range(len(PAR_I))
 (C_T, C_FALSE, C_DUP, C_INTHREAT, C_LOST, C_SEP, C_COMM, C_AIR, C_NTH, C_NHO,
  C_NEW) = range(len(CNT))
 KIND_TRUE, KIND_DUPLICATE, KIND_FALSE = 0, 1, 2
@@ -71,8 +71,35 @@ def safe_nb(x, y, h, step, max_turn, r, rc, x0, x1, y0, y1):
 
 
 @njit(cache=True)
-def feasible_nb(uav_xy, uav_h, step_km, turns, parf, feas):
-    """:func:`swarmsearch.core.kinematics.feasible_mask` into ``feas`` [N, K]."""
+def grid_move_nb(x, y, h, a, dist, nd):
+    """:func:`swarmsearch.core.kinematics.grid_step` of one UAV on a grid of ``nd``
+    directions: (x, y, heading before wrapping) after turn action ``a`` from the grid-aligned
+    heading ``h``."""
+    unit = 2.0 * math.pi / nd
+    d0 = np.int64(np.rint(h / unit)) % nd
+    d = (d0 + a - nd // 2) % nd
+    ang = d * unit
+    return x + dist * np.rint(math.cos(ang)), y + dist * np.rint(math.sin(ang)), ang
+
+
+@njit(cache=True)
+def grid_feasible_nb(uav_xy, uav_h, step_km, n_act, nd, parf, feas):
+    """:func:`swarmsearch.core.kinematics.grid_feasible` into ``feas`` [N, K]."""
+    x0, x1, y0, y1 = parf[F_X0], parf[F_X1], parf[F_Y0], parf[F_Y1]
+    for i in range(uav_xy.shape[0]):
+        feas[i, 0] = False
+        for a in range(1, n_act):
+            px, py, _ = grid_move_nb(uav_xy[i, 0], uav_xy[i, 1], uav_h[i], a, step_km[i], nd)
+            feas[i, a] = (px >= x0) and (px <= x1) and (py >= y0) and (py <= y1)
+
+
+@njit(cache=True)
+def feasible_nb(uav_xy, uav_h, step_km, turns, parf, feas, nd=0):
+    """:func:`swarmsearch.core.kinematics.feasible_mask` into ``feas`` [N, K] (a grid of
+    ``nd`` directions when nd > 0)."""
+    if nd > 0:
+        grid_feasible_nb(uav_xy, uav_h, step_km, turns.shape[0], nd, parf, feas)
+        return
     x0, x1, y0, y1 = parf[F_X0], parf[F_X1], parf[F_Y0], parf[F_Y1]
     mt = parf[F_MAXTURN]
     s2 = 2.0 * math.sin(mt / 2.0)
@@ -89,13 +116,16 @@ def feasible_nb(uav_xy, uav_h, step_km, turns, parf, feas):
 
 
 @njit(cache=True)
-def fallback_nb(x, y, h, step, turns, parf):
+def fallback_nb(x, y, h, step, turns, parf, nd=0):
     """:func:`swarmsearch.core.kinematics.fallback_action` of one UAV."""
     best, arg = -np.inf, 0
     for a in range(turns.shape[0]):
-        hh = h + turns[a]
-        px = x + step * math.cos(hh)
-        py = y + step * math.sin(hh)
+        if nd > 0:
+            px, py, _ = grid_move_nb(x, y, h, a, step, nd)
+        else:
+            hh = h + turns[a]
+            px = x + step * math.cos(hh)
+            py = y + step * math.sin(hh)
         d = min(px - parf[F_X0], parf[F_X1] - px, py - parf[F_Y0], parf[F_Y1] - py)
         if d > best:
             best, arg = d, a
@@ -184,7 +214,8 @@ def sim_step_nb(
                     if arg < 0 or d < best:
                         best, arg = d, b
             if arg < 0:
-                arg = fallback_nb(uav_xy[i, 0], uav_xy[i, 1], uav_h[i], step_km[i], turns, parf)
+                arg = fallback_nb(uav_xy[i, 0], uav_xy[i, 1], uav_h[i], step_km[i], turns, parf,
+                                  pari[I_GRID])
             a = arg
         acts[i] = a
 
@@ -192,9 +223,14 @@ def sim_step_nb(
     for i in range(n):
         turn = turns[acts[i]] if alive[i] else 0.0
         dist = step_km[i] if alive[i] else 0.0
-        h = uav_h[i] + turn
-        x = uav_xy[i, 0] + dist * math.cos(h)
-        y = uav_xy[i, 1] + dist * math.sin(h)
+        if pari[I_GRID] > 0:
+            x, y, h = grid_move_nb(uav_xy[i, 0], uav_xy[i, 1], uav_h[i],
+                                   acts[i] if alive[i] else turns.shape[0] // 2, dist,
+                                   pari[I_GRID])
+        else:
+            h = uav_h[i] + turn
+            x = uav_xy[i, 0] + dist * math.cos(h)
+            y = uav_xy[i, 1] + dist * math.sin(h)
         ins = (x >= parf[F_X0]) and (x <= parf[F_X1]) and (y >= parf[F_Y0]) and (y <= parf[F_Y1])
         if alive[i] and not ins:
             cnt[C_AIR] += 1
@@ -472,5 +508,5 @@ def sim_step_nb(
     found_s[step] = nf
     det_s[step] = nd
     false_s[step] = cnt[C_FALSE]
-    feasible_nb(uav_xy, uav_h, step_km, turns, parf, feas)
+    feasible_nb(uav_xy, uav_h, step_km, turns, parf, feas, pari[I_GRID])
     return nnew
