@@ -151,9 +151,10 @@ def _check_plan_args(
                 "east, axis 1 north), so a [row, col] image (MATLAB, imshow) needs prob_map.T, "
                 "flipped if its row 0 is the north edge"
             )
+        lo = 0.0 - margin + 0.0  # no "-0"
         raise ValueError(
-            f"uav_xy[{i}] = {xy[i].tolist()} km is outside the airspace [{0.0 - margin + 0.0:g}, "
-            f"{w + margin:g}] x [{0.0 - margin + 0.0:g}, {h + margin:g}] km (the map of {nx} x {ny} cells "
+            f"uav_xy[{i}] = {xy[i].tolist()} km is outside the airspace [{lo:g}, "
+            f"{w + margin:g}] x [{lo:g}, {h + margin:g}] km (the map of {nx} x {ny} cells "
             f"of cell_km = {cell:g} plus margin_km){hint}"
         )
     if threats is not None:
