@@ -213,11 +213,18 @@ def _check_plan_args(
         if changed:
             k = changed[0]
             raise ValueError(
-                f"previous was planned with {k}={previous.settings.get(k)!r}; this call has "
-                f"{k}={now[k]!r}: previous= continues the same planner, so the motion, sensor "
+                f"previous was planned with {k}={_fmt(previous.settings.get(k))}; this call has "
+                f"{k}={_fmt(now[k])}: previous= continues the same planner, so the motion, sensor "
                 "and planning arguments must not change (drop previous= to start a new one)"
             )
     return prob, xy, np.radians(hd), util
+
+
+def _fmt(v: Any) -> str:
+    """A value of :func:`_settings` as the user wrote it."""
+    if isinstance(v, tuple) and all(isinstance(x, float) for x in v):
+        return f"{v[0]:g}" if len(v) == 1 else "[" + ", ".join(f"{x:g}" for x in v) + "]"
+    return repr(v)
 
 
 def _show(v: Any) -> str:
@@ -366,7 +373,8 @@ class PlanResult:
         evaluations: utility evaluations spent.  convergence: best utility per iteration.
         turns: [K] the discrete heading changes the planner chooses among.
         moves: [D, 2] cell offsets of the grid directions (None for ``turns``).
-        planner: the planner, for ``previous=``.  settings: the arguments it was made with.
+        planner: the planner, for ``previous=``.  settings, arguments: the arguments it was
+            made with (comparable, and as given).
     """
 
     actions: np.ndarray
@@ -382,6 +390,7 @@ class PlanResult:
     planner: Planner
     moves: np.ndarray | None = None
     settings: dict[str, Any] = field(default_factory=dict)
+    arguments: dict[str, Any] = field(default_factory=dict)
 
 
 PLAN_DEFAULTS: dict[str, Any] = dict(
@@ -455,6 +464,21 @@ def plan(
     Raises:
         ValueError: malformed inputs (the message names the argument).
     """
+    args = dict(cell_km=cell_km, speed_kmh=speed_kmh, max_turn_deg=max_turn_deg,
+                turn_choices=turn_choices, margin_km=margin_km, horizon=horizon, budget=budget,
+                pd=pd, pf=pf, min_separation_km=min_separation_km, motion=motion,
+                utility=utility, planner=planner)
+    if isinstance(previous, PlanResult):  # arguments left at their defaults continue
+        for k, v in previous.arguments.items():
+            if _settings(**{k: args[k]}) == _settings(**{k: PLAN_DEFAULTS[k]}):
+                args[k] = v
+        cell_km, speed_kmh, max_turn_deg = args["cell_km"], args["speed_kmh"], \
+            args["max_turn_deg"]
+        turn_choices, margin_km, horizon = args["turn_choices"], args["margin_km"], \
+            args["horizon"]
+        budget, pd, pf = args["budget"], args["pd"], args["pf"]
+        min_separation_km, motion = args["min_separation_km"], args["motion"]
+        utility, planner = args["utility"], args["planner"]
     if uav_heading_deg is None and isinstance(previous, PlanResult):
         if len(previous.next_heading_rad) == np.shape(uav_xy)[0]:
             uav_heading_deg = np.degrees(previous.next_heading_rad)
@@ -560,6 +584,7 @@ def plan(
         planner=pl,
         moves=moves,
         settings=settings,
+        arguments=args,
     )
 
 
