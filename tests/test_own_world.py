@@ -255,3 +255,20 @@ def test_gridworld_example_runs_and_is_deterministic():
     assert set(obs) == set(w.agents) and set(obs["uav_0"]) == {"pos", "reading"}
     # the world's action ids are swarmsearch's grid8 directions
     assert g.MOVES.tolist() == kin.grid_offsets("grid8").tolist()
+
+
+def test_cold_start_warns_once_when_the_kernels_are_not_cached(tmp_path, monkeypatch):
+    import numba.core.config
+
+    from swarmsearch import api
+
+    monkeypatch.setattr(numba.core.config, "CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(api, "_WARNED", set())
+    cls = swarmsearch.planners.get_planner_class("beam")
+    with pytest.warns(api.CompileWarning, match="compiles its kernels"):
+        api._warn_cold_start(cls)
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        api._warn_cold_start(cls)  # once per planner and process

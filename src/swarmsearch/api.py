@@ -627,14 +627,19 @@ def _warn_cold_start(cls: type[Planner]) -> None:
     pairs = [(Path(kin.__file__).parent, "utility"), (Path(kin.__file__).parent, "paths")]
     if "@njit" in Path(f).read_text(encoding="utf-8"):
         pairs.append((Path(f).parent, Path(f).stem))
-    have = all(any((d / "__pycache__").glob(f"{s}.*.nbi")) for d, s in pairs)
+    from numba.core.config import CACHE_DIR
+
+    if CACHE_DIR:  # NUMBA_CACHE_DIR: numba mirrors the source tree under it
+        have = all(any(Path(CACHE_DIR).rglob(f"{s}.*.nbi")) for _, s in pairs)
+    else:
+        have = all(any((d / "__pycache__").glob(f"{s}.*.nbi")) for d, s in pairs)
     if not have:
         import warnings
 
         warnings.warn(
-            f"swarmsearch: the first {cls.name!r} plan compiles its kernels (numba), about "
-            "20-60 s on 2 cores; they are cached on disk, so later calls and later processes "
-            "start in about a second (docs/api.md, 'Cold start')",
+            f"swarmsearch: the first {cls.name!r} plan compiles its kernels (numba), 15-60 s "
+            "on 2 cores; they are cached on disk, so later calls and later processes start in "
+            "about a second (docs/api.md, 'Cold start')",
             CompileWarning,
             stacklevel=3,
         )
