@@ -272,3 +272,18 @@ def test_cold_start_warns_once_when_the_kernels_are_not_cached(tmp_path, monkeyp
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         api._warn_cold_start(cls)  # once per planner and process
+
+
+def test_cli_runs_a_grid8_scenario_and_refuses_bad_motion(tmp_path):
+    from click.testing import CliRunner
+
+    from swarmsearch.cli import main
+
+    r = CliRunner().invoke(main, ["run", "paper-s1", "--planner", "ri-mac", "--set",
+                                  "fleet.motion=grid8", "--set", "steps=20", "--out",
+                                  str(tmp_path / "g8")])
+    assert r.exit_code == 0, r.output
+    assert "targets found" in r.output
+    r = CliRunner().invoke(main, ["run", "paper-s1", "--set", "fleet.motion=hex",
+                                  "--out", str(tmp_path / "bad")])
+    assert r.exit_code == 2 and "fleet.motion" in r.output and "Traceback" not in r.output

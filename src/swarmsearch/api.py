@@ -464,7 +464,7 @@ def plan(
     Raises:
         ValueError: malformed inputs (the message names the argument).
     """
-    args = dict(cell_km=cell_km, speed_kmh=speed_kmh, max_turn_deg=max_turn_deg,
+    args: dict[str, Any] = dict(cell_km=cell_km, speed_kmh=speed_kmh, max_turn_deg=max_turn_deg,
                 turn_choices=turn_choices, margin_km=margin_km, horizon=horizon, budget=budget,
                 pd=pd, pf=pf, min_separation_km=min_separation_km, motion=motion,
                 utility=utility, planner=planner)
@@ -627,10 +627,11 @@ def _warn_cold_start(cls: type[Planner]) -> None:
     pairs = [(Path(kin.__file__).parent, "utility"), (Path(kin.__file__).parent, "paths")]
     if "@njit" in Path(f).read_text(encoding="utf-8"):
         pairs.append((Path(f).parent, Path(f).stem))
-    from numba.core.config import CACHE_DIR
+    from numba.core import config as nb_config
 
-    if CACHE_DIR:  # NUMBA_CACHE_DIR: numba mirrors the source tree under it
-        have = all(any(Path(CACHE_DIR).rglob(f"{s}.*.nbi")) for _, s in pairs)
+    cache_dir = getattr(nb_config, "CACHE_DIR", "")
+    if cache_dir:  # NUMBA_CACHE_DIR: numba mirrors the source tree under it
+        have = all(any(Path(cache_dir).rglob(f"{s}.*.nbi")) for _, s in pairs)
     else:
         have = all(any((d / "__pycache__").glob(f"{s}.*.nbi")) for d, s in pairs)
     if not have:

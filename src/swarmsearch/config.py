@@ -877,6 +877,8 @@ def _unsafe_starts(
     from .core.kinematics import recoverable  # pure geometry; imports nothing of ours
 
     fleet = data.get("fleet") if isinstance(data.get("fleet"), Mapping) else {}
+    if fleet.get("motion") in ("grid4", "grid8"):
+        return []  # on a grid every start inside the airspace can stay there (move back)
     try:
         w, h = float(area.get("width_km", 20.0)), float(area.get("height_km", 20.0))
         cell = w / int(area.get("nx", 40))
