@@ -77,6 +77,7 @@ def plan_utility(
     kw: dict[str, Any] = dict(
         planner=name,
         cell_km=CELL_KM,
+        margin_km=1.0,  # score_plan's model (build_model's default margin)
         max_turn_deg=turn[0],
         turn_choices=turn[1],
         horizon=horizon,
