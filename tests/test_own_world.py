@@ -287,3 +287,9 @@ def test_cli_runs_a_grid8_scenario_and_refuses_bad_motion(tmp_path):
     r = CliRunner().invoke(main, ["run", "paper-s1", "--set", "fleet.motion=hex",
                                   "--out", str(tmp_path / "bad")])
     assert r.exit_code == 2 and "fleet.motion" in r.output and "Traceback" not in r.output
+
+
+def test_grid8_refuses_a_swath_footprint():
+    with pytest.raises(ScenarioError, match="not supported with motion = 'grid8'"):
+        load_scenario("paper-s2").with_updates(
+            **{"fleet.motion": "grid8", "fleet.footprint.kind": "swath"})

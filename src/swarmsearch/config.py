@@ -238,6 +238,12 @@ class FleetSpec(_Frozen):
                         f"moves between cell centres (remove the field, got "
                         f"{getattr(self, name)!r})"
                     )
+        if self.motion == "grid8" and self.footprint.kind == "swath":
+            raise ValueError(
+                "footprint.kind = 'swath' is not supported with motion = 'grid8' yet (the "
+                "planners' step tables hold the √2-long diagonal moves, not unit headings); "
+                "use 'cell' or motion = 'grid4'"
+            )
         return self
 
     @model_validator(mode="after")
