@@ -168,7 +168,11 @@ class AreaSpec(_Frozen):
 
 # --------------------------------------------------------------------------- sensors
 class SensorSpec(_Frozen):
-    """A sensor model (eq 7, 11): a Bernoulli reading per sensed cell for one target class."""
+    """A sensor model (eq 7, 11): a Bernoulli reading per sensed cell for one target class.
+
+    The limits are exact: with pd = 1 a miss empties the cell (p' = 0), with pf = 0 a detection
+    confirms it (p' = 1); a pair of readings the model calls impossible leaves the cell as it was.
+    """
 
     target_class: ClassName = Field(alias="class")
     pd: Prob = 0.89
@@ -179,11 +183,6 @@ class SensorSpec(_Frozen):
         if self.pd <= self.pf:
             raise ValueError(
                 f"pd ({self.pd}) must exceed pf ({self.pf}) for a reading to carry information"
-            )
-        if self.pf <= 0.0 or self.pd >= 1.0:
-            raise ValueError(
-                f"pf ({self.pf}) must be > 0 and pd ({self.pd}) < 1: a certain reading would make "
-                "the Bayes update of eq 7/11 degenerate"
             )
         return self
 
@@ -222,8 +221,30 @@ class FleetSpec(_Frozen):
     max_turn_deg: Annotated[float, finite(gt=0.0, le=180.0, unit="degrees")] = 45.0
     turn_choices: Annotated[int, Field(ge=2, le=15)] = 3
     """Number of discrete heading changes evenly spread over [-max_turn, +max_turn]."""
+    motion: Literal["turns", "grid4", "grid8"] | None = None
+    """How a UAV moves per step: ``turns`` (unset: the default, eq 12-15: turn by one of
+    ``turn_choices`` angles, fly one cell length), ``grid4`` (one cell east, north, west or
+    south) or ``grid8`` (king moves, a diagonal √2 cells).  Grid motions take no turn limits."""
     min_separation_km: Km = 0.05
     comm_range_km: PosKm = 30.0
+
+    @model_validator(mode="after")
+    def _grid_takes_no_turns(self) -> FleetSpec:
+        if self.motion in ("grid4", "grid8"):
+            for name in ("max_turn_deg", "turn_choices"):
+                if getattr(self, name) != type(self).model_fields[name].default:
+                    raise ValueError(
+                        f"{name} applies to motion = 'turns' only; motion = {self.motion!r} "
+                        f"moves between cell centres (remove the field, got "
+                        f"{getattr(self, name)!r})"
+                    )
+        if self.motion == "grid8" and self.footprint.kind == "swath":
+            raise ValueError(
+                "footprint.kind = 'swath' is not supported with motion = 'grid8' yet (the "
+                "planners' step tables hold the √2-long diagonal moves, not unit headings); "
+                "use 'cell' or motion = 'grid4'"
+            )
+        return self
 
     @model_validator(mode="after")
     def _separation_below_range(self) -> FleetSpec:
@@ -871,6 +892,8 @@ def _unsafe_starts(
     from .core.kinematics import recoverable  # pure geometry; imports nothing of ours
 
     fleet = data.get("fleet") if isinstance(data.get("fleet"), Mapping) else {}
+    if fleet.get("motion") in ("grid4", "grid8"):
+        return []  # on a grid every start inside the airspace can stay there (move back)
     try:
         w, h = float(area.get("width_km", 20.0)), float(area.get("height_km", 20.0))
         cell = w / int(area.get("nx", 40))
