@@ -146,7 +146,9 @@ class GreedyPlanner(Planner):
             occ_update_nb(ctx, occ, pos, hid, i, 1)
         xy0 = np.asarray(obs.uav_xy, dtype=float)
         paths = np.concatenate([xy0[:, None, :], pos], axis=1)
-        return Decision(acts[:, 0].copy(), paths=paths, evaluations=evals)
+        return Decision(
+            acts[:, 0].copy(), paths=paths, evaluations=evals, extras={"plan": acts.copy()}
+        )
 
 
 def continuations(k: int, h: int, straight: int) -> np.ndarray:
