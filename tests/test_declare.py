@@ -217,3 +217,41 @@ def test_declared_contacts_explain_the_cells_their_target_can_reach():
     expect = (cx[:, None] - 5.25) ** 2 + (cx[None, :] - 5.25) ** 2 <= r * r
     np.testing.assert_array_equal(ex[0], expect)
     assert not ex[1].any()  # another class's layer is untouched
+
+
+@settings(max_examples=15, deadline=None)
+@given(seed=st.integers(0, 10_000), n=st.integers(2, 3), h=st.integers(1, 6), w=st.integers(0, 3))
+def test_time_aware_overlap_compiled_equals_numpy(seed, n, h, w):
+    rng = np.random.default_rng(seed)
+    model = build_model(8, 8, n, cell_km=0.5, pd=(0.89, 0.85), pf=(0.05, 0.08))
+    obs = build_observation(model, rng.random((2, 8, 8)) * 0.3, rng.random((n, 2)) * 4,
+                            rng.random(n) * 6)
+    ctx = build_context(model, obs, UtilitySpec(overlap_window=w), h)
+    warm = rng.integers(0, 3, (n, h))
+    _, p1, h1, o1 = init_incumbents_nb(ctx, warm)
+    occ_update_nb(ctx, o1, p1, h1, 0, -1)
+    a, pos, hid = decode_batch_nb(ctx, 0, rng.integers(0, 3, (9, h)))
+    oon = ctx.alive.copy()
+    oon[0] = False
+    jn, tn = utility_batch_nb(ctx, 0, pos, hid, a, o1, p1, oon)
+    jp, tp = utility_batch_np(ctx, 0, pos, hid, a, o1, p1, oon)
+    np.testing.assert_array_equal(jn, jp)
+    np.testing.assert_array_equal(tn, tp)
+
+
+def test_time_aware_overlap_counts_only_near_in_time():
+    """UAV 1 flies east along y = 2.25 through cells (1..4, 4) at steps 1..4; UAV 0's plan visits
+    cell (4, 4) at step 1 only: overlap for w >= 3, none for w < 3; any-time overlap counts it."""
+    model = build_model(10, 10, 2, cell_km=0.5, pd=(0.89,), pf=(0.05,), margin_km=2.0)
+    for w, expect in ((-1, 1), (0, 0), (2, 0), (3, 1)):
+        obs = build_observation(model, np.full((1, 10, 10), 0.01), [[2.25, 1.75], [0.25, 2.25]],
+                                [math.pi / 2, 0.0])
+        ctx = build_context(model, obs, UtilitySpec(overlap_window=w, separation_coef=0.0,
+                                                    collision_coef=1.0), 4)
+        straight = np.full((2, 4), model.straight_action, dtype=np.int64)
+        acts, pos, hid, occ = init_incumbents_nb(ctx, straight)
+        occ_update_nb(ctx, occ, pos, hid, 0, -1)
+        oon = np.array([False, True])
+        # UAV 0 flies north from (2.25, 1.75): cells (4, 4), (4, 5), (4, 6), (4, 7)
+        _, t = utility_batch_nb(ctx, 0, pos[:1], hid[:1], acts[:1], occ, pos, oon)
+        assert t[0, 2] == pytest.approx(expect / 4), w

@@ -548,6 +548,11 @@ class UtilitySpec(_Frozen):
     constant speed."""
     collision_coef: Coef = 1.0
     """c of eq 19: cost per planned cell that another UAV also plans to visit (per step)."""
+    overlap_window: Annotated[int, Field(ge=-1, le=50)] = 1
+    """w >= 0 (default 1): a planned cell counts as overlap only when another UAV's plan visits
+    it within w steps of this UAV's visit (time-aware: a cell two UAVs cross far apart in time
+    is no duplicated look, and a partner coming back to confirm is not penalised); -1: at *any*
+    step of the other plan (eq 19 as first read; it makes longer horizons find fewer)."""
     overlap_cells: Literal["all", "rules"] = "all"
     """``rules``: count overlap on hp/lp cells only (eq 19's L_{hp+lp} literally)."""
     separation_coef: Coef = 1.0

@@ -88,6 +88,7 @@ class Context(NamedTuple):
     rulecell: np.ndarray  # [ncell] bool, hp or lp in a layer some UAV carries
     hpcell: np.ndarray  # [ncell] bool, hp
     ovmask: np.ndarray  # [ncell] bool, cells where overlap counts
+    ov_window: int  # -1: overlap at any step; w: only within w steps of the other UAV's visit
     foot_kind: int
     foot_r: int
     foot_size: int
@@ -628,6 +629,7 @@ def build_context(
         rulecell=np.ascontiguousarray(rulecell),
         hpcell=np.ascontiguousarray(hpcell),
         ovmask=ovmask,
+        ov_window=int(spec.overlap_window),
         foot_kind=fk,
         foot_r=r,
         foot_size=int(model.footprint_size),
@@ -813,10 +815,28 @@ def utility_many_nb(ctx, i, pos, hid, acts, occ, opos, oon, vis, buf, out_j, out
             ec += ctx.turn_share * turn / (h_len * ctx.max_turn)
         # C_c, eq 19: cells the others also plan to visit; separation / comm range (eq 15)
         nov = 0
-        if not declare:  # declare: coordination is in J_p, through the others' looks
+        if not declare and ctx.ov_window < 0:  # declare: coordination is in J_p
             for h in range(h_len):
                 c = cell_at(pos[q, h, 0], pos[q, h, 1], cell, nx, ny)
                 if c >= 0 and ovmask[c] and occ[c] > 0:
+                    nov += 1
+        elif not declare:
+            w = ctx.ov_window
+            for h in range(h_len):
+                c = cell_at(pos[q, h, 0], pos[q, h, 1], cell, nx, ny)
+                if c < 0 or not ovmask[c]:
+                    continue
+                hit = False
+                for j in range(opos.shape[0]):
+                    if not oon[j]:
+                        continue
+                    for h2 in range(max(0, h - w), min(opos.shape[1], h + w + 1)):
+                        if cell_at(opos[j, h2, 0], opos[j, h2, 1], cell, nx, ny) == c:
+                            hit = True
+                            break
+                    if hit:
+                        break
+                if hit:
                     nov += 1
         nsep = 0
         for j in range(opos.shape[0]):
@@ -963,7 +983,18 @@ def utility_batch_np(
     for h in range(0 if declare else h_len):
         c = cells_np(ctx, pos[:, h, 0], pos[:, h, 1])
         cs = np.where(c >= 0, c, 0)
-        nov += ((c >= 0) & ctx.ovmask[cs] & (occ[cs] > 0)).astype(np.int64)
+        if ctx.ov_window < 0:
+            near = occ[cs] > 0
+        else:
+            w = ctx.ov_window
+            near = np.zeros(p, dtype=bool)
+            for j in range(opos.shape[0]):
+                if not oon[j]:
+                    continue
+                for h2 in range(max(0, h - w), min(opos.shape[1], h + w + 1)):
+                    oc = cells_np(ctx, opos[j, h2, 0:1], opos[j, h2, 1:2])[0]
+                    near |= c == oc
+        nov += ((c >= 0) & ctx.ovmask[cs] & near).astype(np.int64)
     nsep = np.zeros(p, dtype=np.int64)
     n_oth = int(np.count_nonzero(oon))
     for j in range(opos.shape[0]):
