@@ -73,14 +73,17 @@ def test_compiled_step_equals_reference_variants():
     ]
     kinds: set[str] = set()
     lost = 0
-    for v in variants:
-        sc = load_scenario("paper-s2").with_updates(**v)
-        for planner in ("oracle", "greedy", "random"):
-            a = run_episode(sc, planner, seed=5, steps=200, backend="numba").sim
-            b = run_episode(sc, planner, seed=5, steps=200, backend="numpy").sim
-            assert_same_episode(a, b)
-            kinds.update(c.kind for c in a.contacts)
-            lost += a.uavs_lost
+    for seed in (5, 6, 7, 8):  # until every path is exercised (which seed does it drifts)
+        for v in variants:
+            sc = load_scenario("paper-s2").with_updates(**v)
+            for planner in ("oracle", "greedy", "random"):
+                a = run_episode(sc, planner, seed=seed, steps=200, backend="numba").sim
+                b = run_episode(sc, planner, seed=seed, steps=200, backend="numpy").sim
+                assert_same_episode(a, b)
+                kinds.update(c.kind for c in a.contacts)
+                lost += a.uavs_lost
+        if kinds == {"true", "false", "duplicate"} and lost > 0:
+            break
     assert kinds == {"true", "false", "duplicate"} and lost > 0  # every path was exercised
 
 

@@ -49,8 +49,13 @@ def run_dir(tmp_path_factory):
 
     sc = scenario_from_dict(small_dict(steps=30))
     d = tmp_path_factory.mktemp("run")
-    res = run_episode(sc, "ri-mac", seed=1)
-    assert res.sim.contacts and res.sim.rule_events  # the checks below need both
+    # the first seed whose episode has a contact and a rule firing (the checks below need
+    # both; which seed that is changes whenever the world or the planner does)
+    for seed in range(1, 40):
+        res = run_episode(sc, "ri-mac", seed=seed)
+        if res.sim.contacts and res.sim.rule_events:
+            break
+    assert res.sim.contacts and res.sim.rule_events
     write_json(d / "summary.json", res.summary())
     write_trace(d / "trace.npz", res)
     return d
