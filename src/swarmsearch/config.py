@@ -470,7 +470,8 @@ class UtilitySpec(_Frozen):
     """
 
     objective: Literal["declare", "paper"] = "paper"
-    """``declare`` (default): J_p is the expected number of targets the fleet's joint looks will
+    """``paper`` (default) or ``declare``.  ``declare``: J_p is the expected number of targets the
+    fleet's joint looks will
     *declare* (exact sequential Bayes over the possible readings, per cell), plus a share for
     first detections and a consistent value beyond the horizon, in units of targets; UAVs
     coordinate through each other's looks (time-aware, no flat overlap penalty); the costs of
