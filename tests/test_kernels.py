@@ -329,8 +329,7 @@ def test_abc_kernel_equals_reference(seed, n, h, k):
 
 @settings(max_examples=30, deadline=None)
 @given(seed=st.integers(0, 10_000), n=st.integers(1, 5), f=st.integers(1, 9))
-def test_bayes_kernel_equals_the_numpy_updates(seed, n, f):
-    from swarmsearch.core.bayes_nb import bayes_update_nb
+def test_sparse_bayes_equals_the_dense_update(seed, n, f):
     from swarmsearch.core.sensing import bayes_update, bayes_update_sparse, reading_counts
 
     rng = np.random.default_rng(seed)
@@ -340,11 +339,7 @@ def test_bayes_kernel_equals_the_numpy_updates(seed, n, f):
     readings = rng.integers(-1, 2, (n, f, 2)).astype(np.int8)
     readings[cells[..., 0] < 0] = -1
     pd, pf = np.array([0.89, 0.8]), np.array([0.05, 0.1])
-    got = bayes_update_nb(p, cells, readings, pd, pf)
-    # NumPy's vectorised pow and libm's may differ in the last bit: agree to a few ulp
-    np.testing.assert_allclose(
-        got, bayes_update_sparse(p, cells, readings, pd, pf), rtol=1e-14, atol=0
-    )
+    got = bayes_update_sparse(p, cells, readings, pd, pf)
     det, miss = reading_counts(cells, readings, 5, 4)
     np.testing.assert_allclose(got, bayes_update(p, det, miss, pd, pf), rtol=1e-14, atol=0)
 
