@@ -176,13 +176,12 @@ def smooth_value(
 
 
 @njit(cache=True)
-def smooth_l1_nb(v, r, use_max):
-    """Two-pass recursive filter of :func:`smooth_value` along y, then along x."""
+def smooth_rows_nb(v, r, use_max):
+    """Filter every row of v by r^|j - j'| (sum or max), a forward and a backward recursion."""
     nx, ny = v.shape
-    tmp = np.empty((nx, ny))
     out = np.empty((nx, ny))
-    fwd = np.empty(max(nx, ny))
-    for m in range(nx):  # along y
+    fwd = np.empty(ny)
+    for m in range(nx):
         acc = 0.0
         for n in range(ny):
             acc = max(v[m, n], r * acc) if use_max else v[m, n] + r * acc
@@ -190,17 +189,15 @@ def smooth_l1_nb(v, r, use_max):
         acc = 0.0
         for n in range(ny - 1, -1, -1):
             acc = max(v[m, n], r * acc) if use_max else v[m, n] + r * acc
-            tmp[m, n] = max(fwd[n], acc) if use_max else fwd[n] + acc - v[m, n]
-    for n in range(ny):  # along x
-        acc = 0.0
-        for m in range(nx):
-            acc = max(tmp[m, n], r * acc) if use_max else tmp[m, n] + r * acc
-            fwd[m] = acc
-        acc = 0.0
-        for m in range(nx - 1, -1, -1):
-            acc = max(tmp[m, n], r * acc) if use_max else tmp[m, n] + r * acc
-            out[m, n] = max(fwd[m], acc) if use_max else fwd[m] + acc - tmp[m, n]
+            out[m, n] = max(fwd[n], acc) if use_max else fwd[n] + acc - v[m, n]
     return out
+
+
+@njit(cache=True)
+def smooth_l1_nb(v, r, use_max):
+    """:func:`smooth_value`'s two-pass filter: along y, then along x."""
+    along_y = smooth_rows_nb(v, r, use_max)
+    return smooth_rows_nb(np.ascontiguousarray(along_y.T), r, use_max).T.copy()
 
 
 def smooth_value_dense(
