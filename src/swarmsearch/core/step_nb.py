@@ -27,6 +27,7 @@ import numpy as np
 from numba import njit
 
 from .counter_rng import cell_uniform, step_key
+from .utility import swath_cells
 
 # float parameters
 PAR_F = (
@@ -147,26 +148,14 @@ def footprint_nb(x, y, h, alive, half_swath, pari, parf, out):
             out[0, 0] = bm
             out[0, 1] = bn
         return
-    ux = math.cos(h)
-    uy = math.sin(h)
     r = pari[I_FR]
-    f = 0
-    for dm in range(-r, r + 1):
-        mm = bm + dm
-        for dn in range(-r, r + 1):
-            nn = bn + dn
-            if mm < 0 or mm >= nx or nn < 0 or nn >= ny:
-                continue
-            cx = (mm + 0.5) * c - x
-            cy = (nn + 0.5) * c - y
-            along = cx * ux + cy * uy
-            across = -cx * uy + cy * ux
-            if (abs(across) <= half_swath and abs(along) <= c / 2.0) or (dm == 0 and dn == 0):
-                if f >= out.shape[0]:
-                    raise RuntimeError("footprint exceeds its capacity")
-                out[f, 0] = mm
-                out[f, 1] = nn
-                f += 1
+    buf = np.empty((2 * r + 1) ** 2, dtype=np.int64)
+    nf = swath_cells(x, y, math.cos(h), math.sin(h), c, nx, ny, r, half_swath, buf)
+    if nf > out.shape[0]:
+        raise RuntimeError("footprint exceeds its capacity")
+    for f in range(nf):
+        out[f, 0] = buf[f] // ny
+        out[f, 1] = buf[f] % ny
 
 
 @njit(cache=True)
