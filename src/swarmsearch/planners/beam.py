@@ -61,6 +61,8 @@ from .fleet import (
     occ_update_np,
     others_mask_nb,
     others_mask_np,
+    rescore_nb,
+    score_one_np,
     score_warm_nb,
     score_warm_np,
 )
@@ -324,34 +326,19 @@ def beam_search_nb(ctx, cap, budget, warm):
             continue
         mine = (budget - n_alive - evals) // left - 1  # the final pass, then the incumbent
         left -= 1
-        occ_update_nb(ctx, occ, pos, hid, i, -1)
-        oon = others_mask_nb(ctx, i)
-        utility_many_nb(
-            ctx,
-            i,
-            pos[i : i + 1],
-            hid[i : i + 1],
-            acts[i : i + 1],
-            occ,
-            pos,
-            oon,
-            vis,
-            buf,
-            one_j,
-            one_t,
-        )
+        inc_j = rescore_nb(ctx, i, acts, pos, hid, occ, vis, buf, one_j, one_t)
         evals += 1
         b_acts, b_pos, b_hid, bj, ev = beam_one_nb(
             ctx, i, cap, mine, h_len, occ, pos, vis, buf
         )
         evals += ev
-        if bj >= one_j[0]:
+        if bj >= inc_j:
             acts[i, :] = b_acts
             pos[i, :, :] = b_pos
             hid[i, :] = b_hid
             tot += bj
         else:
-            tot += one_j[0]
+            tot += inc_j
         occ_update_nb(ctx, occ, pos, hid, i, 1)
     conv = np.full(1, tot / max(1, n_alive))
     util, terms = final_pass_nb(ctx, acts, pos, hid, occ, vis, buf)
@@ -456,25 +443,15 @@ def beam_search_np(ctx: Context, cap: int, budget: int, warm: np.ndarray):
     for i in alive:
         mine = (budget - alive.size - evals) // left - 1
         left -= 1
-        occ_update_np(ctx, occ, pos, hid, i, -1)
-        wj, _ = utility_batch_np(
-            ctx,
-            i,
-            pos[i : i + 1],
-            hid[i : i + 1],
-            acts[i : i + 1],
-            occ,
-            pos,
-            others_mask_np(ctx, i),
-        )
+        inc_j, _ = score_one_np(ctx, i, acts, pos, hid, occ)
         evals += 1
         b_acts, b_pos, b_hid, bj, ev = beam_one_np(ctx, i, cap, mine, h_len, occ, pos)
         evals += ev
-        if bj >= wj[0]:
+        if bj >= inc_j:
             acts[i], pos[i], hid[i] = b_acts, b_pos, b_hid
             tot += bj
         else:
-            tot += float(wj[0])
+            tot += inc_j
         occ_update_np(ctx, occ, pos, hid, i, 1)
     conv = np.full(1, tot / max(1, alive.size))
     util, terms = final_pass_np(ctx, acts, pos, hid, occ)
