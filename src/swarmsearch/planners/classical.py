@@ -13,9 +13,12 @@ from pydantic import Field
 
 from ..core import kinematics as kin
 from ..core.model import SearchModel
+from ..core.paths import decode_batch_nb
 from ..core.sensing import footprints
 from ..core.state import Observation
+from ..core.utility import build_context, utility_batch_nb
 from .base import Decision, Planner, PlannerParams, register
+from .fleet import init_incumbents_nb, occ_update_nb, others_mask_nb
 
 
 def candidate_moves(model: SearchModel, obs: Observation) -> tuple[np.ndarray, np.ndarray]:
@@ -112,10 +115,6 @@ class GreedyPlanner(Planner):
     Params = GreedyParams
 
     def _plan(self, obs: Observation) -> Decision:
-        from ..core.paths import decode_batch_nb
-        from ..core.utility import build_context, utility_batch_nb
-        from .fleet import init_incumbents_nb, occ_update_nb
-
         m = self.model
         k = m.n_actions
         h = self.planning.horizon
@@ -133,9 +132,7 @@ class GreedyPlanner(Planner):
                 continue
             occ_update_nb(ctx, occ, pos, hid, i, -1)
             a, p, hh = decode_batch_nb(ctx, i, every)
-            oon = ctx.alive.copy()
-            oon[i] = False
-            j, _ = utility_batch_nb(ctx, i, p, hh, a, occ, pos, oon)
+            j, _ = utility_batch_nb(ctx, i, p, hh, a, occ, pos, others_mask_nb(ctx, i))
             evals += every.shape[0]
             feas = np.asarray(obs.feasible[i])
             ok = feas[a[:, 0]] if feas.any() else np.ones(every.shape[0], dtype=bool)
