@@ -192,4 +192,4 @@ def validate_planner_tables(scenario: Scenario) -> None:
 
 def _load_builtin() -> None:
     """Import the modules that register the built-in planners (each module registers its own)."""
-    from . import aco, beam, bee_colony, classical, pso  # noqa: F401
+    from . import aco, beam, bee_colony, classical, lookahead, pso  # noqa: F401

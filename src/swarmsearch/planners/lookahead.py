@@ -1,0 +1,677 @@
+"""``lookahead``: our own non-myopic fleet planner — sequential allocation of long-horizon plans.
+
+Why: the paper's planners optimise H = 6 steps of eq 17-21 with a few hundred evaluations per
+decision.  Six steps of 0.5 km are too short to plan the thing that declares a target — going
+back over a cell that just gave a detection (with turns of at most 45° the shortest loop back is
+eight steps) — and the swarm optimisers, scoring every candidate plan from scratch, cannot
+afford a much longer horizon (issue 8: MAC at H = 12 found fewer targets than at H = 8).
+
+What it plans (docs/model.md, "The lookahead planner"):
+
+* **Objective: expected first detections, exactly per look.**  A look of class k at cell c that
+  is the n-th look at c in the fleet's plans (this UAV's earlier looks and the other UAVs'
+  looks) detects a target there for the first time with probability p_kc·pd_k·(1 - pd_k)^(n-1)
+  (p the current posterior, zero where a declared contact explains the cell).  The sum over a
+  plan is the expected number of detections it makes; it is submodular over looks, so the fleet's
+  plans can be allocated UAV after UAV.  A cell that just gave one detection has p ≈ 0.5 and is
+  worth ten cold ones: the planner goes back to it as soon as the loop fits in the horizon (H =
+  20 by default), which is how a single detection becomes a declaration.  Looks are discounted by
+  gamma^t (sooner is better: targets move away and the clock runs).
+* **Beyond the horizon**: the residual value (after every planned look) smoothed twice — summed
+  over about a cell's neighbourhood (``tail_near_km``: what a visit there could collect) and then
+  the best such cluster discounted by exp(-distance / ``tail_far_km``) — read at the plan's end,
+  weighted by ``tail_weight``.  Each UAV's tail leaves out the clusters the UAVs before it in the
+  allocation have claimed (:func:`~swarmsearch.core.utility.tail_claims`), so the fleet divides
+  the map instead of flying as a pack.
+* **Costs**: a step inside a threat disk (eq 20) costs ``threat_penalty`` detections.  Plans are
+  feasible by construction (the decoder's rules of :mod:`swarmsearch.core.paths`).
+
+How: for each living UAV in turn (against the other UAVs' current plans, the previous decision's
+plans shifted by one at first: Gauss-Seidel) a beam search over action sequences, scored
+*incrementally* — a child's score is its parent's plus the value of its one new look — so a
+prefix costs O(1) instead of O(H) and the beam can be wide and long.  Children are ranked by
+their value so far plus the tail at their end; of the children that end in the same state
+(cell, heading) only the best is kept (``dedup``).  The previous plan, shifted, competes with the
+beam's best (the plan does not flip-flop between equal choices).
+
+Budget: one evaluation = H path steps scored, the work of scoring one whole plan (so
+``planning.budget`` bounds the work as for the other optimisers, though this planner's plans are
+longer): a UAV's beam scores W·K children at each of H levels = W·K evaluations.  The width W
+follows from the budget (as wide as ``planning.budget`` pays for over the fleet and the
+``passes``), or ``width``.  Deterministic: same inputs, same plan.
+
+Exactness: with ``dedup = false`` and W >= K^(H-1) nothing is pruned and the plan is the best
+action sequence of the UAV against the others' plans (tested against brute force).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Literal
+
+import numpy as np
+from numba import njit
+from pydantic import Field
+
+from ..core.paths import later_ok
+from ..core.state import Observation
+from ..core.utility import (
+    FOOT_SWATH,
+    build_context,
+    cell_at,
+    smooth_value,
+    swath_cells,
+    tail_claims,
+)
+from .base import Decision, Planner, PlannerParams, register
+from .swarm import shift_plan
+
+
+class LookaheadParams(PlannerParams):
+    """Sequential allocation of long-horizon beam plans."""
+
+    horizon: int = Field(default=20, ge=1, le=64)
+    """Steps per plan (its own; ``planning.horizon`` is the swarm planners')."""
+    width: int | None = Field(default=None, ge=1, le=100_000)
+    """Beam width W; default: the widest ``planning.budget`` pays for."""
+    passes: int = Field(default=1, ge=1, le=8)
+    """Rounds of the UAV-after-UAV allocation per decision."""
+    discount: float = Field(default=0.95, gt=0.0, le=1.0)
+    """gamma: a look t steps ahead counts gamma^t."""
+    tail_weight: float = Field(default=1.0, ge=0.0, le=1e6)
+    tail_near_km: float = Field(default=0.75, gt=0.0, le=1e4)
+    tail_far_km: float = Field(default=5.0, gt=0.0, le=1e4)
+    local_weight: float = Field(default=1.0, ge=0.0, le=1e6)
+    """Weight of the local part of the tail: the best single residual look value, discounted by
+    exp(-distance / ``local_km``) (come back to a cell that just gave a detection)."""
+    local_km: float = Field(default=1.0, gt=0.0, le=1e4)
+    claim_km: float = Field(default=1.5, gt=0.0, le=1e4)
+    """sd of the Gaussian a UAV's tail claims around its best cluster (0 claims nothing)."""
+    allocation: Literal["clusters", "claims", "none"] = "clusters"
+    """How the fleet divides the map beyond the horizon.  ``clusters``: the residual value's
+    clusters (peaks of the map summed over ``cluster_km``, at least ``cluster_radius_km`` apart)
+    are assigned to UAVs greedily by value x share x discount^(steps to reach), the k-th UAV on
+    one cluster counting half the share of the (k-1)-th; a UAV's tail points at its own cluster
+    and the clusters of the others count ``poach_share`` of their value to it.  ``claims``: the
+    tails leave out the other UAVs' claims (:func:`~swarmsearch.core.utility.tail_claims`).
+    ``none``: every tail sees the whole map."""
+    cluster_km: float = Field(default=1.0, gt=0.0, le=1e4)
+    cluster_radius_km: float = Field(default=3.0, gt=0.0, le=1e4)
+    cluster_discount: float = Field(default=0.97, gt=0.0, le=1.0)
+    poach_share: float = Field(default=0.3, ge=0.0, le=1.0)
+    stickiness: float = Field(default=0.25, ge=0.0, le=10.0)
+    """A UAV's cluster of the previous decision counts (1 + stickiness) in the assignment."""
+    threat_penalty: float = Field(default=0.05, ge=0.0, le=1e6)
+    dedup: bool = True
+    """Keep only the best prefix per end state (cell, heading) at each level."""
+    warm: bool = True
+    """Let the previous plan, shifted by one step, compete with the beam's best."""
+
+
+# --------------------------------------------------------------------------- compiled kernels
+@njit(cache=True)
+def looks_at_nb(ctx, i, x, y, nh, buf):
+    """Cells UAV i senses at (x, y) with heading index nh into ``buf``; returns how many."""
+    if ctx.foot_kind == FOOT_SWATH:
+        return swath_cells(
+            x, y, ctx.cos_t[i, nh], ctx.sin_t[i, nh], ctx.cell, ctx.nx, ctx.ny, ctx.foot_r,
+            ctx.half_swath[i], buf,
+        )
+    c = cell_at(x, y, ctx.cell, ctx.nx, ctx.ny)
+    if c < 0:
+        return 0
+    buf[0] = c
+    return 1
+
+
+SLOTS = 4  # others' looks remembered per cell and class: (1 - pd)^4 of a later one is ~1e-4
+
+
+@njit(cache=True)
+def add_looks_nb(ctx, occ_n, occ_t, i, cells, times, n_cells, sign):
+    """Add (sign +1) or remove (-1) UAV i's looks ``cells[:n_cells]`` (made at steps ``times``)
+    to the others' record: per class and cell the number of looks and the steps of the first
+    ``SLOTS`` of them (``occ_t`` [C, ncell, SLOTS], unused slots hold a step past any plan)."""
+    slots = occ_t.shape[2]
+    for e in range(n_cells):
+        c = cells[e]
+        t = times[e]
+        for k in range(occ_n.shape[0]):
+            if not ctx.carries[i, k]:
+                continue
+            if sign > 0:
+                occ_n[k, c] += 1
+                for s in range(slots):
+                    if occ_t[k, c, s] > t:  # keep the slots sorted, drop the latest
+                        for r in range(slots - 1, s, -1):
+                            occ_t[k, c, r] = occ_t[k, c, r - 1]
+                        occ_t[k, c, s] = t
+                        break
+            else:
+                occ_n[k, c] -= 1
+                for s in range(slots):
+                    if occ_t[k, c, s] == t:
+                        for r in range(s, slots - 1):
+                            occ_t[k, c, r] = occ_t[k, c, r + 1]
+                        occ_t[k, c, slots - 1] = NEVER
+                        break
+
+
+NEVER = 1 << 30
+
+
+@njit(cache=True)
+def look_gain_nb(ctx, i, val, dpow, occ_t, c, n_self, t):
+    """Value of UAV i's look at cell c at step t: sum over carried classes of
+    p·pd·(1 - pd)^(looks before it), the chance it is the first to detect a target there; the
+    looks before it are this plan's earlier ones and the other UAVs' looks at steps <= t."""
+    g = 0.0
+    top = dpow.shape[1] - 1
+    slots = occ_t.shape[2]
+    for k in range(val.shape[0]):
+        if ctx.carries[i, k] and val[k, c] > 0.0:
+            n = n_self
+            for s in range(slots):
+                if occ_t[k, c, s] <= t:
+                    n += 1
+                else:
+                    break
+            g += val[k, c] * dpow[k, min(n, top)]
+    return g
+
+
+@njit(cache=True)
+def score_plan_nb(ctx, i, acts, h_len, val, dpow, occ_t, tail, gamma, thrcell, thr_pen, buf,
+                  cells_out, times_out):
+    """Score an action sequence of UAV i the way the beam does (value so far + tail at the end).
+
+    Returns (score, number of look cells written to ``cells_out``); -inf when the plan breaks
+    the decoder's rules (first action infeasible, a later step unsafe)."""
+    kk = ctx.n_actions
+    st = ctx.step[i]
+    cos_r = ctx.cos_t[i]
+    sin_r = ctx.sin_t[i]
+    x = ctx.xy0[i, 0]
+    y = ctx.xy0[i, 1]
+    hidx = ctx.joff
+    anyf = False
+    for k in range(kk):
+        if ctx.feasible0[i, k]:
+            anyf = True
+    v = 0.0
+    nc = 0
+    ce = -1
+    gl = 1.0
+    for h in range(h_len):
+        a = acts[h]
+        nh = hidx + ctx.hu[a]
+        nxp = x + st * cos_r[nh]
+        nyp = y + st * sin_r[nh]
+        if h == 0:
+            if anyf and not ctx.feasible0[i, a]:
+                return -np.inf, 0
+        elif not later_ok(nxp, nyp, nh, ctx.kmax, cos_r, sin_r, st, ctx.loop_r[i],
+                          ctx.loop_rc[i], ctx.x0, ctx.x1, ctx.y0, ctx.y1):
+            return -np.inf, 0
+        x, y, hidx = nxp, nyp, nh
+        nf = looks_at_nb(ctx, i, x, y, nh, buf)
+        g = 0.0
+        for f in range(nf):
+            c = buf[f]
+            ns = 0
+            for e in range(nc):
+                if cells_out[e] == c:
+                    ns += 1
+            g += look_gain_nb(ctx, i, val, dpow, occ_t, c, ns, h)
+        ce = cell_at(x, y, ctx.cell, ctx.nx, ctx.ny)
+        if ce >= 0 and thrcell[ce]:
+            g -= thr_pen
+        for f in range(nf):
+            cells_out[nc] = buf[f]
+            times_out[nc] = h
+            nc += 1
+        v += gl * g
+        gl *= gamma
+    if ce >= 0:
+        v += gl * tail[ce]
+    return v, nc
+
+
+@njit(cache=True)
+def beam_uav_nb(ctx, i, h_len, width, val, dpow, occ_t, tail, gamma, thrcell, thr_pen, dedup,
+                stamp, out_acts):
+    """Beam search of UAV i's plan (see the module docstring) into ``out_acts`` [H].
+
+    ``stamp`` [(ncell + 1)·(2·joff + 1)] int64 scratch of zeros for the end-state dedup (a level
+    tags the states it keeps with -(level + 1) and clears them again, so it is left zero).
+    Returns (score, children scored).
+    """
+    kk = ctx.n_actions
+    fs = max(1, ctx.foot_size)
+    st = ctx.step[i]
+    cos_r = ctx.cos_t[i]
+    sin_r = ctx.sin_t[i]
+    rr = ctx.loop_r[i]
+    rc = ctx.loop_rc[i]
+    nst = 2 * ctx.joff + 1
+    anyf = False
+    for k in range(kk):
+        if ctx.feasible0[i, k]:
+            anyf = True
+    lcap = h_len * fs
+    b_x = np.empty(width)
+    b_y = np.empty(width)
+    b_h = np.empty(width, dtype=np.int64)
+    b_v = np.empty(width)
+    b_s = np.empty(width)
+    b_nc = np.zeros(width, dtype=np.int64)
+    b_cells = np.empty((width, lcap), dtype=np.int64)
+    b_acts = np.empty((width, h_len), dtype=np.int64)
+    m_max = width * kk
+    c_par = np.empty(m_max, dtype=np.int64)
+    c_act = np.empty(m_max, dtype=np.int64)
+    c_x = np.empty(m_max)
+    c_y = np.empty(m_max)
+    c_h = np.empty(m_max, dtype=np.int64)
+    c_v = np.empty(m_max)
+    c_s = np.empty(m_max)
+    c_key = np.empty(m_max, dtype=np.int64)
+    c_nf = np.empty(m_max, dtype=np.int64)
+    c_cells = np.empty((m_max, fs), dtype=np.int64)
+    n_b = 1
+    b_x[0] = ctx.xy0[i, 0]
+    b_y[0] = ctx.xy0[i, 1]
+    b_h[0] = ctx.joff
+    b_v[0] = 0.0
+    b_s[0] = 0.0
+    depth = 0
+    scored = 0
+    buf = np.empty(fs, dtype=np.int64)
+    gl = 1.0
+    for l in range(h_len):
+        g_tail = gl * gamma
+        m = 0
+        for b in range(n_b):
+            for k in range(kk):
+                nh = b_h[b] + ctx.hu[k]
+                x = b_x[b] + st * cos_r[nh]
+                y = b_y[b] + st * sin_r[nh]
+                if l == 0:
+                    if anyf and not ctx.feasible0[i, k]:
+                        continue
+                elif not later_ok(x, y, nh, ctx.kmax, cos_r, sin_r, st, rr, rc, ctx.x0, ctx.x1,
+                                  ctx.y0, ctx.y1):
+                    continue
+                nf = looks_at_nb(ctx, i, x, y, nh, buf)
+                g = 0.0
+                for f in range(nf):
+                    c = buf[f]
+                    ns = 0
+                    for e in range(b_nc[b]):
+                        if b_cells[b, e] == c:
+                            ns += 1
+                    g += look_gain_nb(ctx, i, val, dpow, occ_t, c, ns, l)
+                    c_cells[m, f] = c
+                ce = cell_at(x, y, ctx.cell, ctx.nx, ctx.ny)
+                if ce >= 0 and thrcell[ce]:
+                    g -= thr_pen
+                cv = b_v[b] + gl * g
+                c_par[m] = b
+                c_act[m] = k
+                c_x[m] = x
+                c_y[m] = y
+                c_h[m] = nh
+                c_v[m] = cv
+                c_s[m] = cv + (g_tail * tail[ce] if ce >= 0 else 0.0)
+                c_key[m] = (ce + 1) * nst + nh
+                c_nf[m] = nf
+                m += 1
+        scored += m
+        if m == 0:
+            break
+        order = np.argsort(-c_s[:m], kind="mergesort")
+        n_new = 0
+        tag = -(l + 1)
+        keep = np.empty(min(width, m), dtype=np.int64)
+        for r in range(m):
+            q = order[r]
+            if dedup:
+                if stamp[c_key[q]] == tag:
+                    continue
+                stamp[c_key[q]] = tag
+            keep[n_new] = q
+            n_new += 1
+            if n_new == width:
+                break
+        if dedup:  # leave the scratch clean for the next level and the next call
+            for r in range(m):
+                stamp[c_key[r]] = 0
+        nb_x = np.empty(n_new)
+        nb_y = np.empty(n_new)
+        nb_h = np.empty(n_new, dtype=np.int64)
+        nb_v = np.empty(n_new)
+        nb_s = np.empty(n_new)
+        nb_nc = np.empty(n_new, dtype=np.int64)
+        nb_cells = np.empty((n_new, lcap), dtype=np.int64)
+        nb_acts = np.empty((n_new, h_len), dtype=np.int64)
+        for r in range(n_new):
+            q = keep[r]
+            b = c_par[q]
+            nb_x[r] = c_x[q]
+            nb_y[r] = c_y[q]
+            nb_h[r] = c_h[q]
+            nb_v[r] = c_v[q]
+            nb_s[r] = c_s[q]
+            for h in range(l):
+                nb_acts[r, h] = b_acts[b, h]
+            nb_acts[r, l] = c_act[q]
+            nc = b_nc[b]
+            for e in range(nc):
+                nb_cells[r, e] = b_cells[b, e]
+            for f in range(c_nf[q]):
+                nb_cells[r, nc + f] = c_cells[q, f]
+            nb_nc[r] = nc + c_nf[q]
+        n_b = n_new
+        b_x[:n_b] = nb_x
+        b_y[:n_b] = nb_y
+        b_h[:n_b] = nb_h
+        b_v[:n_b] = nb_v
+        b_s[:n_b] = nb_s
+        b_nc[:n_b] = nb_nc
+        b_cells[:n_b, :] = nb_cells
+        b_acts[:n_b, :] = nb_acts
+        depth = l + 1
+        gl *= gamma
+    straight = (kk - 1) // 2
+    if depth == 0:
+        for h in range(h_len):
+            out_acts[h] = straight
+        return -np.inf, scored
+    best = 0
+    for b in range(n_b):
+        if b_s[b] > b_s[best]:
+            best = b
+    for h in range(h_len):
+        out_acts[h] = b_acts[best, h] if h < depth else straight
+    return b_s[best], scored
+
+
+# --------------------------------------------------------------------------- the planner
+@register
+class LookaheadPlanner(Planner):
+    """Sequential allocation of long-horizon beam plans on expected first detections."""
+
+    name = "lookahead"
+    description = (
+        "ours: UAV-after-UAV beam plans of 20 steps on expected first detections, "
+        "incrementally scored, tails divided by claims"
+    )
+    Params = LookaheadParams
+
+    def reset(self) -> None:
+        super().reset()
+        self._prev: np.ndarray | None = None
+        self._stamp: np.ndarray | None = None
+
+    def width(self) -> int:
+        """The beam width: ``width`` or the widest the budget pays for (>= 1)."""
+        p = self.params
+        if p.width is not None:  # type: ignore[attr-defined]
+            return int(p.width)  # type: ignore[attr-defined]
+        n = max(1, self.model.n_uavs)
+        k = self.model.n_actions
+        return max(1, self.planning.budget // (n * k * p.passes))  # type: ignore[attr-defined]
+
+    def _plan(self, obs: Observation) -> Decision:
+        m = self.model
+        p = self.params
+        h = int(p.horizon)  # type: ignore[attr-defined]
+        ctx = build_context(m, obs, self.planning.utility, h, m.tau_hp, m.tau_lp)
+        n, kk = m.n_uavs, m.n_actions
+        ncls, ncell = ctx.val.shape
+        tpm = np.asarray(obs.tpm, dtype=float).reshape(ncls, -1)
+        mask = np.asarray(obs.search_mask, dtype=bool).reshape(ncls, -1)
+        val = np.ascontiguousarray(np.where(mask, tpm, 0.0))
+        pd = np.asarray(m.pd, dtype=float)[:ncls]
+        fs = max(1, m.footprint_size)
+        looks = n * h * fs + 2
+        dpow = np.ascontiguousarray(pd[:, None] * (1.0 - pd)[:, None] ** np.arange(looks)[None])
+        thrcell = threat_cells(obs.threats, m.cell_km, ctx.nx, ctx.ny)
+        nst = ncell * (2 * ctx.joff + 1) + 2 * ctx.joff + 1
+        if self._stamp is None or self._stamp.shape[0] < nst:
+            self._stamp = np.zeros(nst, dtype=np.int64)
+        if self._prev is None or self._prev.shape[1] != h:
+            plans = np.full((n, h), m.straight_action, dtype=np.int64)
+        else:
+            plans = shift_plan(self._prev, m.straight_action)
+        alive = np.asarray(obs.uav_alive, dtype=bool)
+        cells = np.full((n, h * fs), -1, dtype=np.int64)
+        times = np.zeros((n, h * fs), dtype=np.int64)
+        ncells = np.zeros(n, dtype=np.int64)
+        occ_n = np.zeros((ncls, ncell), dtype=np.int64)
+        occ_t = np.full((ncls, ncell, SLOTS), NEVER, dtype=np.int64)
+        buf = np.empty(fs, dtype=np.int64)
+        zero_tail = np.zeros(ncell)
+
+        def rescore(i: int, plan: np.ndarray) -> int:
+            sc, nc = score_plan_nb(ctx, i, plan, h, val, dpow, occ_t, zero_tail, 1.0, thrcell,
+                                   0.0, buf, cells[i], times[i])
+            return int(nc) if np.isfinite(sc) else -1
+
+        for i in range(n):  # the warm plans' looks
+            if alive[i]:
+                nc = rescore(i, plans[i])
+                if nc < 0:
+                    plans[i] = m.straight_action
+                    nc = max(0, rescore(i, plans[i]))
+                ncells[i] = nc
+                add_looks_nb(ctx, occ_n, occ_t, i, cells[i], times[i], nc, 1)
+        width = self.width()
+        gamma = float(p.discount)  # type: ignore[attr-defined]
+        thr_pen = float(p.threat_penalty)  # type: ignore[attr-defined]
+        keep, wval = self._allocate(ctx, obs, val, pd, alive)
+        scored = 0
+        best_scores = np.full(n, np.nan)
+        out = np.empty(h, dtype=np.int64)
+        for _ in range(int(p.passes)):  # type: ignore[attr-defined]
+            for i in range(n):
+                if not alive[i]:
+                    continue
+                add_looks_nb(ctx, occ_n, occ_t, i, cells[i], times[i], ncells[i], -1)
+                vi = val if wval is None else np.ascontiguousarray(val * wval[i][None, :])
+                tail = self._tail(ctx, i, vi, pd, occ_n, keep)
+                s_beam, sc_n = beam_uav_nb(ctx, i, h, width, vi, dpow, occ_t, tail, gamma,
+                                           thrcell, thr_pen, bool(p.dedup), self._stamp, out)
+                scored += sc_n
+                choice = out.copy()
+                s_best = s_beam
+                if p.warm and self._prev is not None:  # type: ignore[attr-defined]
+                    s_warm, _ = score_plan_nb(ctx, i, plans[i], h, vi, dpow, occ_t, tail, gamma,
+                                              thrcell, thr_pen, buf, cells[i], times[i])
+                    scored += h
+                    if s_warm >= s_beam:
+                        choice, s_best = plans[i].copy(), s_warm
+                nc = max(0, rescore(i, choice))
+                plans[i] = choice
+                ncells[i] = nc
+                best_scores[i] = s_best
+                add_looks_nb(ctx, occ_n, occ_t, i, cells[i], times[i], nc, 1)
+        self._prev = plans.copy()
+        acts = np.where(alive, plans[:, 0], m.straight_action)
+        paths = decode_paths(ctx, plans, np.asarray(obs.uav_xy, dtype=float))
+        evals = int(math.ceil(scored / h))
+        util = float(np.nanmean(best_scores)) if alive.any() else None
+        return Decision(
+            actions=acts,
+            paths=paths,
+            evaluations=min(evals, self.planning.budget),
+            utility=util,
+            extras={"plan": plans.copy(), "width": width, "children": scored},
+        )
+
+    # ----------------------------------------------------------------- beyond the horizon
+    def _allocate(self, ctx, obs, val, pd, alive):
+        """(keep [N, ncell] the share of each cell's value in UAV i's tail, wval [N, ncell] or
+        None: the weight of each cell's value in UAV i's plan)."""
+        p = self.params
+        n = self.model.n_uavs
+        ncell = val.shape[1]
+        if p.allocation == "none" or n <= 1:  # type: ignore[attr-defined]
+            return np.ones((n, ncell)), None
+        if p.allocation == "clusters":  # type: ignore[attr-defined]
+            return self._clusters(ctx, obs, val, pd, alive)
+        carries = np.asarray(ctx.carries, dtype=float)
+        g = np.einsum("nk,kc->nc", carries, pd[:, None] * val)
+        xy = np.asarray(obs.uav_xy, dtype=float)
+        cx = (np.arange(ctx.nx) + 0.5) * ctx.cell
+        cy = (np.arange(ctx.ny) + 0.5) * ctx.cell
+        d2 = (cx[None, :, None] - xy[:, 0, None, None]) ** 2 + (
+            cy[None, None, :] - xy[:, 1, None, None]
+        ) ** 2
+        d2 = np.where(alive[:, None, None], d2, np.inf).reshape(n, -1)
+        near = np.stack(
+            [
+                smooth_value(g[i].reshape(ctx.nx, ctx.ny), ctx.cell, p.tail_near_km).reshape(-1)  # type: ignore[attr-defined]
+                for i in range(n)
+            ]
+        )
+        return tail_claims(near, d2, alive, cx, cy, p.tail_far_km, p.claim_km), None  # type: ignore[attr-defined]
+
+    def _clusters(self, ctx, obs, val, pd, alive):
+        p = self.params
+        n = self.model.n_uavs
+        nx, ny, cell = ctx.nx, ctx.ny, ctx.cell
+        union = np.asarray(ctx.carries, dtype=bool).any(axis=0)
+        g = (pd[union, None] * val[union]).sum(axis=0)
+        peaks, mass = find_clusters(g.reshape(nx, ny), cell, p.cluster_km, p.cluster_radius_km,  # type: ignore[attr-defined]
+                                    n + 2)
+        keep = np.ones((n, g.shape[0]))
+        wval = np.ones((n, g.shape[0]))
+        if not len(peaks):
+            self._assigned = None
+            return keep, wval
+        xy = np.asarray(obs.uav_xy, dtype=float)
+        step = np.maximum(np.asarray(self.model.step_km, dtype=float), 1e-9)
+        d = np.sqrt(((xy[:, None, :] - peaks[None, :, :]) ** 2).sum(axis=2)) / step[:, None]
+        score = mass[None, :] * float(p.cluster_discount) ** d  # type: ignore[attr-defined]
+        prev = getattr(self, "_assigned", None)
+        if prev is not None:
+            near_prev = np.sqrt(((prev[:, None, :] - peaks[None, :, :]) ** 2).sum(axis=2))
+            score = score * np.where(near_prev <= p.cluster_radius_km, 1.0 + p.stickiness, 1.0)  # type: ignore[attr-defined]
+        owner = assign_clusters(score, alive)
+        self._assigned = np.where(owner[:, None] >= 0, peaks[np.maximum(owner, 0)], np.nan)
+        cx = (np.arange(nx) + 0.5) * cell
+        cy = (np.arange(ny) + 0.5) * cell
+        r2 = float(p.cluster_radius_km) ** 2  # type: ignore[attr-defined]
+        inside = np.stack(
+            [((cx[:, None] - q[0]) ** 2 + (cy[None, :] - q[1]) ** 2 <= r2).reshape(-1) for q in peaks]
+        )  # [J, ncell]
+        for i in range(n):
+            j = owner[i]
+            if j < 0:
+                continue
+            mine = inside[j]
+            theirs = np.zeros_like(mine)
+            for o in range(n):
+                if o != i and owner[o] >= 0 and owner[o] != j:
+                    theirs |= inside[owner[o]]
+            theirs &= ~mine
+            keep[i] = mine
+            wval[i] = np.where(theirs, p.poach_share, 1.0)  # type: ignore[attr-defined]
+        return keep, wval
+
+    def _tail(self, ctx, i, val, pd, occ, keep) -> np.ndarray:
+        """[ncell] UAV i's value beyond the horizon: the residual first-look value (after every
+        other UAV's planned looks), less the others' claims, smoothed near then far."""
+        p = self.params
+        if p.tail_weight == 0.0:  # type: ignore[attr-defined]
+            return np.zeros(val.shape[1])
+        carr = np.asarray(ctx.carries[i], dtype=bool)
+        g = np.zeros(val.shape[1])
+        for k in range(val.shape[0]):
+            if carr[k]:
+                g += pd[k] * val[k] * (1.0 - pd[k]) ** occ[k]
+        g = g.reshape(ctx.nx, ctx.ny)
+        gk = g * keep[i].reshape(ctx.nx, ctx.ny)
+        near = smooth_value(gk, ctx.cell, p.tail_near_km, "sum")  # type: ignore[attr-defined]
+        far = smooth_value(near, ctx.cell, p.tail_far_km, "max")  # type: ignore[attr-defined]
+        out = p.tail_weight * far  # type: ignore[attr-defined]
+        if p.local_weight > 0.0:  # type: ignore[attr-defined]
+            out = out + p.local_weight * smooth_value(g, ctx.cell, p.local_km, "max")  # type: ignore[attr-defined]
+        return np.ascontiguousarray(out.reshape(-1))
+
+
+def find_clusters(g: np.ndarray, cell_km: float, scale_km: float, radius_km: float, most: int):
+    """Peaks of the value map summed over ``scale_km`` (an exp(-L1/scale) kernel), each at least
+    ``radius_km`` from the ones before it, best first, at most ``most``, and the value within
+    ``radius_km`` of each (not shared: a cell counts for the first peak near it).
+
+    Returns (peaks [J, 2] km, mass [J])."""
+    nx, ny = g.shape
+    sm = smooth_value(g, cell_km, scale_km, "sum")
+    cx = (np.arange(nx) + 0.5) * cell_km
+    cy = (np.arange(ny) + 0.5) * cell_km
+    d2x = (cx[:, None] - cx[None, :]) ** 2
+    d2y = (cy[:, None] - cy[None, :]) ** 2
+    free = np.ones((nx, ny), dtype=bool)
+    peaks, mass = [], []
+    top = sm.max()
+    r2 = radius_km * radius_km
+    while len(peaks) < most and top > 0.0:
+        cand = np.where(free, sm, -1.0)
+        a = int(np.argmax(cand))
+        ix, iy = divmod(a, ny)
+        if cand[ix, iy] <= 0.05 * top:
+            break
+        disk = d2x[ix][:, None] + d2y[iy][None, :] <= r2
+        peaks.append((cx[ix], cy[iy]))
+        mass.append(float(g[disk & free].sum()))
+        free &= ~(d2x[ix][:, None] + d2y[iy][None, :] <= 4.0 * r2)
+    return np.asarray(peaks, dtype=float).reshape(-1, 2), np.asarray(mass, dtype=float)
+
+
+def assign_clusters(score: np.ndarray, alive: np.ndarray) -> np.ndarray:
+    """Greedy assignment of UAVs to clusters: repeatedly the (UAV, cluster) pair with the best
+    score among the UAVs still free takes it; a cluster's later UAVs count half the share of the
+    one before (diminishing returns).  Returns owner [N] (cluster index, -1: none)."""
+    n, j = score.shape
+    owner = np.full(n, -1, dtype=np.int64)
+    share = np.ones(j)
+    free = np.asarray(alive, dtype=bool).copy()
+    while free.any():
+        s = np.where(free[:, None], score * share[None, :], -np.inf)
+        i, c = np.unravel_index(int(np.argmax(s)), s.shape)
+        if not np.isfinite(s[i, c]) or s[i, c] <= 0.0:
+            break
+        owner[i] = c
+        free[i] = False
+        share[c] *= 0.5
+    return owner
+
+
+def threat_cells(threats, cell_km: float, nx: int, ny: int) -> np.ndarray:
+    """[ncell] bool: the cell's centre lies inside a threat disk (x, y, radius)."""
+    th = np.asarray(threats, dtype=float).reshape(-1, 3)
+    out = np.zeros((nx, ny), dtype=bool)
+    if th.shape[0]:
+        cx = (np.arange(nx) + 0.5) * cell_km
+        cy = (np.arange(ny) + 0.5) * cell_km
+        for x, y, r in th:
+            out |= (cx[:, None] - x) ** 2 + (cy[None, :] - y) ** 2 <= r * r
+    return out.reshape(-1)
+
+
+def decode_paths(ctx, plans: np.ndarray, xy0: np.ndarray) -> np.ndarray:
+    """[N, H+1, 2] the planned positions (index 0 the current one), for the trace and viewer."""
+    n, h = plans.shape
+    out = np.zeros((n, h + 1, 2))
+    for i in range(n):
+        x, y = xy0[i]
+        hidx = ctx.joff
+        out[i, 0] = x, y
+        for t in range(h):
+            hidx += int(ctx.hu[plans[i, t]])
+            x += ctx.step[i] * ctx.cos_t[i, hidx]
+            y += ctx.step[i] * ctx.sin_t[i, hidx]
+            out[i, t + 1] = x, y
+    return out

@@ -1,0 +1,150 @@
+"""The ``lookahead`` planner: its look value against hand-computed values, the others' looks
+record, exactness against brute force at the exhaustive width, the cluster allocation, and the
+planner's contract (budget, determinism, feasibility)."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from swarmsearch import load_scenario, run_episode
+from swarmsearch.api import build_model, build_observation
+from swarmsearch.config import UtilitySpec
+from swarmsearch.core.utility import build_context
+from swarmsearch.planners.lookahead import (
+    NEVER,
+    SLOTS,
+    add_looks_nb,
+    assign_clusters,
+    beam_uav_nb,
+    find_clusters,
+    look_gain_nb,
+    score_plan_nb,
+)
+
+
+def small(seed: int, n_uavs: int = 2, horizon: int = 4, k: int = 3, pd: float = 0.8):
+    rng = np.random.default_rng(seed)
+    model = build_model(
+        8, 8, n_uavs, cell_km=0.5, turn_choices=k, max_turn_deg=45.0, pd=(pd,), pf=(0.05,)
+    )
+    tpm = rng.random((1, 8, 8)) * 0.4
+    obs = build_observation(model, tpm, 1.0 + rng.random((n_uavs, 2)) * 2.0, rng.random(n_uavs) * 6)
+    ctx = build_context(model, obs, UtilitySpec(), horizon)
+    val = np.ascontiguousarray(tpm.reshape(1, -1))
+    pdv = np.array([pd])
+    dpow = np.ascontiguousarray(pdv[:, None] * (1.0 - pdv)[:, None] ** np.arange(64)[None])
+    return model, obs, ctx, val, dpow
+
+
+def empty_record(ncls: int, ncell: int):
+    return np.zeros((ncls, ncell), np.int64), np.full((ncls, ncell, SLOTS), NEVER, np.int64)
+
+
+def test_look_gain_is_the_chance_of_the_first_detection():
+    _, _, ctx, val, dpow = small(0, pd=0.8)
+    c = 9
+    val[0, c] = 0.5
+    occ_n, occ_t = empty_record(1, 64)
+    assert look_gain_nb(ctx, 0, val, dpow, occ_t, c, 0, 2) == 0.5 * 0.8
+    assert abs(look_gain_nb(ctx, 0, val, dpow, occ_t, c, 1, 2) - 0.5 * 0.8 * 0.2) < 1e-15
+    # another UAV looks at step 3: it counts for looks at steps >= 3 only (time-aware)
+    add_looks_nb(ctx, occ_n, occ_t, 1, np.array([c]), np.array([3]), 1, 1)
+    assert look_gain_nb(ctx, 0, val, dpow, occ_t, c, 0, 2) == 0.5 * 0.8
+    assert abs(look_gain_nb(ctx, 0, val, dpow, occ_t, c, 0, 3) - 0.08) < 1e-15
+    assert abs(look_gain_nb(ctx, 0, val, dpow, occ_t, c, 1, 5) - 0.5 * 0.8 * 0.04) < 1e-15
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.tuples(st.integers(0, 5), st.integers(0, 9)), min_size=1, max_size=12),
+       st.randoms(use_true_random=False))
+def test_adding_then_removing_looks_restores_the_record(looks, rnd):
+    _, _, ctx, _, _ = small(1)
+    occ_n, occ_t = empty_record(1, 64)
+    cells = np.array([c for c, _ in looks], dtype=np.int64)
+    times = np.array([t for _, t in looks], dtype=np.int64)
+    add_looks_nb(ctx, occ_n, occ_t, 0, cells, times, len(looks), 1)
+    for c in set(cells.tolist()):  # slots hold the earliest looks, sorted
+        ts = sorted(times[cells == c].tolist())[:SLOTS]
+        assert occ_t[0, c, : len(ts)].tolist() == ts
+        assert occ_n[0, c] == (cells == c).sum()
+    order = list(range(len(looks)))
+    rnd.shuffle(order)
+    for e in order:
+        add_looks_nb(ctx, occ_n, occ_t, 0, cells[e : e + 1], times[e : e + 1], 1, -1)
+    assert (occ_n == 0).all() and (occ_t == NEVER).all()
+
+
+def test_score_counts_own_revisits_with_diminishing_value():
+    model, obs, ctx, val, dpow = small(2, n_uavs=1, horizon=3)
+    occ_n, occ_t = empty_record(1, 64)
+    buf = np.empty(1, np.int64)
+    cells = np.empty(3, np.int64)
+    times = np.empty(3, np.int64)
+    thr = np.zeros(64, bool)
+    acts = np.array([1, 1, 1])
+    s, nc = score_plan_nb(ctx, 0, acts, 3, val, dpow, occ_t, np.zeros(64), 1.0, thr, 0.0, buf,
+                          cells, times)
+    by_hand = 0.0
+    for e in range(nc):
+        before = int((cells[:e] == cells[e]).sum())
+        by_hand += val[0, cells[e]] * 0.8 * 0.2**before
+    assert nc == 3 and abs(s - by_hand) < 1e-12
+    assert times.tolist() == [0, 1, 2]
+
+
+def test_beam_is_exact_at_the_exhaustive_width_without_dedup():
+    for seed in range(4):
+        _, _, ctx, val, dpow = small(seed, n_uavs=2, horizon=5)
+        occ_n, occ_t = empty_record(1, 64)
+        rng = np.random.default_rng(seed)
+        add_looks_nb(ctx, occ_n, occ_t, 1, rng.integers(0, 64, 6), rng.integers(0, 5, 6), 6, 1)
+        tail = rng.random(64) * 0.3
+        thr = np.zeros(64, bool)
+        thr[rng.integers(0, 64, 5)] = True
+        stamp = np.zeros((64 + 1) * (2 * ctx.joff + 1) + 2 * ctx.joff + 1, np.int64)
+        out = np.empty(5, np.int64)
+        s, _ = beam_uav_nb(ctx, 0, 5, 3**4, val, dpow, occ_t, tail, 0.9, thr, 0.05, False, stamp,
+                           out)
+        buf = np.empty(1, np.int64)
+        cells = np.empty(5, np.int64)
+        times = np.empty(5, np.int64)
+        best = max(
+            score_plan_nb(ctx, 0, np.array(a), 5, val, dpow, occ_t, tail, 0.9, thr, 0.05, buf,
+                          cells, times)[0]
+            for a in itertools.product(range(3), repeat=5)
+        )
+        assert abs(s - best) < 1e-12
+        again = score_plan_nb(ctx, 0, out, 5, val, dpow, occ_t, tail, 0.9, thr, 0.05, buf, cells,
+                              times)[0]
+        assert abs(again - s) < 1e-12
+        assert (stamp == 0).all()
+
+
+def test_clusters_are_found_and_shared_out():
+    g = np.zeros((40, 40))
+    g[10, 10] = g[30, 30] = 1.0
+    peaks, mass = find_clusters(g, 0.5, 1.0, 3.0, 6)
+    assert len(peaks) == 2
+    assert {tuple(np.round(p, 2)) for p in peaks} == {(5.25, 5.25), (15.25, 15.25)}
+    assert np.allclose(mass, 1.0)
+    # two equal clusters, four UAVs: two each (the second UAV on a cluster counts half)
+    score = np.array([[1.0, 0.9], [1.0, 0.9], [0.9, 1.0], [0.9, 1.0]])
+    owner = assign_clusters(score, np.ones(4, bool))
+    assert sorted(owner.tolist()) == [0, 0, 1, 1]
+    # a far cluster is worth a UAV only when the near one is crowded
+    score = np.array([[1.0, 0.3]] * 3)
+    assert sorted(assign_clusters(score, np.ones(3, bool)).tolist()) == [0, 0, 1]
+    assert assign_clusters(score, np.array([True, False, True])).tolist()[1] == -1
+
+
+def test_lookahead_episode_is_deterministic_and_within_budget():
+    sc = load_scenario("paper-s2").with_updates(steps=30)
+    a = run_episode(sc, "lookahead", seed=3, episode=1, record=False)
+    b = run_episode(sc, "lookahead", seed=3, episode=1, record=False)
+    assert a.summary()["found_by_step"] == b.summary()["found_by_step"]
+    assert np.array_equal(a.sim.uav_xy, b.sim.uav_xy)
+    assert a.evaluations.max() <= sc.planning.budget
