@@ -61,7 +61,7 @@ def _check_plan_args(
     max_turn_deg: Any, turn_choices: Any, margin_km: Any, horizon: Any, budget: Any, pd: Any,
     pf: Any, min_separation_km: Any, threats: Any, regions: Any, search_mask: Any, seed: Any,
     utility: Any, previous: Any, motion: Any = "turns", truth: Any = None,
-    planner: Any = None,
+    planner: Any = None, allow_stay: Any = False,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, UtilitySpec]:
     """Every argument of :func:`plan` checked before any work, each error naming the argument.
 
@@ -92,6 +92,13 @@ def _check_plan_args(
         raise ValueError(f"motion must be one of {', '.join(kin.MOTIONS)}, got {motion!r}")
     if isinstance(previous, PlanResult) and motion == PLAN_DEFAULTS["motion"]:
         motion = previous.settings.get("motion", motion)
+    if not isinstance(allow_stay, (bool, np.bool_)):
+        raise ValueError(f"allow_stay must be True or False, got {allow_stay!r}")
+    if allow_stay and motion == "turns":
+        raise ValueError(
+            "allow_stay=True applies to motion='grid4' or 'grid8' only (a UAV that turns and "
+            "flies at constant speed cannot hover); pass motion='grid4' or 'grid8'"
+        )
     if motion != "turns":
         for name, v in (("max_turn_deg", max_turn_deg), ("turn_choices", turn_choices)):
             if v != PLAN_DEFAULTS[name]:
@@ -206,7 +213,8 @@ def _check_plan_args(
         now = _settings(cell_km=cell_km, speed_kmh=speed_kmh, max_turn_deg=max_turn_deg,
                         turn_choices=turn_choices, margin_km=margin_km, horizon=horizon,
                         budget=budget, pd=pd, pf=pf, min_separation_km=min_separation_km,
-                        motion=motion, utility=utility, planner=planner)
+                        motion=motion, utility=utility, planner=planner,
+                        allow_stay=allow_stay)
         base = _settings(**{k: PLAN_DEFAULTS[k] for k in now})
         # an argument left at plan()'s default continues the previous call's value
         changed = [k for k, v in now.items() if v != base[k] and previous.settings.get(k) != v]
@@ -239,7 +247,7 @@ def _settings(**kw: Any) -> dict[str, Any]:
     for k, v in kw.items():
         if isinstance(v, Mapping):
             out[k] = tuple(sorted((str(a), repr(b)) for a, b in v.items()))
-        elif v is None or isinstance(v, str):
+        elif v is None or isinstance(v, (str, bool)):
             out[k] = v
         else:
             out[k] = tuple(np.asarray(v, dtype=float).reshape(-1).tolist())
@@ -266,11 +274,13 @@ def build_model(
     tau_hp: float = 1.0,
     tau_lp: float = 0.5,
     motion: str = "turns",
+    allow_stay: bool = False,
 ) -> SearchModel:
     """A :class:`SearchModel` from plain numbers (one sensor class per entry of ``pd``).
 
     A step moves the fastest UAV one cell (dt = cell / v_max), as in a scenario.  With a grid
-    ``motion`` the turn arguments are ignored (:func:`swarmsearch.core.kinematics.grid_motion`).
+    ``motion`` the turn arguments are ignored (:func:`swarmsearch.core.kinematics.grid_motion`);
+    ``allow_stay`` adds the stay action to a grid (``kinematics.STAY_ACTION``).
     """
     speeds = np.broadcast_to(np.asarray(speed_kmh, dtype=float), (n_uavs,)).copy()
     if not (speeds > 0).all():
@@ -312,6 +322,7 @@ def build_model(
         tau_hp=tau_hp,
         tau_lp=tau_lp,
         motion=motion,
+        allow_stay=allow_stay,
     )
 
 
@@ -333,7 +344,7 @@ def build_observation(
     hd = np.asarray(uav_heading, dtype=float).reshape(model.n_uavs)
     if model.grid:
         feas = kin.grid_feasible(xy, hd, model.step_km, model.n_actions, model.motion,
-                                 model.airspace)
+                                 model.airspace, model.allow_stay)
     else:
         feas = kin.feasible_mask(
             xy, hd, model.step_km, model.turns, model.max_turn_rad, model.airspace
@@ -364,7 +375,8 @@ class PlanResult:
     Attributes:
         actions: [N] the next move of each UAV: an index into ``turns`` (``motion="turns"``), or
             the absolute grid direction (``grid4``: 0 east, 1 north, 2 west, 3 south; ``grid8``:
-            0 east, 1 north-east, ..., 7 south-east; see ``moves``).
+            0 east, 1 north-east, ..., 7 south-east; with ``allow_stay``, D (4 or 8) is the
+            stay; see ``moves``).
         turn_rad: [N] the heading changes of those moves.
         next_xy: [N, 2] km and next_heading_rad: [N] after the next step.
         plan: [N, H] the whole planned action sequences (the same encoding as ``actions``).
@@ -372,7 +384,8 @@ class PlanResult:
         utility: mean normalised utility of the plan (eq 21).
         evaluations: utility evaluations spent.  convergence: best utility per iteration.
         turns: [K] the discrete heading changes the planner chooses among.
-        moves: [D, 2] cell offsets of the grid directions (None for ``turns``).
+        moves: [D, 2] cell offsets of the grid directions, [D + 1, 2] with ``allow_stay`` (the
+            last row (0, 0), the stay); None for ``turns``.
         planner: the planner, for ``previous=``.  settings, arguments: the arguments it was
             made with (comparable, and as given).
     """
@@ -396,7 +409,7 @@ class PlanResult:
 PLAN_DEFAULTS: dict[str, Any] = dict(
     cell_km=0.5, speed_kmh=100.0, max_turn_deg=45.0, turn_choices=3, margin_km=0.0, horizon=6,
     budget=600, pd=0.89, pf=0.05, min_separation_km=0.05, motion="turns", utility=None,
-    planner="ri-mac",
+    planner="ri-mac", allow_stay=False,
 )
 
 
@@ -407,6 +420,7 @@ def plan(
     planner: str = "ri-mac",
     *,
     motion: str = "turns",
+    allow_stay: bool = False,
     cell_km: float = 0.5,
     speed_kmh: float | Sequence[float] = 100.0,
     max_turn_deg: float = 45.0,
@@ -440,6 +454,8 @@ def plan(
             [-max_turn_deg, max_turn_deg], then fly one cell at the top speed), ``grid4`` (one
             cell east, north, west or south) or ``grid8`` (king moves, diagonals √2 cells long).
             On a grid, start the UAVs at cell centres to keep them there.
+        allow_stay: with a grid motion, one more move: stay (hover on the cell and sense it
+            again; a step of length 0 that keeps the heading).  Refused with ``turns``.
         cell_km, speed_kmh, max_turn_deg, turn_choices: the motion limits (the turns only).
         margin_km: how far outside the map the UAVs may fly (sensing nothing there); 0, the
             default, keeps every plan on the map.
@@ -464,10 +480,12 @@ def plan(
     Raises:
         ValueError: malformed inputs (the message names the argument).
     """
+    if isinstance(allow_stay, np.bool_):
+        allow_stay = bool(allow_stay)
     args: dict[str, Any] = dict(cell_km=cell_km, speed_kmh=speed_kmh, max_turn_deg=max_turn_deg,
                 turn_choices=turn_choices, margin_km=margin_km, horizon=horizon, budget=budget,
                 pd=pd, pf=pf, min_separation_km=min_separation_km, motion=motion,
-                utility=utility, planner=planner)
+                utility=utility, planner=planner, allow_stay=allow_stay)
     if isinstance(previous, PlanResult):  # arguments left at their defaults continue
         for k, v in previous.arguments.items():
             if _settings(**{k: args[k]}) == _settings(**{k: PLAN_DEFAULTS[k]}):
@@ -479,6 +497,7 @@ def plan(
         budget, pd, pf = args["budget"], args["pd"], args["pf"]
         min_separation_km, motion = args["min_separation_km"], args["motion"]
         utility, planner = args["utility"], args["planner"]
+        allow_stay = args.get("allow_stay", False)
     if uav_heading_deg is None and isinstance(previous, PlanResult):
         if len(previous.next_heading_rad) == np.shape(uav_xy)[0]:
             uav_heading_deg = np.degrees(previous.next_heading_rad)
@@ -487,12 +506,13 @@ def plan(
         max_turn_deg=max_turn_deg, turn_choices=turn_choices, margin_km=margin_km,
         horizon=horizon, budget=budget, pd=pd, pf=pf, min_separation_km=min_separation_km,
         threats=threats, regions=regions, search_mask=search_mask, seed=seed, utility=utility,
-        previous=previous, motion=motion, truth=truth, planner=planner,
+        previous=previous, motion=motion, truth=truth, planner=planner, allow_stay=allow_stay,
     )
     settings = _settings(cell_km=cell_km, speed_kmh=speed_kmh, max_turn_deg=max_turn_deg,
                          turn_choices=turn_choices, margin_km=margin_km, horizon=horizon,
                          budget=budget, pd=pd, pf=pf, min_separation_km=min_separation_km,
-                         motion=motion, utility=utility, planner=planner)
+                         motion=motion, utility=utility, planner=planner,
+                         allow_stay=allow_stay)
     n = xy.shape[0]
     c = prob.shape[0]
     pd_a = np.broadcast_to(np.asarray(pd, dtype=float), (c,))
@@ -534,6 +554,7 @@ def plan(
             carries=carries,
             min_separation_km=min_separation_km,
             motion=motion,
+            allow_stay=bool(allow_stay),
         )
         planning = PlanningSpec(horizon=horizon, budget=budget, utility=util)
         cls = get_planner_class(planner)
@@ -556,7 +577,7 @@ def plan(
     acts = np.asarray(dec.actions)
     turn = model.turns[acts]
     if model.grid:
-        nxy, nh = kin.grid_step(xy, hd, acts, model.step_km, model.motion)
+        nxy, nh = kin.grid_step(xy, hd, acts, model.step_km, model.motion, model.allow_stay)
     else:
         nxy, nh = kin.step_pose(xy, hd, turn, model.step_km)
     plan_acts = np.asarray(dec.extras.get("plan", acts[:, None]))
@@ -567,9 +588,9 @@ def plan(
     if model.grid:
         hh = np.concatenate([hd[:, None], np.cumsum(model.turns[plan_acts], axis=1)[:, :-1]
                              + hd[:, None]], axis=1)
-        plan_acts = kin.grid_absolute(plan_acts, hh, model.motion)
-        acts = kin.grid_absolute(acts, hd, model.motion)
-        moves = kin.grid_offsets(model.motion)
+        plan_acts = kin.grid_absolute(plan_acts, hh, model.motion, model.allow_stay)
+        acts = kin.grid_absolute(acts, hd, model.motion, model.allow_stay)
+        moves = kin.grid_offsets(model.motion, model.allow_stay)
     return PlanResult(
         actions=acts,
         turn_rad=turn,

@@ -225,6 +225,10 @@ class FleetSpec(_Frozen):
     """How a UAV moves per step: ``turns`` (unset: the default, eq 12-15: turn by one of
     ``turn_choices`` angles, fly one cell length), ``grid4`` (one cell east, north, west or
     south) or ``grid8`` (king moves, a diagonal √2 cells).  Grid motions take no turn limits."""
+    allow_stay: bool | None = None
+    """Grid motions only: one more move, "stay" (hover on the cell and sense it again; a step of
+    length 0 that keeps the heading).  It takes action 0, which is otherwise a duplicate of the
+    reverse move (``kinematics.STAY_ACTION``).  Unset means false."""
     min_separation_km: Km = 0.05
     comm_range_km: PosKm = 30.0
 
@@ -238,6 +242,12 @@ class FleetSpec(_Frozen):
                         f"moves between cell centres (remove the field, got "
                         f"{getattr(self, name)!r})"
                     )
+        elif self.allow_stay:
+            raise ValueError(
+                f"allow_stay = true applies to motion = 'grid4' or 'grid8' only (a UAV that "
+                f"turns and flies at constant speed cannot hover); motion = "
+                f"{self.motion or 'turns'!r}: set fleet.motion to a grid or drop allow_stay"
+            )
         if self.motion == "grid8" and self.footprint.kind == "swath":
             raise ValueError(
                 "footprint.kind = 'swath' is not supported with motion = 'grid8' yet (the "

@@ -118,13 +118,13 @@ def feasible_mask(
 
 def fallback_action(
     xy: np.ndarray, heading: float, step_km: float, turns: np.ndarray, box: tuple[float, ...],
-    motion: str = "turns",
+    motion: str = "turns", allow_stay: bool = False,
 ) -> int:
     """When no action is feasible, the one whose next position is deepest inside the box."""
     if motion != "turns":
         new_xy, _ = grid_step(
             np.broadcast_to(xy, (len(turns), 2)), np.full(len(turns), heading),
-            np.arange(len(turns)), np.full(len(turns), step_km), motion,
+            np.arange(len(turns)), np.full(len(turns), step_km), motion, allow_stay,
         )
     else:
         new_xy, _ = step_pose(
@@ -139,7 +139,7 @@ def fallback_action(
 
 def rollout_sequences(
     xy: np.ndarray, heading: float, step_km: float, turns: np.ndarray, depth: int,
-    motion: str = "turns",
+    motion: str = "turns", allow_stay: bool = False,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Every action sequence of length ``depth`` from one state, flown out.
 
@@ -154,7 +154,7 @@ def rollout_sequences(
         pos = np.empty((len(seqs), depth, 2))
         head = np.empty((len(seqs), depth))
         for t in range(depth):
-            p, hh = grid_step(p, hh, seqs[:, t], np.full(len(seqs), step_km), motion)
+            p, hh = grid_step(p, hh, seqs[:, t], np.full(len(seqs), step_km), motion, allow_stay)
             pos[:, t], head[:, t] = p, hh
         return seqs, pos, head
     ang = heading + np.cumsum(turns[seqs], axis=1)
@@ -171,6 +171,12 @@ king moves, one cell along an axis or one diagonal (√2 cells long)."""
 
 GRID_DIRECTIONS = {"grid4": 4, "grid8": 8}
 
+STAY_ACTION = 0
+"""With ``allow_stay`` on a grid, the action that hovers: a move of length 0 that keeps the
+heading (the UAV senses its cell again).  It takes the slot of the -180° turn, which without
+``allow_stay`` duplicates the +180° one (action K-1) and is never feasible, so the action count
+stays D + 1 and every other action keeps its meaning."""
+
 
 def grid_motion(kind: str) -> tuple[float, int]:
     """(max_turn rad, turn choices) that express a grid motion as turns.
@@ -184,23 +190,48 @@ def grid_motion(kind: str) -> tuple[float, int]:
     return math.pi, GRID_DIRECTIONS[kind] + 1
 
 
+def action_tables(n_actions: int, stay: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Per-action heading change (in half-units of max_turn / (K-1)) and step-length factor:
+    ([K] int64, [K] float).  The evenly spaced turns give 2k - (K-1) and 1; with ``stay`` the
+    :data:`STAY_ACTION` gets 0 and 0 (it keeps the heading and does not move).  Every planner
+    kernel moves by ``step · factor[a]`` along the heading index advanced by ``hu[a]``, so this
+    one table is how the planners know a stay."""
+    hu = (2 * np.arange(n_actions) - (n_actions - 1)).astype(np.int64)
+    factor = np.ones(n_actions)
+    if stay:
+        hu[STAY_ACTION] = 0
+        factor[STAY_ACTION] = 0.0
+    return hu, factor
+
+
 def grid_direction(heading: np.ndarray | float, kind: str) -> np.ndarray:
     """Index of the grid direction nearest to a heading (rad): 0 east, counter-clockwise."""
     d = GRID_DIRECTIONS[kind]
     return np.mod(np.rint(np.asarray(heading) / (2.0 * math.pi / d)), d).astype(np.int64)
 
 
-def grid_offsets(kind: str) -> np.ndarray:
-    """[D, 2] cell offsets of the absolute grid directions (east first, counter-clockwise)."""
+def grid_offsets(kind: str, allow_stay: bool = False) -> np.ndarray:
+    """[D, 2] cell offsets of the absolute grid directions (east first, counter-clockwise);
+    with ``allow_stay`` a last row (0, 0), the stay (absolute "direction" D)."""
     d = GRID_DIRECTIONS[kind]
     ang = np.arange(d) * (2.0 * math.pi / d)
-    return np.rint(np.stack([np.cos(ang), np.sin(ang)], axis=1)).astype(np.int64)
+    off = np.rint(np.stack([np.cos(ang), np.sin(ang)], axis=1)).astype(np.int64)
+    if allow_stay:
+        off = np.concatenate([off, np.zeros((1, 2), dtype=np.int64)])
+    return off
 
 
-def grid_absolute(actions: np.ndarray, heading: np.ndarray, kind: str) -> np.ndarray:
-    """Absolute directions of turn actions taken from the given (grid-aligned) headings."""
+def grid_absolute(
+    actions: np.ndarray, heading: np.ndarray, kind: str, allow_stay: bool = False
+) -> np.ndarray:
+    """Absolute directions of turn actions taken from the given (grid-aligned) headings (with
+    ``allow_stay``, D for the stay action)."""
     d = GRID_DIRECTIONS[kind]
-    return np.mod(grid_direction(heading, kind) + np.asarray(actions) - d // 2, d)
+    actions = np.asarray(actions)
+    out = np.mod(grid_direction(heading, kind) + actions - d // 2, d)
+    if allow_stay:
+        out = np.where(actions == STAY_ACTION, d, out)
+    return out
 
 
 def grid_step_tables(
@@ -219,28 +250,37 @@ def grid_step_tables(
 
 
 def grid_step(
-    xy: np.ndarray, heading: np.ndarray, actions: np.ndarray, step_km: np.ndarray, kind: str
+    xy: np.ndarray, heading: np.ndarray, actions: np.ndarray, step_km: np.ndarray, kind: str,
+    allow_stay: bool = False,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """One grid move per UAV (turn actions from grid-aligned headings): (new_xy, new_heading)."""
+    """One grid move per UAV (turn actions from grid-aligned headings): (new_xy, new_heading).
+    With ``allow_stay`` the stay action leaves the position and the heading as they are."""
     dirs = grid_absolute(actions, heading, kind)
     off = grid_offsets(kind)[dirs]
+    new_h = np.asarray(wrap_angle(dirs * (2.0 * math.pi / GRID_DIRECTIONS[kind])))
+    if allow_stay:
+        stay = np.asarray(actions) == STAY_ACTION
+        off = np.where(stay[..., None], 0, off)
+        new_h = np.where(stay, np.asarray(heading, dtype=float), new_h)  # kept bit for bit
     new_xy = np.asarray(xy, dtype=float) + np.asarray(step_km, dtype=float)[..., None] * off
-    return new_xy, np.asarray(wrap_angle(dirs * (2.0 * math.pi / GRID_DIRECTIONS[kind])))
+    return new_xy, new_h
 
 
 def grid_feasible(
     xy: np.ndarray, heading: np.ndarray, step_km: np.ndarray, n_actions: int, kind: str,
-    box: tuple[float, float, float, float],
+    box: tuple[float, float, float, float], allow_stay: bool = False,
 ) -> np.ndarray:
     """[N, K] True where turn action k moves UAV i to a point inside the box (on a grid every
     inside state is safe: the move back is always allowed).  The duplicate reverse (action 0,
-    -180°, the same move as action K-1) is left out so that each move has one action."""
+    -180°, the same move as action K-1) is left out so that each move has one action; with
+    ``allow_stay`` action 0 is the stay, feasible where the UAV is inside."""
     acts = np.arange(n_actions)
     xy = np.asarray(xy, dtype=float)
     new_xy, _ = grid_step(
         xy[:, None, :], np.asarray(heading)[:, None], acts[None, :],
-        np.asarray(step_km, dtype=float)[:, None], kind,
+        np.asarray(step_km, dtype=float)[:, None], kind, allow_stay,
     )
     ok = inside(new_xy, box)
-    ok[:, 0] = False
+    if not allow_stay:
+        ok[:, 0] = False
     return ok

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..config import CLASSES, Scenario
-from .kinematics import grid_motion
+from .kinematics import STAY_ACTION, grid_motion
 
 
 @dataclass(frozen=True)
@@ -75,6 +75,9 @@ class SearchModel:
     :data:`swarmsearch.core.kinematics.MOTIONS`).  A grid motion is expressed as D + 1 turns of
     360°/D from the UAV's last move (``kinematics.grid_motion``), so actions stay indices into
     ``turns``; ``kinematics.grid_absolute`` turns them into absolute directions."""
+    allow_stay: bool = False
+    """A grid motion with the stay action (``kinematics.STAY_ACTION``: move 0, keep the
+    heading; its entry in ``turns`` is 0)."""
 
     @property
     def n_classes(self) -> int:
@@ -97,7 +100,9 @@ class SearchModel:
 
     @property
     def straight_action(self) -> int:
-        """The action index whose heading change is closest to zero."""
+        """The action index whose heading change is closest to zero (a move, never the stay)."""
+        if self.allow_stay:
+            return self.n_actions // 2
         return int(np.argmin(np.abs(self.turns)))
 
     @classmethod
@@ -148,6 +153,7 @@ class SearchModel:
             tau_lp=sc.association.tau_lp,
             confirm_threshold=sc.tpm.confirm_threshold,
             motion=f.motion or "turns",
+            allow_stay=bool(f.allow_stay),
             target_speed_kmh=(
                 sc.tpm.diffusion_speed_kmh
                 if sc.tpm.diffusion_speed_kmh is not None
@@ -182,6 +188,7 @@ class SearchModel:
         confirm_threshold: float = 0.9,
         target_speed_kmh: float = 0.0,
         motion: str = "turns",
+        allow_stay: bool = False,
     ) -> SearchModel:
         """The one place the derived arrays are made: the time step (the fastest UAV flies one
         cell, dt = cell / v_max), each UAV's step length, the airspace box, the discrete turns
@@ -190,6 +197,11 @@ class SearchModel:
         m = margin_km
         if motion != "turns":
             max_turn_rad, turn_choices = grid_motion(motion)
+        elif allow_stay:
+            raise ValueError("allow_stay applies to the grid motions (grid4, grid8) only")
+        turns = np.linspace(-max_turn_rad, max_turn_rad, turn_choices)
+        if allow_stay:
+            turns[STAY_ACTION] = 0.0  # the stay keeps the heading
         return cls(
             nx=nx,
             ny=ny,
@@ -203,7 +215,7 @@ class SearchModel:
             speed_kmh=speed_kmh,
             altitude_km=altitude_km,
             max_turn_rad=max_turn_rad,
-            turns=np.linspace(-max_turn_rad, max_turn_rad, turn_choices),
+            turns=turns,
             pd=pd,
             pf=pf,
             carries=carries,
@@ -218,6 +230,7 @@ class SearchModel:
             confirm_threshold=confirm_threshold,
             target_speed_kmh=target_speed_kmh,
             motion=motion,
+            allow_stay=allow_stay,
         )
 
     @property

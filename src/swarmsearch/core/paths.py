@@ -2,11 +2,13 @@
 
 A plan of UAV i is H indices into ``model.turns``.  Decoding flies it out from the current pose
 with the kinematics of eq 15 (turn, then one step along the new heading), using the heading
-tables of :class:`~swarmsearch.core.utility.Context`.  The first action must be one the
-simulator allows (``obs.feasible``: inside the airspace and able to stay there); a later action
-must keep the UAV inside the airspace.  An action that breaks this is repaired to the nearest
-allowed one (by index, the smaller index on a tie); when none is allowed the move that stays
-deepest inside the airspace is taken, as the simulator's own fallback does.
+tables of :class:`~swarmsearch.core.utility.Context`: action a advances the heading index by
+``hu[a]`` and moves ``step_a[i, a]`` along it (0 for a grid's stay, which keeps the heading).
+The first action must be one the simulator allows (``obs.feasible``: inside the airspace and
+able to stay there); a later action must keep the UAV inside the airspace.  An action that
+breaks this is repaired to the nearest allowed one (by index, the smaller index on a tie); when
+none is allowed the move that stays deepest inside the airspace is taken, as the simulator's
+own fallback does.
 
 Compiled kernels (``*_nb``) sit beside a NumPy reference (``*_np``) that performs the same
 operations, vectorised over plans; the tests check they agree exactly.
@@ -60,14 +62,14 @@ def depth_in_box(x, y, x0, x1, y0, y1):
 
 
 @njit(cache=True)
-def deepest_action(x, y, st, hidx, hu, cos_r, sin_r, x0, x1, y0, y1):
+def deepest_action(x, y, sa, hidx, hu, cos_r, sin_r, x0, x1, y0, y1):
     """The action whose next position is deepest inside the box (when none is allowed), like
-    the simulator's fallback."""
+    the simulator's fallback; ``sa`` [K] the length each action moves (``Context.step_a``)."""
     best_d = -np.inf
     chosen = 0
     for k in range(hu.shape[0]):
         nh = hidx + hu[k]
-        dd = depth_in_box(x + st * cos_r[nh], y + st * sin_r[nh], x0, x1, y0, y1)
+        dd = depth_in_box(x + sa[k] * cos_r[nh], y + sa[k] * sin_r[nh], x0, x1, y0, y1)
         if dd > best_d:
             best_d = dd
             chosen = k
@@ -88,6 +90,7 @@ def decode_many_nb(ctx, i, acts_in, acts_out, pos, hid):
     sin_r = ctx.sin_t[i]
     feas = ctx.feasible0[i]
     st = ctx.step[i]
+    sa = ctx.step_a[i]
     rr = ctx.loop_r[i]
     rc = ctx.loop_rc[i]
     km = ctx.kmax
@@ -108,8 +111,8 @@ def decode_many_nb(ctx, i, acts_in, acts_out, pos, hid):
                         if b < 0 or b >= kk or (side == 1 and d == 0):
                             continue
                         nh = hidx + hu[b]
-                        cx = x + st * cos_r[nh]
-                        cy = y + st * sin_r[nh]
+                        cx = x + sa[b] * cos_r[nh]
+                        cy = y + sa[b] * sin_r[nh]
                         if h == 0:
                             ok = feas[b]
                         elif level == 0:
@@ -124,10 +127,10 @@ def decode_many_nb(ctx, i, acts_in, acts_out, pos, hid):
                 if chosen >= 0:
                     break
             if chosen < 0:  # nothing allowed: stay deepest inside, like the simulator
-                chosen = deepest_action(x, y, st, hidx, hu, cos_r, sin_r, x0, x1, y0, y1)
+                chosen = deepest_action(x, y, sa, hidx, hu, cos_r, sin_r, x0, x1, y0, y1)
             hidx = hidx + hu[chosen]
-            x = x + st * cos_r[hidx]
-            y = y + st * sin_r[hidx]
+            x = x + sa[chosen] * cos_r[hidx]
+            y = y + sa[chosen] * sin_r[hidx]
             acts_out[q, h] = chosen
             pos[q, h, 0] = x
             pos[q, h, 1] = y
@@ -167,8 +170,8 @@ def decode_np(ctx: Context, i: int, acts: np.ndarray) -> tuple[np.ndarray, np.nd
     hid = np.empty((p, h_len), dtype=np.int64)
     for h in range(h_len):
         nh = hidx[:, None] + ctx.hu[None, :]
-        cx = x[:, None] + ctx.step[i] * ctx.cos_t[i, nh]
-        cy = y[:, None] + ctx.step[i] * ctx.sin_t[i, nh]
+        cx = x[:, None] + ctx.step_a[i][None, :] * ctx.cos_t[i, nh]
+        cy = y[:, None] + ctx.step_a[i][None, :] * ctx.sin_t[i, nh]
         a = acts[:, h]
         rank = np.abs(ks[None, :] - a[:, None]) * (kk + 1) + ks[None, :]
         big = np.iinfo(np.int64).max

@@ -178,7 +178,7 @@ class Simulator:
             "nx": m.nx, "ny": m.ny, "paper_pred": int(sc.tpm.prediction == "paper"),
             "swath": int(m.footprint_kind == "swath"), "foot_r": m.footprint_radius,
             "foot_f": f, "threats_on": int(th.enabled),
-            "grid": kin.GRID_DIRECTIONS.get(m.motion, 0),
+            "grid": kin.GRID_DIRECTIONS.get(m.motion, 0), "stay": int(m.allow_stay),
         }
         self._parf = np.array([parf[x] for x in nb.PAR_F], dtype=float)
         self._pari = np.array([pari[x] for x in nb.PAR_I], dtype=np.int64)
@@ -199,7 +199,7 @@ class Simulator:
         self._miss = np.zeros((c, m.nx * m.ny), dtype=np.int64)
         self._feasible = np.zeros((n, m.n_actions), dtype=bool)
         nb.feasible_nb(self.uav_xy, self.uav_heading, m.step_km, m.turns, self._parf,
-                       self._feasible, self._pari[nb.I_GRID])
+                       self._feasible, self._pari[nb.I_GRID], self._pari[nb.I_STAY])
         self._feasible_at = self.t
 
     # ----------------------------------------------------------------- recorder
@@ -264,7 +264,8 @@ class Simulator:
             m = self.model
             if m.grid:
                 self._feasible = kin.grid_feasible(
-                    self.uav_xy, self.uav_heading, m.step_km, m.n_actions, m.motion, m.airspace
+                    self.uav_xy, self.uav_heading, m.step_km, m.n_actions, m.motion, m.airspace,
+                    m.allow_stay,
                 )
             else:
                 self._feasible = kin.feasible_mask(
@@ -398,7 +399,7 @@ class Simulator:
                 else:
                     acts[i] = kin.fallback_action(
                         self.uav_xy[i], self.uav_heading[i], m.step_km[i], m.turns, m.airspace,
-                        m.motion,
+                        m.motion, m.allow_stay,
                     )
         t = self.t
         info = StepInfo()
@@ -408,7 +409,7 @@ class Simulator:
         if m.grid:
             new_xy, new_h = kin.grid_step(
                 self.uav_xy, self.uav_heading, np.where(alive, acts, m.n_actions // 2), dist,
-                m.motion,
+                m.motion, m.allow_stay,
             )
         else:
             new_xy, new_h = kin.step_pose(self.uav_xy, self.uav_heading, turn, dist)

@@ -35,7 +35,7 @@ PAR_F = (
     "min_sep", "comm", "max_turn", "loss_prob", "threat_r",
 )
 # int parameters
-PAR_I = ("nx", "ny", "paper_pred", "swath", "foot_r", "foot_f", "threats_on", "grid")
+PAR_I = ("nx", "ny", "paper_pred", "swath", "foot_r", "foot_f", "threats_on", "grid", "stay")
 # int64 state counters
 CNT = (
     "t", "false", "duplicate", "steps_in_threat", "uavs_lost", "separation", "comm",
@@ -43,7 +43,7 @@ CNT = (
 )
 (F_CELL, F_W, F_H, F_X0, F_X1, F_Y0, F_Y1, F_DT, F_Q, F_TAU1, F_THR, F_BG, F_MINSEP, F_COMM,
  F_MAXTURN, F_LOSS, F_THREATR) = range(len(PAR_F))
-I_NX, I_NY, I_PAPER, I_SWATH, I_FR, I_FF, I_THREATS, I_GRID = range(len(PAR_I))
+I_NX, I_NY, I_PAPER, I_SWATH, I_FR, I_FF, I_THREATS, I_GRID, I_STAY = range(len(PAR_I))
 (C_T, C_FALSE, C_DUP, C_INTHREAT, C_LOST, C_SEP, C_COMM, C_AIR, C_NTH, C_NHO,
  C_NEW) = range(len(CNT))
 KIND_TRUE, KIND_DUPLICATE, KIND_FALSE = 0, 1, 2
@@ -72,10 +72,13 @@ def safe_nb(x, y, h, step, max_turn, r, rc, x0, x1, y0, y1):
 
 
 @njit(cache=True)
-def grid_move_nb(x, y, h, a, dist, nd):
+def grid_move_nb(x, y, h, a, dist, nd, stay=0):
     """:func:`swarmsearch.core.kinematics.grid_step` of one UAV on a grid of ``nd``
     directions: (x, y, heading before wrapping) after turn action ``a`` from the grid-aligned
-    heading ``h``."""
+    heading ``h``.  With ``stay``, action 0 (``kinematics.STAY_ACTION``) moves by 0 and keeps
+    ``h`` (the caller does not wrap it again)."""
+    if stay and a == 0:
+        return x + dist * 0.0, y + dist * 0.0, h
     unit = 2.0 * math.pi / nd
     d0 = np.int64(np.rint(h / unit)) % nd
     d = (d0 + a - nd // 2) % nd
@@ -84,22 +87,23 @@ def grid_move_nb(x, y, h, a, dist, nd):
 
 
 @njit(cache=True)
-def grid_feasible_nb(uav_xy, uav_h, step_km, n_act, nd, parf, feas):
+def grid_feasible_nb(uav_xy, uav_h, step_km, n_act, nd, parf, feas, stay=0):
     """:func:`swarmsearch.core.kinematics.grid_feasible` into ``feas`` [N, K]."""
     x0, x1, y0, y1 = parf[F_X0], parf[F_X1], parf[F_Y0], parf[F_Y1]
     for i in range(uav_xy.shape[0]):
         feas[i, 0] = False
-        for a in range(1, n_act):
-            px, py, _ = grid_move_nb(uav_xy[i, 0], uav_xy[i, 1], uav_h[i], a, step_km[i], nd)
+        for a in range(0 if stay else 1, n_act):
+            px, py, _ = grid_move_nb(uav_xy[i, 0], uav_xy[i, 1], uav_h[i], a, step_km[i], nd,
+                                     stay)
             feas[i, a] = (px >= x0) and (px <= x1) and (py >= y0) and (py <= y1)
 
 
 @njit(cache=True)
-def feasible_nb(uav_xy, uav_h, step_km, turns, parf, feas, nd=0):
+def feasible_nb(uav_xy, uav_h, step_km, turns, parf, feas, nd=0, stay=0):
     """:func:`swarmsearch.core.kinematics.feasible_mask` into ``feas`` [N, K] (a grid of
-    ``nd`` directions when nd > 0)."""
+    ``nd`` directions when nd > 0, with the stay action when ``stay``)."""
     if nd > 0:
-        grid_feasible_nb(uav_xy, uav_h, step_km, turns.shape[0], nd, parf, feas)
+        grid_feasible_nb(uav_xy, uav_h, step_km, turns.shape[0], nd, parf, feas, stay)
         return
     x0, x1, y0, y1 = parf[F_X0], parf[F_X1], parf[F_Y0], parf[F_Y1]
     mt = parf[F_MAXTURN]
@@ -117,12 +121,12 @@ def feasible_nb(uav_xy, uav_h, step_km, turns, parf, feas, nd=0):
 
 
 @njit(cache=True)
-def fallback_nb(x, y, h, step, turns, parf, nd=0):
+def fallback_nb(x, y, h, step, turns, parf, nd=0, stay=0):
     """:func:`swarmsearch.core.kinematics.fallback_action` of one UAV."""
     best, arg = -np.inf, 0
     for a in range(turns.shape[0]):
         if nd > 0:
-            px, py, _ = grid_move_nb(x, y, h, a, step, nd)
+            px, py, _ = grid_move_nb(x, y, h, a, step, nd, stay)
         else:
             hh = h + turns[a]
             px = x + step * math.cos(hh)
@@ -204,7 +208,7 @@ def sim_step_nb(
                         best, arg = d, b
             if arg < 0:
                 arg = fallback_nb(uav_xy[i, 0], uav_xy[i, 1], uav_h[i], step_km[i], turns, parf,
-                                  pari[I_GRID])
+                                  pari[I_GRID], pari[I_STAY])
             a = arg
         acts[i] = a
 
@@ -212,10 +216,12 @@ def sim_step_nb(
     for i in range(n):
         turn = turns[acts[i]] if alive[i] else 0.0
         dist = step_km[i] if alive[i] else 0.0
+        hover = False  # a grid's stay keeps the heading bit for bit (no wrap)
         if pari[I_GRID] > 0:
-            x, y, h = grid_move_nb(uav_xy[i, 0], uav_xy[i, 1], uav_h[i],
-                                   acts[i] if alive[i] else turns.shape[0] // 2, dist,
-                                   pari[I_GRID])
+            ga = acts[i] if alive[i] else turns.shape[0] // 2
+            hover = pari[I_STAY] > 0 and ga == 0
+            x, y, h = grid_move_nb(uav_xy[i, 0], uav_xy[i, 1], uav_h[i], ga, dist,
+                                   pari[I_GRID], pari[I_STAY])
         else:
             h = uav_h[i] + turn
             x = uav_xy[i, 0] + dist * math.cos(h)
@@ -226,7 +232,7 @@ def sim_step_nb(
         path_km[i] += math.hypot(x - uav_xy[i, 0], y - uav_xy[i, 1])
         uav_xy[i, 0] = x
         uav_xy[i, 1] = y
-        uav_h[i] = wrap(h)
+        uav_h[i] = h if hover else wrap(h)
 
     # --- formations move, reflecting at the edges
     eps = 1e-9
@@ -497,5 +503,5 @@ def sim_step_nb(
     found_s[step] = nf
     det_s[step] = nd
     false_s[step] = cnt[C_FALSE]
-    feasible_nb(uav_xy, uav_h, step_km, turns, parf, feas, pari[I_GRID])
+    feasible_nb(uav_xy, uav_h, step_km, turns, parf, feas, pari[I_GRID], pari[I_STAY])
     return nnew

@@ -67,10 +67,12 @@ class Context(NamedTuple):
     n_actions: int
     joff: int
     hu: np.ndarray  # [K] int64, heading change of each action in half-units
+    stay_action: int  # the grid's stay action (kinematics.STAY_ACTION), -1 without one
     turn_abs: np.ndarray  # [K] |turn| rad
     max_turn: float
     kmax: int  # half-units of the largest turn (K - 1)
     step: np.ndarray  # [N] km per step
+    step_a: np.ndarray  # [N, K] km each action moves: step, 0 for a grid's stay (action_tables)
     loop_r: np.ndarray  # [N] radius of the circle flown at the largest turn
     loop_rc: np.ndarray  # [N] distance from a chord's midpoint to that circle's centre
     xy0: np.ndarray  # [N, 2]
@@ -509,7 +511,8 @@ def build_context(
     """Gather the arrays of one decision (NumPy; shared by the kernels and the reference)."""
     turns = np.asarray(model.turns, dtype=float)
     k = turns.shape[0]
-    if k >= 2 and not np.allclose(np.diff(turns), turns[1] - turns[0]):
+    even = turns[1:] if getattr(model, "allow_stay", False) else turns  # the stay's turn is 0
+    if even.shape[0] >= 2 and not np.allclose(np.diff(even), even[1] - even[0]):
         raise ValueError("the planners need evenly spaced turns (model.turns = linspace)")
     n = model.n_uavs
     tpm = np.asarray(obs.tpm, dtype=float)
@@ -581,6 +584,8 @@ def build_context(
         np.asarray(obs.uav_heading, dtype=float), model.max_turn_rad, k, horizon
     )
     grid = getattr(model, "motion", "turns") != "turns"
+    stay = bool(getattr(model, "allow_stay", False))
+    hu, step_factor = kin.action_tables(k, stay)
     if grid:  # exact cell offsets (√2 on a diagonal); a grid move costs no turning
         cos_t, sin_t = kin.grid_step_tables(
             np.asarray(obs.uav_heading, dtype=float), k, joff, model.motion
@@ -602,11 +607,15 @@ def build_context(
         n_uavs=n,
         n_actions=k,
         joff=joff,
-        hu=(2 * np.arange(k) - (k - 1)).astype(np.int64),
+        hu=hu,
+        stay_action=kin.STAY_ACTION if stay else -1,
         turn_abs=np.zeros(k) if grid else np.abs(turns),
         max_turn=float(model.max_turn_rad),
         kmax=k - 1,
         step=np.asarray(model.step_km, dtype=float),
+        step_a=np.ascontiguousarray(
+            np.asarray(model.step_km, dtype=float)[:, None] * step_factor[None, :]
+        ),
         loop_r=np.asarray(model.step_km, dtype=float) / (2.0 * math.sin(model.max_turn_rad / 2.0)),
         loop_rc=np.asarray(model.step_km, dtype=float) / (2.0 * math.tan(model.max_turn_rad / 2.0))
         if model.max_turn_rad < math.pi

@@ -124,7 +124,8 @@ class Session:
         m = self.model
         for i in np.flatnonzero(~mask.any(axis=1)):
             a = kin.fallback_action(
-                sim.uav_xy[i], sim.uav_heading[i], m.step_km[i], m.turns, m.airspace
+                sim.uav_xy[i], sim.uav_heading[i], m.step_km[i], m.turns, m.airspace, m.motion,
+                m.allow_stay,
             )
             mask[i, a] = 1
         return mask

@@ -150,6 +150,7 @@ def construct_ants_nb(ctx, cfg, maps, tau, i, u, acts, pos, hid, vis, wts):
     sin_r = ctx.sin_t[i]
     feas = ctx.feasible0[i]
     st = ctx.step[i]
+    sa = ctx.step_a[i]
     x0, x1, y0, y1 = ctx.x0, ctx.x1, ctx.y0, ctx.y1
     cell, nx, ny = ctx.cell, ctx.nx, ctx.ny
     eta_b = maps.eta_b[i]
@@ -172,8 +173,8 @@ def construct_ants_nb(ctx, cfg, maps, tau, i, u, acts, pos, hid, vis, wts):
                     break
                 for k in range(kk):
                     nh = hidx + hu[k]
-                    cx = x + st * cos_r[nh]
-                    cy = y + st * sin_r[nh]
+                    cx = x + sa[k] * cos_r[nh]
+                    cy = y + sa[k] * sin_r[nh]
                     wk = 0.0
                     if h == 0:
                         ok = feas[k]
@@ -217,10 +218,10 @@ def construct_ants_nb(ctx, cfg, maps, tau, i, u, acts, pos, hid, vis, wts):
                 if chosen < 0:
                     chosen = last
             else:  # nothing allowed: stay deepest inside, like the simulator
-                chosen = deepest_action(x, y, st, hidx, hu, cos_r, sin_r, x0, x1, y0, y1)
+                chosen = deepest_action(x, y, sa, hidx, hu, cos_r, sin_r, x0, x1, y0, y1)
             hidx = hidx + hu[chosen]
-            x = x + st * cos_r[hidx]
-            y = y + st * sin_r[hidx]
+            x = x + sa[chosen] * cos_r[hidx]
+            y = y + sa[chosen] * sin_r[hidx]
             acts[a, h] = chosen
             pos[a, h, 0] = x
             pos[a, h, 1] = y
@@ -415,8 +416,8 @@ def construct_ants_np(ctx: Context, cfg: AcoConfig, maps: AcoMaps, tau, i, u):
     hid = np.empty((m, h_len), dtype=np.int64)
     for h in range(h_len):
         nh = hidx[:, None] + ctx.hu[None, :]
-        cx = x[:, None] + ctx.step[i] * ctx.cos_t[i, nh]
-        cy = y[:, None] + ctx.step[i] * ctx.sin_t[i, nh]
+        cx = x[:, None] + ctx.step_a[i][None, :] * ctx.cos_t[i, nh]
+        cy = y[:, None] + ctx.step_a[i][None, :] * ctx.sin_t[i, nh]
         c = cells_np(ctx, cx, cy)
         nv = np.where(c >= 0, counts[rows[:, None], np.where(c >= 0, c, 0)], 0)
         raw = ant_weights_np(ctx, cfg, maps, tau, i, c, nv)

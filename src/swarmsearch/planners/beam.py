@@ -165,6 +165,7 @@ def greedy_tail_nb(ctx, i, acts, pos, hid, ln, seen, out):
     cos_r = ctx.cos_t[i]
     sin_r = ctx.sin_t[i]
     st = ctx.step[i]
+    sa = ctx.step_a[i]
     rr = ctx.loop_r[i]
     rc = ctx.loop_rc[i]
     km = ctx.kmax
@@ -189,8 +190,8 @@ def greedy_tail_nb(ctx, i, acts, pos, hid, ln, seen, out):
             bv = -np.inf
             for k in range(kk):
                 nh = hidx + hu[k]
-                cx = x + st * cos_r[nh]
-                cy = y + st * sin_r[nh]
+                cx = x + sa[k] * cos_r[nh]
+                cy = y + sa[k] * sin_r[nh]
                 if not later_ok(cx, cy, nh, km, cos_r, sin_r, st, rr, rc, x0, x1, y0, y1):
                     continue
                 c = cell_at(cx, cy, cell, nx, ny)
@@ -209,8 +210,8 @@ def greedy_tail_nb(ctx, i, acts, pos, hid, ln, seen, out):
                 break
             out[q, h] = best
             hidx = hidx + hu[best]
-            x = x + st * cos_r[hidx]
-            y = y + st * sin_r[hidx]
+            x = x + sa[best] * cos_r[hidx]
+            y = y + sa[best] * sin_r[hidx]
             c = cell_at(x, y, cell, nx, ny)
             if c >= 0:
                 seen[c] += 1
@@ -224,8 +225,8 @@ def greedy_tail_nb(ctx, i, acts, pos, hid, ln, seen, out):
         hidx = hid[q, ln - 1]
         for h in range(ln, h_len):
             hidx = hidx + hu[out[q, h]]
-            x = x + st * cos_r[hidx]
-            y = y + st * sin_r[hidx]
+            x = x + sa[out[q, h]] * cos_r[hidx]
+            y = y + sa[out[q, h]] * sin_r[hidx]
             c = cell_at(x, y, cell, nx, ny)
             if c >= 0:
                 seen[c] = 0
@@ -374,8 +375,8 @@ def greedy_tail_np(ctx: Context, i: int, acts, pos, hid, h_len: int) -> np.ndarr
     straight = (kk - 1) // 2
     for h in range(ln, h_len):
         nh = hidx[:, None] + ctx.hu[None, :]
-        cx = x[:, None] + ctx.step[i] * ctx.cos_t[i, nh]
-        cy = y[:, None] + ctx.step[i] * ctx.sin_t[i, nh]
+        cx = x[:, None] + ctx.step_a[i][None, :] * ctx.cos_t[i, nh]
+        cy = y[:, None] + ctx.step_a[i][None, :] * ctx.sin_t[i, nh]
         ok = later_ok_np(ctx, i, cx, cy, nh)
         c = cells_np(ctx, cx, cy)
         cs = np.where(c >= 0, c, 0)

@@ -28,6 +28,7 @@ def candidate_moves(model: SearchModel, obs: Observation) -> tuple[np.ndarray, n
         return kin.grid_step(
             np.asarray(obs.uav_xy)[:, None, :], np.asarray(obs.uav_heading)[:, None],
             np.arange(len(turns))[None, :], model.step_km[:, None], model.motion,
+            model.allow_stay,
         )
     xy, h = kin.step_pose(
         np.asarray(obs.uav_xy)[:, None, :],
@@ -57,7 +58,7 @@ def manoeuvre_to(model: SearchModel, obs: Observation, i: int, goal: np.ndarray,
     m = model
     seqs, pos, _ = kin.rollout_sequences(
         np.asarray(obs.uav_xy[i]), float(obs.uav_heading[i]), float(m.step_km[i]), m.turns, depth,
-        m.motion,
+        m.motion, m.allow_stay,
     )
     cell = np.floor(goal / m.cell_km)
     hit = (np.floor(pos / m.cell_km) == cell).all(axis=-1)

@@ -5,8 +5,9 @@ component in [-1, 1] (Phung & Ha's encoding: the authors decode a motion vector 
 of its angle).  Here step h asks for the heading atan2(m_y, m_x): the requested action is the
 turn nearest to the heading change that takes the UAV's heading (after the requested turns of
 the steps before) to it, clipped to the largest turn; the plan is then flown out with the
-repair of :mod:`swarmsearch.core.paths`.  One sub-swarm per UAV; the standard velocity update
-per component::
+repair of :mod:`swarmsearch.core.paths`.  With a grid's stay action (``allow_stay``), a motion
+vector shorter than 0.5 asks to stay on the cell.  One sub-swarm per UAV; the standard velocity
+update per component::
 
     v <- w·v + c1·r1·(pbest - x) + c2·r2·(gbest - x),   |v| <= vmax,   x <- clip(x + v, -1, 1)
 
@@ -92,14 +93,25 @@ class PsoConfig(NamedTuple):
     vmax: float
 
 
+STAY_R2 = 0.25
+"""With a grid's stay action: a motion vector shorter than 0.5 (squared length below this) asks
+to stay; :func:`warm_motion` writes a stay as (0, 0)."""
+
+
 def warm_motion(ctx: Context, acts: np.ndarray) -> np.ndarray:
-    """[N, 2H] plans as motion vectors: the unit vector of the heading after each step."""
-    hid = ctx.joff + np.cumsum(ctx.hu[np.asarray(acts, dtype=np.int64)], axis=1)
+    """[N, 2H] plans as motion vectors: the unit vector of the heading after each step ((0, 0)
+    for a grid's stay)."""
+    acts = np.asarray(acts, dtype=np.int64)
+    hid = ctx.joff + np.cumsum(ctx.hu[acts], axis=1)
     n, h = hid.shape
     out = np.empty((n, 2 * h))
     for i in range(n):
         out[i, 0::2] = ctx.cos_t[i, hid[i]]
         out[i, 1::2] = ctx.sin_t[i, hid[i]]
+    if ctx.stay_action >= 0:
+        hover = acts == ctx.stay_action
+        out[:, 0::2][hover] = 0.0
+        out[:, 1::2][hover] = 0.0
     return out
 
 
@@ -142,6 +154,11 @@ def motion_actions_nb(ctx, i, x, out):
             d = math.atan2(c * my - s * mx, mx * c + my * s)
             u = min(max(d / mt, -1.0), 1.0) if mt > 0.0 else 0.0
             a = to_action_nb(u, kk)
+            if ctx.stay_action >= 0:  # -180° is the reverse move K-1; a short vector stays
+                if a == ctx.stay_action:
+                    a = kk - 1
+                if mx * mx + my * my < STAY_R2:
+                    a = ctx.stay_action
             out[q, h] = a
             hidx = hidx + hu[a]
 
@@ -161,6 +178,9 @@ def motion_actions_np(ctx: Context, i: int, x: np.ndarray) -> np.ndarray:
         else:
             u = np.zeros(n_p)
         a = to_action_np(u, ctx.n_actions)
+        if ctx.stay_action >= 0:
+            a = np.where(a == ctx.stay_action, ctx.n_actions - 1, a)
+            a = np.where(mx * mx + my * my < STAY_R2, ctx.stay_action, a)
         out[:, h] = a
         hidx = hidx + ctx.hu[a]
     return out
