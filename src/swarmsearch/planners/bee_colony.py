@@ -47,7 +47,14 @@ from .fleet import (
     score_warm_nb,
     score_warm_np,
 )
-from .pso import auto_size, motion_actions_nb, motion_actions_np, random_motion, warm_motion
+from .pso import (
+    auto_size,
+    motion_actions_nb,
+    motion_actions_np,
+    random_motion,
+    warm_motion,
+    with_stays,
+)
 from .swarm import SearchResult, SwarmParams, SwarmPlanner
 
 
@@ -380,6 +387,7 @@ class ABCPlanner(SwarmPlanner):
         onl_u = r.random((iters, n, pop, 2))
         onl_z = r.standard_normal((iters, n, pop, 2))
         scout_u = random_motion(r.random((iters, n, h)), r.standard_normal((iters, n, h)), sd)
+        init_u, scout_u = with_stays(ctx, init_u, r), with_stays(ctx, scout_u, r)
         fn = abc_search_nb if nb else abc_search_np
         acts, pos, util, terms, conv, ev = fn(
             ctx, cfg, warm_motion(ctx, warm), init_u, emp_u, emp_z, onl_u, onl_z, scout_u, warm

@@ -134,6 +134,19 @@ def random_motion(u: np.ndarray, z: np.ndarray | None = None, turn_sd: float = 0
     return out
 
 
+def with_stays(ctx: Context, u: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Random motion vectors [..., 2H] with a grid's stay among them: each step hovers ((0, 0))
+    with probability 1/K, the stay's share of the K actions.  Without a stay action ``u`` is
+    returned as it is and nothing is drawn (the default path keeps its random numbers)."""
+    if ctx.stay_action < 0:
+        return u
+    hover = rng.random(u.shape[:-1] + (u.shape[-1] // 2,)) < 1.0 / ctx.n_actions
+    u = u.copy()
+    u[..., 0::2][hover] = 0.0
+    u[..., 1::2][hover] = 0.0
+    return u
+
+
 @njit(cache=True)
 def motion_actions_nb(ctx, i, x, out):
     """Requested actions out [P, H] of the motion vectors x [P, 2H] of UAV i (see the module
@@ -397,6 +410,7 @@ class PSOPlanner(SwarmPlanner):
         )
         r1 = self.rng.random((iters, n, pop, 2 * h))
         r2 = self.rng.random((iters, n, pop, 2 * h))
+        init_u = with_stays(ctx, init_u, self.rng)
         warm_u = warm_motion(ctx, warm)
         fn = pso_search_nb if nb else pso_search_np
         acts, pos, util, terms, conv, ev = fn(ctx, cfg, warm_u, init_u, r1, r2, warm)
