@@ -31,7 +31,10 @@ import numpy as np
 import swarmsearch
 
 MOVES = np.array([[1, 0], [1, 1], [0, 1], [-1, 1], [-1, 0], [-1, -1], [0, -1], [1, -1]])
-"""The world's actions: 0 east, 1 north-east, ..., 7 south-east (swarmsearch's grid8 order)."""
+"""The world's moves: 0 east, 1 north-east, ..., 7 south-east (swarmsearch's grid8 order)."""
+ACTIONS = np.vstack([MOVES, [[0, 0]]])
+"""The world's actions: the 8 moves, then 8 = stay on the cell (swarmsearch's grid8 with
+``allow_stay``: ``res.moves``)."""
 
 
 class GridSearchWorld:
@@ -66,7 +69,7 @@ class GridSearchWorld:
 
     def step(self, actions: dict[str, int]) -> tuple[dict, dict, dict, dict, dict]:
         for i, a in enumerate(self.agents):
-            self.pos[i] = np.clip(self.pos[i] + MOVES[int(actions[a])], 0, self.size - 1)
+            self.pos[i] = np.clip(self.pos[i] + ACTIONS[int(actions[a])], 0, self.size - 1)
         move = self.rng.random(self.n_targets) < self.wander
         d = np.array([[1, 0], [-1, 0], [0, 1], [0, -1]])[self.rng.integers(4, size=self.n_targets)]
         nxt = self.targets + d * move[:, None]
@@ -113,8 +116,10 @@ def world_greedy(world: GridSearchWorld, belief: swarmsearch.BeliefMap, rng) -> 
 class SwarmsearchPolicy:
     """swarmsearch.plan on the belief map, grid8 motion, continuing the planner each step."""
 
-    def __init__(self, planner: str, horizon: int = 6, budget: int = 600) -> None:
+    def __init__(self, planner: str, horizon: int = 6, budget: int = 600,
+                 allow_stay: bool = False) -> None:
         self.planner, self.horizon, self.budget = planner, horizon, budget
+        self.allow_stay = allow_stay
         self.previous: swarmsearch.PlanResult | None = None
 
     def __call__(self, world: GridSearchWorld, belief: swarmsearch.BeliefMap, seed: int):
@@ -122,20 +127,23 @@ class SwarmsearchPolicy:
         kw: dict[str, Any] = {}
         if self.previous is None:
             kw = dict(planner=self.planner, motion="grid8", cell_km=1.0, horizon=self.horizon,
-                      budget=self.budget, pd=world.pd, pf=world.pf, seed=seed)
+                      budget=self.budget, pd=world.pd, pf=world.pf, seed=seed,
+                      allow_stay=self.allow_stay)
         res = swarmsearch.plan(belief.map, xy, None, previous=self.previous, **kw)
         self.previous = res
-        return res.actions  # grid8 directions: the world's action ids
+        return res.actions  # grid8 directions (8: the stay): the world's action ids
 
 
 def run(policy: str, seed: int, steps: int = 120, **world_kw: Any) -> int:
-    """Targets captured in one episode of ``policy`` (``world-greedy`` or a planner name)."""
+    """Targets captured in one episode of ``policy`` (``world-greedy`` or a planner name;
+    ``name+stay``: that planner with the stay action)."""
     world = GridSearchWorld(max_steps=steps, **world_kw)
     obs = world.reset(seed)
     belief = swarmsearch.BeliefMap(world.prior(), pd=world.pd, pf=world.pf,
                                    diffusion=world.wander, cell_km=1.0)
     rng = np.random.default_rng(seed + 1)
-    act = None if policy == "world-greedy" else SwarmsearchPolicy(policy)
+    name, _, opt = policy.partition("+")
+    act = None if policy == "world-greedy" else SwarmsearchPolicy(name, allow_stay=opt == "stay")
     total = 0
     for _ in range(steps):
         # observe -> update: every agent read its own cell

@@ -1,11 +1,13 @@
 """swarmsearch as a PettingZoo ``ParallelEnv``: one agent per UAV, over the same Simulator.
 
 Agents are ``uav_0 … uav_{N-1}``.  Each acts with ``Discrete(K)``, an index into the model's
-discrete heading changes (``model.turns``, ascending, ``K = fleet.turn_choices``), and observes a
-float32 ``Box(0, 1, (15, nx, ny))`` (layout in :mod:`swarmsearch.env.observations`).  An
-infeasible action is repaired exactly as :meth:`Simulator.step` repairs it; the actions it takes
-as given are ``infos[agent]["action_mask"]``.  A UAV lost to a threat is terminated (and leaves
-``agents``); all agents terminate when every target is found; all are truncated at the
+discrete heading changes (``model.turns``, ascending, ``K = fleet.turn_choices``; with a grid
+``fleet.motion`` K = D + 1 turns of 360°/D, whose action 0 duplicates the reverse and is masked,
+unless ``fleet.allow_stay``, where action 0 is the stay: hover and sense the cell again), and
+observes a float32 ``Box(0, 1, (15, nx, ny))`` (layout in :mod:`swarmsearch.env.observations`).
+An infeasible action is repaired exactly as :meth:`Simulator.step` repairs it; the actions it
+takes as given are ``infos[agent]["action_mask"]``.  A UAV lost to a threat is terminated (and
+leaves ``agents``); all agents terminate when every target is found; all are truncated at the
 scenario's ``steps`` (or ``max_steps``).
 """
 
