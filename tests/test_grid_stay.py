@@ -150,6 +150,19 @@ def test_scenario_with_stay_compiled_step_equals_reference(kind):
         assert a.airspace_violations == 0
 
 
+def test_stays_with_a_swath_footprint_compiled_step_equals_reference():
+    """grid4 with a swath: a stay keeps the heading, so the swath keeps its orientation."""
+    sc = load_scenario("paper-s2").with_updates(**{
+        "fleet.motion": "grid4", "fleet.allow_stay": True,
+        "fleet.footprint": {"kind": "swath", "alpha_deg": 70.0, "gamma_deg": 25.0}})
+    for planner in ("greedy", "ri-mac"):
+        a = run_episode(sc, planner, seed=4, steps=30, backend="numba").sim
+        b = run_episode(sc, planner, seed=4, steps=30, backend="numpy").sim
+        assert_same_episode(a, b)
+        d = np.hypot(*np.diff(a.rec["uav_xy"], axis=0).reshape(-1, 2).T)
+        assert (d == 0).any() and set(np.round(d, 9)) <= {0.0, 0.5}
+
+
 def test_raw_actions_with_stays_repaired_identically():
     sc = load_scenario("paper-s1").with_updates(
         **{"fleet.motion": "grid8", "fleet.allow_stay": True, "steps": 60})
