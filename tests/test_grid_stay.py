@@ -16,6 +16,7 @@ from swarmsearch.api import build_model, build_observation
 from swarmsearch.config import ScenarioError, UtilitySpec, load_scenario
 from swarmsearch.core import kinematics as kin
 from swarmsearch.core import step_nb
+from swarmsearch.core.model import SearchModel
 from swarmsearch.core.paths import decode_batch_nb, decode_np
 from swarmsearch.core.sim import Simulator
 from swarmsearch.core.utility import build_context, utility_batch_np, utility_floor
@@ -353,7 +354,12 @@ def test_scenario_refuses_allow_stay_with_turns():
     with pytest.raises(ScenarioError, match="allow_stay = true applies to motion = 'grid4'"):
         load_scenario("paper-s2").with_updates(**{"fleet.allow_stay": True})
     sc = load_scenario("paper-s2").with_updates(**{"fleet.allow_stay": False})  # a no-op
-    assert sc.digest() != "" and "allow_stay" not in load_scenario("paper-s2").to_dict()["fleet"]
+    assert SearchModel.from_scenario(sc).allow_stay is False
+    assert "allow_stay" not in load_scenario("paper-s2").to_dict()["fleet"]  # digests unchanged
+    grid = load_scenario("paper-s2").with_updates(
+        **{"fleet.motion": "grid8", "fleet.allow_stay": True})
+    m = SearchModel.from_scenario(grid)
+    assert m.allow_stay and m.n_actions == 9 and m.turns[kin.STAY_ACTION] == 0.0
 
 
 def test_cli_runs_a_stay_scenario_and_refuses_stay_with_turns(tmp_path):
