@@ -7,7 +7,12 @@ targets declared (and first detected) at step T with a paired 95% CI against the
     python examples/fidelity.py paper-s2 --planner mac --runs 30 --horizons 4,6,8,12 \
         --budgets 1 --objectives paper,declare
 
-An objective is faithful when the rows do not fall as the horizon or the budget grows.
+An objective is faithful when the rows do not fall as the horizon or the budget grows.  A planner
+with a horizon of its own (``lookahead``) gets --horizons as that; the objective switch is the
+swarm planners' utility and does not change ``lookahead``'s (give ``--objectives paper``):
+
+    python examples/fidelity.py paper-s2 --planner lookahead --runs 100 --horizons 8,12,16,20,24 \
+        --budgets 1 --objectives paper
 """
 
 from __future__ import annotations
@@ -18,6 +23,7 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 
 from swarmsearch import load_scenario, run_episode
+from swarmsearch.planners import get_planner_class
 
 
 def _one(args: tuple) -> tuple[float, float]:
@@ -27,6 +33,8 @@ def _one(args: tuple) -> tuple[float, float]:
     d["planning"]["horizon"] = horizon
     d["planning"]["budget"] = int(d["planning"]["budget"] * budget_x)
     d["planning"]["utility"]["objective"] = objective
+    if "horizon" in get_planner_class(planner).Params.model_fields:  # its own (lookahead)
+        d.setdefault("planners", {}).setdefault(planner, {})["horizon"] = horizon
     sc = type(sc).model_validate(d)
     s = run_episode(sc, planner, seed=0, episode=episode, record=False).summary()
     return float(s["found_by_step"][step]), float(s["detected_by_step"][step])

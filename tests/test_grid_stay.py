@@ -306,7 +306,7 @@ def test_a_hover_costs_the_flight_time_of_a_move_and_no_turning():
 
 
 # --------------------------------------------------------------------------- plan()
-@pytest.mark.parametrize("planner", ["greedy", "beam", "ri-mac", "mac", "abc", "lawnmower"])
+@pytest.mark.parametrize("planner", ["greedy", "beam", "ri-mac", "mac", "abc", "lawnmower", "lookahead"])
 def test_plan_hovers_on_a_promising_cell(planner):
     """The UAV sits on the one cell with mass: looking again beats every move."""
     p = np.full((10, 10), 0.001)
@@ -321,7 +321,7 @@ def test_plan_hovers_on_a_promising_cell(planner):
 
 @settings(max_examples=10, deadline=None)
 @given(st.integers(0, 9), st.integers(0, 9), st.sampled_from(GRIDS), st.integers(0, 3),
-       st.sampled_from(["ri-mac", "pso", "beam"]))
+       st.sampled_from(["ri-mac", "pso", "beam", "lookahead"]))
 def test_plans_with_stay_are_their_moves(m, n, motion, seed, planner):
     """The plan's absolute moves fly its paths, on cell centres, on the map."""
     p = np.random.default_rng(seed).random((10, 10)) * 0.3

@@ -22,6 +22,7 @@ from swarmsearch.planners.lookahead import (
     beam_uav_nb,
     find_clusters,
     look_gain_nb,
+    own_tail_nb,
     score_plan_nb,
 )
 
@@ -86,14 +87,25 @@ def test_score_counts_own_revisits_with_diminishing_value():
     times = np.empty(3, np.int64)
     thr = np.zeros(64, bool)
     acts = np.array([1, 1, 1])
-    s, nc = score_plan_nb(ctx, 0, acts, 3, val, dpow, occ_t, np.zeros(64), 1.0, thr, 0.0, buf,
-                          cells, times)
+    z = np.zeros(64)
+    s, nc = score_plan_nb(ctx, 0, acts, 3, val, dpow, occ_t, z, z, np.ones(16), 0.0, 1.0, thr,
+                          0.0, buf, cells, times)
     by_hand = 0.0
     for e in range(nc):
         before = int((cells[:e] == cells[e]).sum())
         by_hand += val[0, cells[e]] * 0.8 * 0.2**before
     assert nc == 3 and abs(s - by_hand) < 1e-12
     assert times.tolist() == [0, 1, 2]
+
+
+def test_own_tail_is_the_kernel_sum_of_the_plans_looks():
+    ktab = np.exp(-np.arange(16) * 0.5 / 2.0)
+    cells = np.array([9, 18, 9])  # (1, 1), (2, 2), (1, 1) on an 8 x 8 map
+    gains = np.array([0.2, 0.1, 0.05])
+    # read at cell (3, 1) = 25: L1 distances 2, 2, 2
+    want = (0.2 + 0.1 + 0.05) * np.exp(-2 * 0.5 / 2.0)
+    assert abs(own_tail_nb(cells, gains, 3, 25, 8, ktab) - want) < 1e-15
+    assert abs(own_tail_nb(cells, gains, 1, 9, 8, ktab) - 0.2) < 1e-15
 
 
 def test_beam_is_exact_at_the_exhaustive_width_without_dedup():
@@ -103,24 +115,31 @@ def test_beam_is_exact_at_the_exhaustive_width_without_dedup():
         rng = np.random.default_rng(seed)
         add_looks_nb(ctx, occ_n, occ_t, 1, rng.integers(0, 64, 6), rng.integers(0, 5, 6), 6, 1)
         tail = rng.random(64) * 0.3
+        kp = (rng.random(64) < 0.7).astype(float)
+        ktab = np.exp(-np.arange(16) * 0.5 / 2.0)
         thr = np.zeros(64, bool)
         thr[rng.integers(0, 64, 5)] = True
         stamp = np.zeros((64 + 1) * (2 * ctx.joff + 1) + 2 * ctx.joff + 1, np.int64)
         out = np.empty(5, np.int64)
-        s, _ = beam_uav_nb(ctx, 0, 5, 3**4, val, dpow, occ_t, tail, 0.9, thr, 0.05, False, stamp,
-                           out)
+        args = (val, dpow, occ_t, tail, kp, ktab, 0.5, 0.9, thr, 0.05)
+        s, _ = beam_uav_nb(ctx, 0, 5, 3**4, *args, False, stamp, out)
         buf = np.empty(1, np.int64)
         cells = np.empty(5, np.int64)
         times = np.empty(5, np.int64)
         best = max(
-            score_plan_nb(ctx, 0, np.array(a), 5, val, dpow, occ_t, tail, 0.9, thr, 0.05, buf,
-                          cells, times)[0]
+            score_plan_nb(ctx, 0, np.array(a), 5, *args, buf, cells, times)[0]
             for a in itertools.product(range(3), repeat=5)
         )
         assert abs(s - best) < 1e-12
-        again = score_plan_nb(ctx, 0, out, 5, val, dpow, occ_t, tail, 0.9, thr, 0.05, buf, cells,
-                              times)[0]
+        again = score_plan_nb(ctx, 0, out, 5, *args, buf, cells, times)[0]
         assert abs(again - s) < 1e-12
+        assert (stamp == 0).all()
+        # dedup and narrow beams prune: never above the optimum, and the plan they return
+        # scores what they say it scores
+        for w, dd in ((3**4, True), (3, True), (1, False)):
+            s_p, _ = beam_uav_nb(ctx, 0, 5, w, *args, dd, stamp, out)
+            assert s_p <= s + 1e-12
+            assert abs(score_plan_nb(ctx, 0, out, 5, *args, buf, cells, times)[0] - s_p) < 1e-12
         assert (stamp == 0).all()
 
 
@@ -148,3 +167,16 @@ def test_lookahead_episode_is_deterministic_and_within_budget():
     assert a.summary()["found_by_step"] == b.summary()["found_by_step"]
     assert np.array_equal(a.sim.uav_xy, b.sim.uav_xy)
     assert a.evaluations.max() <= sc.planning.budget
+    assert a.evaluations.min() > 0.6 * sc.planning.budget  # mostly used (early levels are narrow)
+
+
+def test_width_follows_the_budget_and_a_cap():
+    from swarmsearch.runner import build_planner
+
+    sc = load_scenario("paper-s2")
+    assert build_planner(sc, "lookahead", 0).width() == 48  # (600 - 8) // 4 - 2 = 146 // 3
+    assert build_planner(sc, "lookahead", 0, overrides={"width": 10}).width() == 10
+    tiny = sc.with_updates(**{"planning.budget": 20})
+    assert build_planner(tiny, "lookahead", 0).width() == 0
+    res = run_episode(tiny.with_updates(steps=5), "lookahead", seed=0, record=False)
+    assert (res.evaluations == 0).all()

@@ -40,7 +40,7 @@ def fly(scenario, name, seed=0, steps=6, overrides=None):
                 assert obs.feasible[i, dec.actions[i]], (name, i, dec.actions)
         assert dec.evaluations <= scenario.planning.budget
         if dec.paths is not None:
-            assert dec.paths.shape == (sim.model.n_uavs, scenario.planning.horizon + 1, 2)
+            assert dec.paths.shape == (sim.model.n_uavs, pl.plan_horizon() + 1, 2)
             np.testing.assert_allclose(dec.paths[:, 0], obs.uav_xy)
             x0, x1, y0, y1 = sim.model.airspace
             live = dec.paths[alive]
@@ -92,7 +92,7 @@ def random_small(data) -> dict:
     deadline=None,
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much],
 )
-@given(data=st.data(), name=st.sampled_from(SWARM))
+@given(data=st.data(), name=st.sampled_from(SWARM + ["lookahead"]))
 def test_swarm_planners_on_random_small_scenarios(data, name):
     try:
         sc = scenario_from_dict(random_small(data))
@@ -138,7 +138,7 @@ def test_tiny_budget_still_plans_feasibly():
     d = small_dict(steps=3)
     d["planning"] = {"horizon": 4, "budget": 1}
     sc = scenario_from_dict(d)
-    for name in SWARM:
+    for name in SWARM + ["lookahead"]:
         acts, _ = fly(sc, name, steps=3)
         assert acts.shape == (3, 2)
 
@@ -188,7 +188,7 @@ def test_standalone_plan_rejects_bad_input():
         swarmsearch.plan(np.full((5, 5), 0.1), [[0.0, 0.0]], [0.0, 1.0])
 
 
-@pytest.mark.parametrize("planner", SWARM)
+@pytest.mark.parametrize("planner", SWARM + ["lookahead"])
 @pytest.mark.parametrize("name", builtin_names())
 def test_swarm_traces_obey_the_model_checks(name, planner):
     """The simulator issue's trace checks hold with the swarm planners flying."""

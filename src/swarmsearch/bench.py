@@ -34,9 +34,12 @@ import numpy as np
 
 from .config import Scenario, load_scenario
 from .core.sim import Simulator
+from .planners import get_planner_class
 from .runner import run_episode
 
 SWARM = ("ri-mac", "mac", "abc", "pso")
+BENCH_DEFAULT = (*SWARM, "lookahead")
+"""The planners ``swarmsearch bench`` times by default: the paper's four and ours."""
 
 
 def cpu_model() -> str:
@@ -74,10 +77,15 @@ def bench_planner(
 ) -> dict[str, Any]:
     """Time one planner; see the module docstring for the figures."""
     sc = load_scenario(scenario)
+    cls = get_planner_class(name)
+    params = cls.parse_params(sc.planners.get(name, {}))
+    horizon = int(getattr(params, "horizon", None) or sc.planning.horizon)
+    if "backend" not in cls.Params.model_fields:  # no NumPy twin to compare with
+        reference_decisions = 0
     run_episode(sc, name, seed=seed, steps=2, record=False)  # compile / load the kernel cache
     res = run_episode(sc, name, seed=seed, steps=decisions, record=False)
     ms = np.asarray(res.plan_ms)
-    steps = float(np.sum(res.evaluations)) * sc.planning.horizon
+    steps = float(np.sum(res.evaluations)) * horizon
     out: dict[str, Any] = {
         "planner": name,
         "ms_median": round(float(np.median(ms)), 4),
@@ -101,7 +109,7 @@ def bench_planner(
         run_episode(sc, name, seed=seed + 1, record=False)
         out["episode_s"] = round(time.perf_counter() - t0, 3)
     out["budget"] = sc.planning.budget
-    out["horizon"] = sc.planning.horizon
+    out["horizon"] = horizon
     return out
 
 
@@ -268,7 +276,7 @@ def bench_cold_start(scenario: str = "paper-s2") -> dict[str, float]:
 
 
 def run_bench(
-    planners: Sequence[str] = SWARM,
+    planners: Sequence[str] = BENCH_DEFAULT,
     scenario: str = "paper-s2",
     decisions: int = 60,
     reference_decisions: int = 8,

@@ -6,7 +6,7 @@ import json
 
 import click
 
-from ..bench import SWARM, format_report, run_bench
+from ..bench import BENCH_DEFAULT, format_report, run_bench
 from ..optimality import CONTESTANTS, format_optimality, run_optimality
 from ..planners import get_planner_class
 
@@ -18,7 +18,7 @@ from ..planners import get_planner_class
     "-p",
     "planners",
     multiple=True,
-    help=f"planner to time (repeatable; default: {', '.join(SWARM)})",
+    help=f"planner to time (repeatable; default: {', '.join(BENCH_DEFAULT)})",
 )
 @click.option(
     "--decisions",
@@ -113,7 +113,7 @@ def bench(
     environments' step rates, the grid × fleet scaling table, optionally the cold start),
     with the machine.  With --optimality: how close each optimiser gets to the best plan
     instead."""
-    names = () if no_planners else (planners or (CONTESTANTS if optimality else SWARM))
+    names = () if no_planners else (planners or (CONTESTANTS if optimality else BENCH_DEFAULT))
     for n in names:
         get_planner_class(n)  # unknown names: exit 2 with the registered list
     if optimality:

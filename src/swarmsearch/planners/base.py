@@ -41,7 +41,8 @@ class Decision:
 
     Attributes:
         actions: [N] indices into ``model.turns``; the first move of each UAV's plan.
-        paths: [N, H+1, 2] planned positions (km), index 0 the current position; optional.
+        paths: [N, H+1, 2] planned positions (km), index 0 the current position, H the
+            planner's horizon (:meth:`Planner.plan_horizon`); optional.
         convergence: best utility after each optimiser iteration; optional (Fig. 8).
         evaluations: utility evaluations spent (never more than the budget).
         utility: the utility of the chosen plan, when the planner computes one.
@@ -101,6 +102,10 @@ class Planner:
     def reset(self) -> None:
         """Forget per-episode state (warm starts).  Called by the runner before an episode."""
         self.decisions = 0
+
+    def plan_horizon(self) -> int:
+        """Steps of the plans this planner makes: ``planning.horizon`` unless it has its own."""
+        return int(self.planning.horizon)
 
     def plan(self, obs: Observation) -> Decision:
         """Plan the fleet's next moves: the one public method.  Validates and times ``_plan``."""

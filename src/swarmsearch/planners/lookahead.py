@@ -17,28 +17,30 @@ What it plans (docs/model.md, "The lookahead planner"):
   worth ten cold ones: the planner goes back to it as soon as the loop fits in the horizon (H =
   20 by default), which is how a single detection becomes a declaration.  Looks are discounted by
   gamma^t (sooner is better: targets move away and the clock runs).
-* **Beyond the horizon**: the residual value (after every planned look) smoothed twice — summed
-  over about a cell's neighbourhood (``tail_near_km``: what a visit there could collect) and then
-  the best such cluster discounted by exp(-distance / ``tail_far_km``) — read at the plan's end,
-  weighted by ``tail_weight``.  Each UAV's tail leaves out the clusters the UAVs before it in the
-  allocation have claimed (:func:`~swarmsearch.core.utility.tail_claims`), so the fleet divides
-  the map instead of flying as a pack.
+* **Beyond the horizon**: the residual value (after every other UAV's planned looks) of the
+  UAV's own cluster, summed through exp(-L1 distance / ``tail_km``) from the plan's end, less
+  what the plan's own looks took (so a cell is not counted as a look and again as value to go),
+  weighted by ``tail_weight``.  The fleet's clusters — peaks of the residual value — are assigned
+  to the UAVs greedily by value, share and distance (the k-th UAV on a cluster counting half the
+  (k-1)-th's share), and another UAV's cluster counts ``poach_share`` of its value, so the fleet
+  divides the map instead of flying as a pack.
 * **Costs**: a step inside a threat disk (eq 20) costs ``threat_penalty`` detections.  Plans are
   feasible by construction (the decoder's rules of :mod:`swarmsearch.core.paths`).
 
 How: for each living UAV in turn (against the other UAVs' current plans, the previous decision's
 plans shifted by one at first: Gauss-Seidel) a beam search over action sequences, scored
-*incrementally* — a child's score is its parent's plus the value of its one new look — so a
-prefix costs O(1) instead of O(H) and the beam can be wide and long.  Children are ranked by
+*incrementally* — a child's value is its parent's plus that of its one new look (the tail's
+correction for the plan's own looks adds one pass over them) — so the beam can be wide and long.  Children are ranked by
 their value so far plus the tail at their end; of the children that end in the same state
 (cell, heading) only the best is kept (``dedup``).  The previous plan, shifted, competes with the
 beam's best (the plan does not flip-flop between equal choices).
 
 Budget: one evaluation = H path steps scored, the work of scoring one whole plan (so
 ``planning.budget`` bounds the work as for the other optimisers, though this planner's plans are
-longer): a UAV's beam scores W·K children at each of H levels = W·K evaluations.  The width W
-follows from the budget (as wide as ``planning.budget`` pays for over the fleet and the
-``passes``), or ``width``.  Deterministic: same inputs, same plan.
+longer): a UAV's beam scores W·K children at each of H levels = W·K evaluations, plus two whole
+plans (the warm plan, the choice) per pass and at most two warm plans per decision: at most
+2N + N·passes·(W·K + 2).  The width W is the widest ``planning.budget`` pays for (48 at the
+default 600 with 4 UAVs and 3 turns), or ``width``.  Deterministic: same inputs, same plan.
 
 Exactness: with ``dedup = false`` and W >= K^(H-1) nothing is pruned and the plan is the best
 action sequence of the UAV against the others' plans (tested against brute force).
@@ -53,12 +55,14 @@ import numpy as np
 from numba import njit
 from pydantic import Field
 
-from ..core.paths import later_ok
+from ..core.paths import decode_many_nb, later_ok
 from ..core.state import Observation
 from ..core.utility import (
     FOOT_SWATH,
     build_context,
     cell_at,
+    explained_cells,
+    region_weights,
     smooth_value,
     swath_cells,
     tail_claims,
@@ -73,12 +77,20 @@ class LookaheadParams(PlannerParams):
     horizon: int = Field(default=20, ge=1, le=64)
     """Steps per plan (its own; ``planning.horizon`` is the swarm planners')."""
     width: int | None = Field(default=None, ge=1, le=100_000)
-    """Beam width W; default: the widest ``planning.budget`` pays for."""
+    """Cap on the beam width W; W is the widest ``planning.budget`` pays for, at most this."""
     passes: int = Field(default=1, ge=1, le=8)
     """Rounds of the UAV-after-UAV allocation per decision."""
     discount: float = Field(default=0.95, gt=0.0, le=1.0)
     """gamma: a look t steps ahead counts gamma^t."""
-    tail_weight: float = Field(default=1.0, ge=0.0, le=1e6)
+    tail_kernel: Literal["sum", "peaks"] = "sum"
+    """The value beyond the horizon.  ``sum``: the residual value summed through
+    exp(-L1 distance / ``tail_km``) from the plan's end, less what the plan's own looks took
+    (consistent with the looks: a plan cannot count a cell twice).  ``peaks``: the best cluster
+    (value summed over ``tail_near_km``) discounted by exp(-distance / ``tail_far_km``) plus
+    ``local_weight`` x the best single look value discounted over ``local_km`` (the first
+    version: not consistent, and a wider beam found plans that end beside a hot cell)."""
+    tail_km: float = Field(default=8.0, gt=0.0, le=1e4)
+    tail_weight: float = Field(default=0.5, ge=0.0, le=1e6)
     tail_near_km: float = Field(default=0.75, gt=0.0, le=1e4)
     tail_far_km: float = Field(default=5.0, gt=0.0, le=1e4)
     local_weight: float = Field(default=1.0, ge=0.0, le=1e6)
@@ -101,6 +113,15 @@ class LookaheadParams(PlannerParams):
     poach_share: float = Field(default=0.3, ge=0.0, le=1.0)
     stickiness: float = Field(default=0.25, ge=0.0, le=10.0)
     """A UAV's cluster of the previous decision counts (1 + stickiness) in the assignment."""
+    explain_km: float = Field(default=0.0, ge=0.0, le=1e4)
+    """A declared contact explains the value of its class within this distance (plus the
+    distance its target can have covered since): the map's cells are independent, so a found
+    guard submarine leaves the rest of its ring's prior mass on the map, and the fleet would
+    keep searching it for a second one (0: only the search mask's one cell)."""
+    rule_terms: Literal["none", "paper", "weight"] = "none"
+    """Weight the look values by the selected rule's regions as eq 17 does
+    (:func:`~swarmsearch.core.utility.region_weights`); ``none``: the posterior alone (the rules
+    act through the map)."""
     threat_penalty: float = Field(default=0.05, ge=0.0, le=1e6)
     dedup: bool = True
     """Keep only the best prefix per end state (cell, heading) at each level."""
@@ -181,8 +202,22 @@ def look_gain_nb(ctx, i, val, dpow, occ_t, c, n_self, t):
 
 
 @njit(cache=True)
-def score_plan_nb(ctx, i, acts, h_len, val, dpow, occ_t, tail, gamma, thrcell, thr_pen, buf,
-                  cells_out, times_out):
+def own_tail_nb(cells, gains, n, ce, ny, ktab):
+    """The part of the tail map at cell ``ce`` that the plan's own looks have taken:
+    sum over its looks e of gains[e]·exp(-L1(ce, c_e) / L) (``ktab`` [d] = exp(-d·cell / L))."""
+    ix = ce // ny
+    iy = ce - ix * ny
+    s = 0.0
+    for e in range(n):
+        c = cells[e]
+        jx = c // ny
+        s += gains[e] * ktab[abs(jx - ix)] * ktab[abs(c - jx * ny - iy)]
+    return s
+
+
+@njit(cache=True)
+def score_plan_nb(ctx, i, acts, h_len, val, dpow, occ_t, tail, kp, ktab, self_w, gamma, thrcell,
+                  thr_pen, buf, cells_out, times_out):
     """Score an action sequence of UAV i the way the beam does (value so far + tail at the end).
 
     Returns (score, number of look cells written to ``cells_out``); -inf when the plan breaks
@@ -202,11 +237,12 @@ def score_plan_nb(ctx, i, acts, h_len, val, dpow, occ_t, tail, gamma, thrcell, t
     nc = 0
     ce = -1
     gl = 1.0
+    gains = np.zeros(max(1, cells_out.shape[0]))
     for h in range(h_len):
         a = acts[h]
         nh = hidx + ctx.hu[a]
-        nxp = x + st * cos_r[nh]
-        nyp = y + st * sin_r[nh]
+        nxp = x + ctx.step_a[i, a] * cos_r[nh]
+        nyp = y + ctx.step_a[i, a] * sin_r[nh]
         if h == 0:
             if anyf and not ctx.feasible0[i, a]:
                 return -np.inf, 0
@@ -222,7 +258,9 @@ def score_plan_nb(ctx, i, acts, h_len, val, dpow, occ_t, tail, gamma, thrcell, t
             for e in range(nc):
                 if cells_out[e] == c:
                     ns += 1
-            g += look_gain_nb(ctx, i, val, dpow, occ_t, c, ns, h)
+            gf = look_gain_nb(ctx, i, val, dpow, occ_t, c, ns, h)
+            gains[nc + f] = gf * kp[c]
+            g += gf
         ce = cell_at(x, y, ctx.cell, ctx.nx, ctx.ny)
         if ce >= 0 and thrcell[ce]:
             g -= thr_pen
@@ -233,13 +271,13 @@ def score_plan_nb(ctx, i, acts, h_len, val, dpow, occ_t, tail, gamma, thrcell, t
         v += gl * g
         gl *= gamma
     if ce >= 0:
-        v += gl * tail[ce]
+        v += gl * (tail[ce] - self_w * own_tail_nb(cells_out, gains, nc, ce, ctx.ny, ktab))
     return v, nc
 
 
 @njit(cache=True)
-def beam_uav_nb(ctx, i, h_len, width, val, dpow, occ_t, tail, gamma, thrcell, thr_pen, dedup,
-                stamp, out_acts):
+def beam_uav_nb(ctx, i, h_len, width, val, dpow, occ_t, tail, kp, ktab, self_w, gamma, thrcell,
+                thr_pen, dedup, stamp, out_acts):
     """Beam search of UAV i's plan (see the module docstring) into ``out_acts`` [H].
 
     ``stamp`` [(ncell + 1)·(2·joff + 1)] int64 scratch of zeros for the end-state dedup (a level
@@ -266,6 +304,7 @@ def beam_uav_nb(ctx, i, h_len, width, val, dpow, occ_t, tail, gamma, thrcell, th
     b_s = np.empty(width)
     b_nc = np.zeros(width, dtype=np.int64)
     b_cells = np.empty((width, lcap), dtype=np.int64)
+    b_gain = np.empty((width, lcap))
     b_acts = np.empty((width, h_len), dtype=np.int64)
     m_max = width * kk
     c_par = np.empty(m_max, dtype=np.int64)
@@ -278,6 +317,7 @@ def beam_uav_nb(ctx, i, h_len, width, val, dpow, occ_t, tail, gamma, thrcell, th
     c_key = np.empty(m_max, dtype=np.int64)
     c_nf = np.empty(m_max, dtype=np.int64)
     c_cells = np.empty((m_max, fs), dtype=np.int64)
+    c_gain = np.empty((m_max, fs))
     n_b = 1
     b_x[0] = ctx.xy0[i, 0]
     b_y[0] = ctx.xy0[i, 1]
@@ -288,15 +328,15 @@ def beam_uav_nb(ctx, i, h_len, width, val, dpow, occ_t, tail, gamma, thrcell, th
     scored = 0
     buf = np.empty(fs, dtype=np.int64)
     gl = 1.0
-    for l in range(h_len):
+    for lev in range(h_len):
         g_tail = gl * gamma
         m = 0
         for b in range(n_b):
             for k in range(kk):
                 nh = b_h[b] + ctx.hu[k]
-                x = b_x[b] + st * cos_r[nh]
-                y = b_y[b] + st * sin_r[nh]
-                if l == 0:
+                x = b_x[b] + ctx.step_a[i, k] * cos_r[nh]
+                y = b_y[b] + ctx.step_a[i, k] * sin_r[nh]
+                if lev == 0:
                     if anyf and not ctx.feasible0[i, k]:
                         continue
                 elif not later_ok(x, y, nh, ctx.kmax, cos_r, sin_r, st, rr, rc, ctx.x0, ctx.x1,
@@ -310,8 +350,10 @@ def beam_uav_nb(ctx, i, h_len, width, val, dpow, occ_t, tail, gamma, thrcell, th
                     for e in range(b_nc[b]):
                         if b_cells[b, e] == c:
                             ns += 1
-                    g += look_gain_nb(ctx, i, val, dpow, occ_t, c, ns, l)
+                    gf = look_gain_nb(ctx, i, val, dpow, occ_t, c, ns, lev)
+                    g += gf
                     c_cells[m, f] = c
+                    c_gain[m, f] = gf * kp[c]
                 ce = cell_at(x, y, ctx.cell, ctx.nx, ctx.ny)
                 if ce >= 0 and thrcell[ce]:
                     g -= thr_pen
@@ -322,7 +364,19 @@ def beam_uav_nb(ctx, i, h_len, width, val, dpow, occ_t, tail, gamma, thrcell, th
                 c_y[m] = y
                 c_h[m] = nh
                 c_v[m] = cv
-                c_s[m] = cv + (g_tail * tail[ce] if ce >= 0 else 0.0)
+                tl = 0.0
+                if ce >= 0:
+                    tl = tail[ce]
+                    if self_w > 0.0:
+                        own = own_tail_nb(b_cells[b], b_gain[b], b_nc[b], ce, ctx.ny, ktab)
+                        for f in range(nf):
+                            cf = c_cells[m, f]
+                            jx = cf // ctx.ny
+                            ix = ce // ctx.ny
+                            own += (c_gain[m, f] * ktab[abs(jx - ix)]
+                                    * ktab[abs(cf - jx * ctx.ny - (ce - ix * ctx.ny))])
+                        tl -= self_w * own
+                c_s[m] = cv + g_tail * tl
                 c_key[m] = (ce + 1) * nst + nh
                 c_nf[m] = nf
                 m += 1
@@ -331,7 +385,7 @@ def beam_uav_nb(ctx, i, h_len, width, val, dpow, occ_t, tail, gamma, thrcell, th
             break
         order = np.argsort(-c_s[:m], kind="mergesort")
         n_new = 0
-        tag = -(l + 1)
+        tag = -(lev + 1)
         keep = np.empty(min(width, m), dtype=np.int64)
         for r in range(m):
             q = order[r]
@@ -353,6 +407,7 @@ def beam_uav_nb(ctx, i, h_len, width, val, dpow, occ_t, tail, gamma, thrcell, th
         nb_s = np.empty(n_new)
         nb_nc = np.empty(n_new, dtype=np.int64)
         nb_cells = np.empty((n_new, lcap), dtype=np.int64)
+        nb_gain = np.empty((n_new, lcap))
         nb_acts = np.empty((n_new, h_len), dtype=np.int64)
         for r in range(n_new):
             q = keep[r]
@@ -362,14 +417,16 @@ def beam_uav_nb(ctx, i, h_len, width, val, dpow, occ_t, tail, gamma, thrcell, th
             nb_h[r] = c_h[q]
             nb_v[r] = c_v[q]
             nb_s[r] = c_s[q]
-            for h in range(l):
+            for h in range(lev):
                 nb_acts[r, h] = b_acts[b, h]
-            nb_acts[r, l] = c_act[q]
+            nb_acts[r, lev] = c_act[q]
             nc = b_nc[b]
             for e in range(nc):
                 nb_cells[r, e] = b_cells[b, e]
+                nb_gain[r, e] = b_gain[b, e]
             for f in range(c_nf[q]):
                 nb_cells[r, nc + f] = c_cells[q, f]
+                nb_gain[r, nc + f] = c_gain[q, f]
             nb_nc[r] = nc + c_nf[q]
         n_b = n_new
         b_x[:n_b] = nb_x
@@ -379,8 +436,9 @@ def beam_uav_nb(ctx, i, h_len, width, val, dpow, occ_t, tail, gamma, thrcell, th
         b_s[:n_b] = nb_s
         b_nc[:n_b] = nb_nc
         b_cells[:n_b, :] = nb_cells
+        b_gain[:n_b, :] = nb_gain
         b_acts[:n_b, :] = nb_acts
-        depth = l + 1
+        depth = lev + 1
         gl *= gamma
     straight = (kk - 1) // 2
     if depth == 0:
@@ -412,26 +470,41 @@ class LookaheadPlanner(Planner):
         super().reset()
         self._prev: np.ndarray | None = None
         self._stamp: np.ndarray | None = None
+        self._assigned: np.ndarray | None = None
+
+    def plan_horizon(self) -> int:
+        return int(self.params.horizon)  # type: ignore[attr-defined]
 
     def width(self) -> int:
-        """The beam width: ``width`` or the widest the budget pays for (>= 1)."""
+        """The beam width: the widest the budget pays for, at most ``width``; 0 when the budget
+        cannot pay for a beam of one (then the previous plan is flown, unscored)."""
         p = self.params
-        if p.width is not None:  # type: ignore[attr-defined]
-            return int(p.width)  # type: ignore[attr-defined]
         n = max(1, self.model.n_uavs)
         k = self.model.n_actions
-        return max(1, self.planning.budget // (n * k * p.passes))  # type: ignore[attr-defined]
+        # at most 2 scorings per UAV of the warm plans, then per pass W·K children + 2 scorings
+        per_pass = (self.planning.budget - 2 * n) // (n * p.passes) - 2  # type: ignore[attr-defined]
+        w = max(0, per_pass // k)
+        return min(w, int(p.width)) if p.width is not None else w  # type: ignore[attr-defined]
 
     def _plan(self, obs: Observation) -> Decision:
         m = self.model
         p = self.params
         h = int(p.horizon)  # type: ignore[attr-defined]
         ctx = build_context(m, obs, self.planning.utility, h, m.tau_hp, m.tau_lp)
-        n, kk = m.n_uavs, m.n_actions
+        n = m.n_uavs
+        if self.width() == 0:
+            return self._unscored(obs, ctx, h)
         ncls, ncell = ctx.val.shape
         tpm = np.asarray(obs.tpm, dtype=float).reshape(ncls, -1)
-        mask = np.asarray(obs.search_mask, dtype=bool).reshape(ncls, -1)
-        val = np.ascontiguousarray(np.where(mask, tpm, 0.0))
+        mask = np.asarray(obs.search_mask, dtype=bool)
+        if p.explain_km > 0.0 and obs.contacts:  # type: ignore[attr-defined]
+            mask = mask & ~explained_cells(m, obs, p.explain_km, ncls, ctx.nx, ctx.ny)  # type: ignore[attr-defined]
+        mask = mask.reshape(ncls, -1)
+        val = np.where(mask, tpm, 0.0)
+        if p.rule_terms != "none":  # type: ignore[attr-defined]
+            w = region_weights(np.asarray(obs.regions), m.tau_hp, m.tau_lp, p.rule_terms)  # type: ignore[attr-defined]
+            val = val * w.reshape(ncls, -1)
+        val = np.ascontiguousarray(val)
         pd = np.asarray(m.pd, dtype=float)[:ncls]
         fs = max(1, m.footprint_size)
         looks = n * h * fs + 2
@@ -452,10 +525,14 @@ class LookaheadPlanner(Planner):
         occ_t = np.full((ncls, ncell, SLOTS), NEVER, dtype=np.int64)
         buf = np.empty(fs, dtype=np.int64)
         zero_tail = np.zeros(ncell)
+        ktab0 = np.ones(ctx.nx + ctx.ny)
+
+        work = [0]
 
         def rescore(i: int, plan: np.ndarray) -> int:
-            sc, nc = score_plan_nb(ctx, i, plan, h, val, dpow, occ_t, zero_tail, 1.0, thrcell,
-                                   0.0, buf, cells[i], times[i])
+            work[0] += h
+            sc, nc = score_plan_nb(ctx, i, plan, h, val, dpow, occ_t, zero_tail, zero_tail, ktab0,
+                                   0.0, 1.0, thrcell, 0.0, buf, cells[i], times[i])
             return int(nc) if np.isfinite(sc) else -1
 
         for i in range(n):  # the warm plans' looks
@@ -479,15 +556,17 @@ class LookaheadPlanner(Planner):
                     continue
                 add_looks_nb(ctx, occ_n, occ_t, i, cells[i], times[i], ncells[i], -1)
                 vi = val if wval is None else np.ascontiguousarray(val * wval[i][None, :])
-                tail = self._tail(ctx, i, vi, pd, occ_n, keep)
-                s_beam, sc_n = beam_uav_nb(ctx, i, h, width, vi, dpow, occ_t, tail, gamma,
-                                           thrcell, thr_pen, bool(p.dedup), self._stamp, out)
+                tail, kp, ktab, self_w = self._tail(ctx, i, vi, pd, occ_n, keep)
+                s_beam, sc_n = beam_uav_nb(ctx, i, h, width, vi, dpow, occ_t, tail, kp, ktab,
+                                           self_w, gamma, thrcell, thr_pen, bool(p.dedup),
+                                           self._stamp, out)
                 scored += sc_n
                 choice = out.copy()
                 s_best = s_beam
                 if p.warm and self._prev is not None:  # type: ignore[attr-defined]
-                    s_warm, _ = score_plan_nb(ctx, i, plans[i], h, vi, dpow, occ_t, tail, gamma,
-                                              thrcell, thr_pen, buf, cells[i], times[i])
+                    s_warm, _ = score_plan_nb(ctx, i, plans[i], h, vi, dpow, occ_t, tail, kp,
+                                              ktab, self_w, gamma, thrcell, thr_pen, buf,
+                                              cells[i], times[i])
                     scored += h
                     if s_warm >= s_beam:
                         choice, s_best = plans[i].copy(), s_warm
@@ -499,15 +578,34 @@ class LookaheadPlanner(Planner):
         self._prev = plans.copy()
         acts = np.where(alive, plans[:, 0], m.straight_action)
         paths = decode_paths(ctx, plans, np.asarray(obs.uav_xy, dtype=float))
-        evals = int(math.ceil(scored / h))
+        evals = int(math.ceil((scored + work[0]) / h))
         util = float(np.nanmean(best_scores)) if alive.any() else None
         return Decision(
             actions=acts,
             paths=paths,
-            evaluations=min(evals, self.planning.budget),
+            evaluations=evals,
             utility=util,
             extras={"plan": plans.copy(), "width": width, "children": scored},
         )
+
+    def _unscored(self, obs: Observation, ctx, h: int) -> Decision:
+        """A budget too small for a beam of one: fly the previous plan shifted (straight on at
+        first), repaired by the decoder (:mod:`swarmsearch.core.paths`); no evaluation."""
+        m = self.model
+        if self._prev is None or self._prev.shape[1] != h:
+            plans = np.full((m.n_uavs, h), m.straight_action, dtype=np.int64)
+        else:
+            plans = shift_plan(self._prev, m.straight_action)
+        for i in range(m.n_uavs):  # the decoder's repair: allowed first move, safe later ones
+            if obs.uav_alive[i]:
+                out = np.empty((1, h), dtype=np.int64)
+                decode_many_nb(ctx, i, plans[i : i + 1].copy(), out, np.empty((1, h, 2)),
+                               np.empty((1, h), dtype=np.int64))
+                plans[i] = out[0]
+        self._prev = plans.copy()
+        acts = np.where(np.asarray(obs.uav_alive, dtype=bool), plans[:, 0], m.straight_action)
+        paths = decode_paths(ctx, plans, np.asarray(obs.uav_xy, dtype=float))
+        return Decision(actions=acts, paths=paths, evaluations=0, extras={"plan": plans.copy()})
 
     # ----------------------------------------------------------------- beyond the horizon
     def _allocate(self, ctx, obs, val, pd, alive):
@@ -554,7 +652,7 @@ class LookaheadPlanner(Planner):
         step = np.maximum(np.asarray(self.model.step_km, dtype=float), 1e-9)
         d = np.sqrt(((xy[:, None, :] - peaks[None, :, :]) ** 2).sum(axis=2)) / step[:, None]
         score = mass[None, :] * float(p.cluster_discount) ** d  # type: ignore[attr-defined]
-        prev = getattr(self, "_assigned", None)
+        prev = self._assigned
         if prev is not None:
             near_prev = np.sqrt(((prev[:, None, :] - peaks[None, :, :]) ** 2).sum(axis=2))
             score = score * np.where(near_prev <= p.cluster_radius_km, 1.0 + p.stickiness, 1.0)  # type: ignore[attr-defined]
@@ -563,9 +661,10 @@ class LookaheadPlanner(Planner):
         cx = (np.arange(nx) + 0.5) * cell
         cy = (np.arange(ny) + 0.5) * cell
         r2 = float(p.cluster_radius_km) ** 2  # type: ignore[attr-defined]
-        inside = np.stack(
-            [((cx[:, None] - q[0]) ** 2 + (cy[None, :] - q[1]) ** 2 <= r2).reshape(-1) for q in peaks]
-        )  # [J, ncell]
+        inside = np.stack(  # [J, ncell]
+            [((cx[:, None] - q[0]) ** 2 + (cy[None, :] - q[1]) ** 2 <= r2).reshape(-1)
+             for q in peaks]
+        )
         for i in range(n):
             j = owner[i]
             if j < 0:
@@ -580,25 +679,35 @@ class LookaheadPlanner(Planner):
             wval[i] = np.where(theirs, p.poach_share, 1.0)  # type: ignore[attr-defined]
         return keep, wval
 
-    def _tail(self, ctx, i, val, pd, occ, keep) -> np.ndarray:
-        """[ncell] UAV i's value beyond the horizon: the residual first-look value (after every
-        other UAV's planned looks), less the others' claims, smoothed near then far."""
+    def _tail(self, ctx, i, val, pd, occ, keep):
+        """UAV i's value beyond the horizon: (tail [ncell] read at a plan's end, kp [ncell] the
+        share of the plan's own looks taken out of it, ktab [nx + ny] the kernel by L1 cell
+        distance, self_w the weight of the own looks; 0 when the tail is not a sum)."""
         p = self.params
+        ncell = val.shape[1]
+        none = (np.zeros(ncell), np.zeros(ncell), np.ones(ctx.nx + ctx.ny), 0.0)
         if p.tail_weight == 0.0:  # type: ignore[attr-defined]
-            return np.zeros(val.shape[1])
+            return none
         carr = np.asarray(ctx.carries[i], dtype=bool)
-        g = np.zeros(val.shape[1])
+        g = np.zeros(ncell)
         for k in range(val.shape[0]):
             if carr[k]:
                 g += pd[k] * val[k] * (1.0 - pd[k]) ** occ[k]
         g = g.reshape(ctx.nx, ctx.ny)
-        gk = g * keep[i].reshape(ctx.nx, ctx.ny)
+        kp = np.ascontiguousarray(keep[i], dtype=float)
+        gk = g * kp.reshape(ctx.nx, ctx.ny)
+        lam = float(p.tail_weight)  # type: ignore[attr-defined]
+        if p.tail_kernel == "sum":  # type: ignore[attr-defined]
+            km = float(p.tail_km)  # type: ignore[attr-defined]
+            tail = lam * smooth_value(gk, ctx.cell, km, "sum")
+            ktab = np.exp(-np.arange(ctx.nx + ctx.ny) * ctx.cell / km)
+            return np.ascontiguousarray(tail.reshape(-1)), kp, ktab, lam
         near = smooth_value(gk, ctx.cell, p.tail_near_km, "sum")  # type: ignore[attr-defined]
         far = smooth_value(near, ctx.cell, p.tail_far_km, "max")  # type: ignore[attr-defined]
-        out = p.tail_weight * far  # type: ignore[attr-defined]
+        out = lam * far
         if p.local_weight > 0.0:  # type: ignore[attr-defined]
             out = out + p.local_weight * smooth_value(g, ctx.cell, p.local_km, "max")  # type: ignore[attr-defined]
-        return np.ascontiguousarray(out.reshape(-1))
+        return np.ascontiguousarray(out.reshape(-1)), none[1], none[2], 0.0
 
 
 def find_clusters(g: np.ndarray, cell_km: float, scale_km: float, radius_km: float, most: int):
@@ -671,7 +780,7 @@ def decode_paths(ctx, plans: np.ndarray, xy0: np.ndarray) -> np.ndarray:
         out[i, 0] = x, y
         for t in range(h):
             hidx += int(ctx.hu[plans[i, t]])
-            x += ctx.step[i] * ctx.cos_t[i, hidx]
-            y += ctx.step[i] * ctx.sin_t[i, hidx]
+            x += ctx.step_a[i, plans[i, t]] * ctx.cos_t[i, hidx]
+            y += ctx.step_a[i, plans[i, t]] * ctx.sin_t[i, hidx]
             out[i, t + 1] = x, y
     return out
