@@ -306,7 +306,9 @@ def test_a_hover_costs_the_flight_time_of_a_move_and_no_turning():
 
 
 # --------------------------------------------------------------------------- plan()
-@pytest.mark.parametrize("planner", ["greedy", "beam", "ri-mac", "mac", "abc", "lawnmower", "lookahead"])
+@pytest.mark.parametrize(
+    "planner", ["greedy", "beam", "ri-mac", "mac", "abc", "lawnmower", "lookahead"]
+)
 def test_plan_hovers_on_a_promising_cell(planner):
     """The UAV sits on the one cell with mass: looking again beats every move."""
     p = np.full((10, 10), 0.001)

@@ -30,8 +30,8 @@ What it plans (docs/model.md, "The lookahead planner"):
 How: for each living UAV in turn (against the other UAVs' current plans, the previous decision's
 plans shifted by one at first: Gauss-Seidel) a beam search over action sequences, scored
 *incrementally* — a child's value is its parent's plus that of its one new look (the tail's
-correction for the plan's own looks adds one pass over them) — so the beam can be wide and long.  Children are ranked by
-their value so far plus the tail at their end; of the children that end in the same state
+correction for the plan's own looks adds one pass over them) — so the beam can be wide and
+long.  Children are ranked by their value so far plus the tail at their end; of the children that end in the same state
 (cell, heading) only the best is kept (``dedup``).  The previous plan, shifted, competes with the
 beam's best (the plan does not flip-flop between equal choices).
 
