@@ -31,9 +31,10 @@ How: for each living UAV in turn (against the other UAVs' current plans, the pre
 plans shifted by one at first: Gauss-Seidel) a beam search over action sequences, scored
 *incrementally* — a child's value is its parent's plus that of its one new look (the tail's
 correction for the plan's own looks adds one pass over them) — so the beam can be wide and
-long.  Children are ranked by their value so far plus the tail at their end; of the children that end in the same state
-(cell, heading) only the best is kept (``dedup``).  The previous plan, shifted, competes with the
-beam's best (the plan does not flip-flop between equal choices).
+long.  Children are ranked by their value so far plus the tail at their end; of the children
+that end in the same state (cell, heading) only the best is kept (``dedup``).  The previous
+plan, shifted, competes with the beam's best (the plan does not flip-flop between equal
+choices).
 
 Budget: one evaluation = H path steps scored, the work of scoring one whole plan (so
 ``planning.budget`` bounds the work as for the other optimisers, though this planner's plans are
