@@ -500,6 +500,14 @@ def explained_cells(
     return out
 
 
+def evenly_spaced(v: np.ndarray) -> bool:
+    """np.allclose(np.diff(v), v[1] - v[0]) for a short vector, without allclose's overhead
+    (~50 µs a decision)."""
+    d = v[1] - v[0]
+    tol = 1e-8 + 1e-5 * abs(d)
+    return all(abs((b - a) - d) <= tol for a, b in zip(v[:-1], v[1:], strict=True))
+
+
 def build_context(
     model: SearchModel,
     obs: Observation,
@@ -512,7 +520,7 @@ def build_context(
     turns = np.asarray(model.turns, dtype=float)
     k = turns.shape[0]
     even = turns[1:] if getattr(model, "allow_stay", False) else turns  # the stay's turn is 0
-    if even.shape[0] >= 2 and not np.allclose(np.diff(even), even[1] - even[0]):
+    if even.shape[0] >= 2 and not evenly_spaced(even):
         raise ValueError("the planners need evenly spaced turns (model.turns = linspace)")
     n = model.n_uavs
     tpm = np.asarray(obs.tpm, dtype=float)

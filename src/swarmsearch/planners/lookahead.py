@@ -15,7 +15,7 @@ What it plans (docs/model.md, "The lookahead planner"):
   plan is the expected number of detections it makes; it is submodular over looks, so the fleet's
   plans can be allocated UAV after UAV.  A cell that just gave one detection has p ≈ 0.5 and is
   worth ten cold ones: the planner goes back to it as soon as the loop fits in the horizon (H =
-  20 by default), which is how a single detection becomes a declaration.  Looks are discounted by
+  16 by default), which is how a single detection becomes a declaration.  Looks are discounted by
   gamma^t (sooner is better: targets move away and the clock runs).
 * **Beyond the horizon**: the residual value (after every other UAV's planned looks) of the
   UAV's own cluster, summed through exp(-L1 distance / ``tail_km``) from the plan's end, less
@@ -56,7 +56,7 @@ import numpy as np
 from numba import njit
 from pydantic import Field
 
-from ..core.paths import decode_many_nb, later_ok
+from ..core.paths import circle_inside, decode_many_nb, later_ok
 from ..core.state import Observation
 from ..core.utility import (
     FOOT_SWATH,
@@ -75,7 +75,7 @@ from .swarm import shift_plan
 class LookaheadParams(PlannerParams):
     """Sequential allocation of long-horizon beam plans."""
 
-    horizon: int = Field(default=20, ge=1, le=64)
+    horizon: int = Field(default=16, ge=1, le=64)
     """Steps per plan (its own; ``planning.horizon`` is the swarm planners')."""
     width: int | None = Field(default=None, ge=1, le=100_000)
     """Cap on the beam width W; W is the widest ``planning.budget`` pays for, at most this."""
@@ -281,8 +281,10 @@ def beam_uav_nb(ctx, i, h_len, width, val, dpow, occ_t, tail, kp, ktab, self_w, 
                 thr_pen, dedup, stamp, out_acts):
     """Beam search of UAV i's plan (see the module docstring) into ``out_acts`` [H].
 
-    ``stamp`` [(ncell + 1)·(2·joff + 1)] int64 scratch of zeros for the end-state dedup (a level
-    tags the states it keeps with -(level + 1) and clears them again, so it is left zero).
+    Scores exactly as :func:`score_plan_nb` (its look value and own-tail terms are written out
+    here: helpers that take arrays cost a reference count per array per call).  ``stamp``
+    [(ncell + 1)·(2·joff + 1)] int64 scratch of zeros for the end-state dedup (a level tags the
+    states it keeps with -(level + 1) and clears them again, so it is left zero).
     Returns (score, children scored).
     """
     kk = ctx.n_actions
@@ -290,23 +292,37 @@ def beam_uav_nb(ctx, i, h_len, width, val, dpow, occ_t, tail, kp, ktab, self_w, 
     st = ctx.step[i]
     cos_r = ctx.cos_t[i]
     sin_r = ctx.sin_t[i]
+    sa = ctx.step_a[i]
+    hu = ctx.hu
+    feas = ctx.feasible0[i]
+    carr = ctx.carries[i]
     rr = ctx.loop_r[i]
     rc = ctx.loop_rc[i]
+    km = ctx.kmax
+    x0, x1, y0, y1 = ctx.x0, ctx.x1, ctx.y0, ctx.y1
+    cell, nx, ny = ctx.cell, ctx.nx, ctx.ny
+    swath = ctx.foot_kind == FOOT_SWATH
+    foot_r = ctx.foot_r
+    hs = ctx.half_swath[i]
+    ncls = val.shape[0]
+    top = dpow.shape[1] - 1
+    slots = occ_t.shape[2]
     nst = 2 * ctx.joff + 1
     anyf = False
     for k in range(kk):
-        if ctx.feasible0[i, k]:
+        if feas[k]:
             anyf = True
     lcap = h_len * fs
-    b_x = np.empty(width)
-    b_y = np.empty(width)
-    b_h = np.empty(width, dtype=np.int64)
-    b_v = np.empty(width)
-    b_s = np.empty(width)
-    b_nc = np.zeros(width, dtype=np.int64)
-    b_cells = np.empty((width, lcap), dtype=np.int64)
-    b_gain = np.empty((width, lcap))
-    b_acts = np.empty((width, h_len), dtype=np.int64)
+    # two beams (the current one and the next), swapped each level
+    bx = np.empty((2, width))
+    by = np.empty((2, width))
+    bh = np.empty((2, width), dtype=np.int64)
+    bv = np.empty((2, width))
+    bs = np.empty((2, width))
+    bnc = np.zeros((2, width), dtype=np.int64)
+    bcells = np.empty((2, width, lcap), dtype=np.int64)
+    bgain = np.empty((2, width, lcap))
+    bacts = np.empty((2, width, h_len), dtype=np.int64)
     m_max = width * kk
     c_par = np.empty(m_max, dtype=np.int64)
     c_act = np.empty(m_max, dtype=np.int64)
@@ -319,64 +335,95 @@ def beam_uav_nb(ctx, i, h_len, width, val, dpow, occ_t, tail, kp, ktab, self_w, 
     c_nf = np.empty(m_max, dtype=np.int64)
     c_cells = np.empty((m_max, fs), dtype=np.int64)
     c_gain = np.empty((m_max, fs))
+    keep = np.empty(m_max, dtype=np.int64)
+    buf = np.empty(fs, dtype=np.int64)
+    cur = 0
     n_b = 1
-    b_x[0] = ctx.xy0[i, 0]
-    b_y[0] = ctx.xy0[i, 1]
-    b_h[0] = ctx.joff
-    b_v[0] = 0.0
-    b_s[0] = 0.0
+    bx[0, 0] = ctx.xy0[i, 0]
+    by[0, 0] = ctx.xy0[i, 1]
+    bh[0, 0] = ctx.joff
+    bv[0, 0] = 0.0
+    bs[0, 0] = 0.0
     depth = 0
     scored = 0
-    buf = np.empty(fs, dtype=np.int64)
     gl = 1.0
     for lev in range(h_len):
         g_tail = gl * gamma
         m = 0
         for b in range(n_b):
+            pnc = bnc[cur, b]
             for k in range(kk):
-                nh = b_h[b] + ctx.hu[k]
-                x = b_x[b] + ctx.step_a[i, k] * cos_r[nh]
-                y = b_y[b] + ctx.step_a[i, k] * sin_r[nh]
+                nh = bh[cur, b] + hu[k]
+                x = bx[cur, b] + sa[k] * cos_r[nh]
+                y = by[cur, b] + sa[k] * sin_r[nh]
                 if lev == 0:
-                    if anyf and not ctx.feasible0[i, k]:
+                    if anyf and not feas[k]:
                         continue
-                elif not later_ok(x, y, nh, ctx.kmax, cos_r, sin_r, st, rr, rc, ctx.x0, ctx.x1,
-                                  ctx.y0, ctx.y1):
-                    continue
-                nf = looks_at_nb(ctx, i, x, y, nh, buf)
+                else:  # paths.later_ok, written out
+                    if not (x0 <= x and x <= x1 and y0 <= y and y <= y1):
+                        continue
+                    if not circle_inside(x, y, cos_r[nh + km], sin_r[nh + km], st, rr, rc, 1.0,
+                                         x0, x1, y0, y1):
+                        if not circle_inside(x, y, cos_r[nh - km], sin_r[nh - km], st, rr, rc,
+                                             -1.0, x0, x1, y0, y1):
+                            continue
+                ce = cell_at(x, y, cell, nx, ny)
+                if swath:
+                    nf = swath_cells(x, y, cos_r[nh], sin_r[nh], cell, nx, ny, foot_r, hs, buf)
+                else:
+                    nf = 0
+                    if ce >= 0:
+                        buf[0] = ce
+                        nf = 1
                 g = 0.0
                 for f in range(nf):
                     c = buf[f]
                     ns = 0
-                    for e in range(b_nc[b]):
-                        if b_cells[b, e] == c:
+                    for e in range(pnc):
+                        if bcells[cur, b, e] == c:
                             ns += 1
-                    gf = look_gain_nb(ctx, i, val, dpow, occ_t, c, ns, lev)
+                    gf = 0.0  # look_gain_nb, written out
+                    for kc in range(ncls):
+                        if carr[kc]:
+                            v = val[kc, c]
+                            if v > 0.0:
+                                n = ns
+                                for sl in range(slots):
+                                    if occ_t[kc, c, sl] <= lev:
+                                        n += 1
+                                    else:
+                                        break
+                                gf += v * dpow[kc, min(n, top)]
                     g += gf
                     c_cells[m, f] = c
                     c_gain[m, f] = gf * kp[c]
-                ce = cell_at(x, y, ctx.cell, ctx.nx, ctx.ny)
                 if ce >= 0 and thrcell[ce]:
                     g -= thr_pen
-                cv = b_v[b] + gl * g
+                cv = bv[cur, b] + gl * g
+                tl = 0.0
+                if ce >= 0:
+                    tl = tail[ce]
+                    if self_w > 0.0:  # own_tail_nb, written out
+                        ix = ce // ny
+                        iy = ce - ix * ny
+                        own = 0.0
+                        for e in range(pnc):
+                            cf = bcells[cur, b, e]
+                            jx = cf // ny
+                            own += (bgain[cur, b, e] * ktab[abs(jx - ix)]
+                                    * ktab[abs(cf - jx * ny - iy)])
+                        for f in range(nf):
+                            cf = c_cells[m, f]
+                            jx = cf // ny
+                            own += (c_gain[m, f] * ktab[abs(jx - ix)]
+                                    * ktab[abs(cf - jx * ny - iy)])
+                        tl -= self_w * own
                 c_par[m] = b
                 c_act[m] = k
                 c_x[m] = x
                 c_y[m] = y
                 c_h[m] = nh
                 c_v[m] = cv
-                tl = 0.0
-                if ce >= 0:
-                    tl = tail[ce]
-                    if self_w > 0.0:
-                        own = own_tail_nb(b_cells[b], b_gain[b], b_nc[b], ce, ctx.ny, ktab)
-                        for f in range(nf):
-                            cf = c_cells[m, f]
-                            jx = cf // ctx.ny
-                            ix = ce // ctx.ny
-                            own += (c_gain[m, f] * ktab[abs(jx - ix)]
-                                    * ktab[abs(cf - jx * ctx.ny - (ce - ix * ctx.ny))])
-                        tl -= self_w * own
                 c_s[m] = cv + g_tail * tl
                 c_key[m] = (ce + 1) * nst + nh
                 c_nf[m] = nf
@@ -384,10 +431,9 @@ def beam_uav_nb(ctx, i, h_len, width, val, dpow, occ_t, tail, kp, ktab, self_w, 
         scored += m
         if m == 0:
             break
-        order = np.argsort(-c_s[:m], kind="mergesort")
+        order = np.argsort(-c_s[:m], kind="mergesort")  # stable: ties keep the lower index
         n_new = 0
         tag = -(lev + 1)
-        keep = np.empty(min(width, m), dtype=np.int64)
         for r in range(m):
             q = order[r]
             if dedup:
@@ -401,44 +447,28 @@ def beam_uav_nb(ctx, i, h_len, width, val, dpow, occ_t, tail, kp, ktab, self_w, 
         if dedup:  # leave the scratch clean for the next level and the next call
             for r in range(m):
                 stamp[c_key[r]] = 0
-        nb_x = np.empty(n_new)
-        nb_y = np.empty(n_new)
-        nb_h = np.empty(n_new, dtype=np.int64)
-        nb_v = np.empty(n_new)
-        nb_s = np.empty(n_new)
-        nb_nc = np.empty(n_new, dtype=np.int64)
-        nb_cells = np.empty((n_new, lcap), dtype=np.int64)
-        nb_gain = np.empty((n_new, lcap))
-        nb_acts = np.empty((n_new, h_len), dtype=np.int64)
+        nxt = 1 - cur
         for r in range(n_new):
             q = keep[r]
             b = c_par[q]
-            nb_x[r] = c_x[q]
-            nb_y[r] = c_y[q]
-            nb_h[r] = c_h[q]
-            nb_v[r] = c_v[q]
-            nb_s[r] = c_s[q]
+            bx[nxt, r] = c_x[q]
+            by[nxt, r] = c_y[q]
+            bh[nxt, r] = c_h[q]
+            bv[nxt, r] = c_v[q]
+            bs[nxt, r] = c_s[q]
             for h in range(lev):
-                nb_acts[r, h] = b_acts[b, h]
-            nb_acts[r, lev] = c_act[q]
-            nc = b_nc[b]
+                bacts[nxt, r, h] = bacts[cur, b, h]
+            bacts[nxt, r, lev] = c_act[q]
+            nc = bnc[cur, b]
             for e in range(nc):
-                nb_cells[r, e] = b_cells[b, e]
-                nb_gain[r, e] = b_gain[b, e]
+                bcells[nxt, r, e] = bcells[cur, b, e]
+                bgain[nxt, r, e] = bgain[cur, b, e]
             for f in range(c_nf[q]):
-                nb_cells[r, nc + f] = c_cells[q, f]
-                nb_gain[r, nc + f] = c_gain[q, f]
-            nb_nc[r] = nc + c_nf[q]
+                bcells[nxt, r, nc + f] = c_cells[q, f]
+                bgain[nxt, r, nc + f] = c_gain[q, f]
+            bnc[nxt, r] = nc + c_nf[q]
+        cur = nxt
         n_b = n_new
-        b_x[:n_b] = nb_x
-        b_y[:n_b] = nb_y
-        b_h[:n_b] = nb_h
-        b_v[:n_b] = nb_v
-        b_s[:n_b] = nb_s
-        b_nc[:n_b] = nb_nc
-        b_cells[:n_b, :] = nb_cells
-        b_gain[:n_b, :] = nb_gain
-        b_acts[:n_b, :] = nb_acts
         depth = lev + 1
         gl *= gamma
     straight = (kk - 1) // 2
@@ -448,11 +478,11 @@ def beam_uav_nb(ctx, i, h_len, width, val, dpow, occ_t, tail, kp, ktab, self_w, 
         return -np.inf, scored
     best = 0
     for b in range(n_b):
-        if b_s[b] > b_s[best]:
+        if bs[cur, b] > bs[cur, best]:
             best = b
     for h in range(h_len):
-        out_acts[h] = b_acts[best, h] if h < depth else straight
-    return b_s[best], scored
+        out_acts[h] = bacts[cur, best, h] if h < depth else straight
+    return bs[cur, best], scored
 
 
 # --------------------------------------------------------------------------- the planner
@@ -462,8 +492,8 @@ class LookaheadPlanner(Planner):
 
     name = "lookahead"
     description = (
-        "ours: UAV-after-UAV beam plans of 20 steps on expected first detections, "
-        "incrementally scored, tails divided by claims"
+        "ours: UAV-after-UAV 16-step beam plans on expected first detections, time-aware, "
+        "formations shared out"
     )
     Params = LookaheadParams
 
@@ -491,7 +521,10 @@ class LookaheadPlanner(Planner):
         m = self.model
         p = self.params
         h = int(p.horizon)  # type: ignore[attr-defined]
-        ctx = build_context(m, obs, self.planning.utility, h, m.tau_hp, m.tau_lp)
+        # the context's kinematics only: none of the eq 17-21 maps it would also smooth
+        spec = self.planning.utility.model_copy(update={"terminal_share": 0.0,
+                                                        "objective": "paper"})
+        ctx = build_context(m, obs, spec, h, m.tau_hp, m.tau_lp)
         n = m.n_uavs
         if self.width() == 0:
             return self._unscored(obs, ctx, h)
@@ -509,7 +542,8 @@ class LookaheadPlanner(Planner):
         pd = np.asarray(m.pd, dtype=float)[:ncls]
         fs = max(1, m.footprint_size)
         looks = n * h * fs + 2
-        dpow = np.ascontiguousarray(pd[:, None] * (1.0 - pd)[:, None] ** np.arange(looks)[None])
+        self._miss_pow = (1.0 - pd)[:, None] ** np.arange(looks)[None]
+        dpow = np.ascontiguousarray(pd[:, None] * self._miss_pow)
         thrcell = threat_cells(obs.threats, m.cell_km, ctx.nx, ctx.ny)
         nst = ncell * (2 * ctx.joff + 1) + 2 * ctx.joff + 1
         if self._stamp is None or self._stamp.shape[0] < nst:
@@ -580,7 +614,8 @@ class LookaheadPlanner(Planner):
         acts = np.where(alive, plans[:, 0], m.straight_action)
         paths = decode_paths(ctx, plans, np.asarray(obs.uav_xy, dtype=float))
         evals = int(math.ceil((scored + work[0]) / h))
-        util = float(np.nanmean(best_scores)) if alive.any() else None
+        live = best_scores[np.isfinite(best_scores)]
+        util = float(live.mean()) if live.size else None
         return Decision(
             actions=acts,
             paths=paths,
@@ -657,7 +692,7 @@ class LookaheadPlanner(Planner):
         if prev is not None:
             near_prev = np.sqrt(((prev[:, None, :] - peaks[None, :, :]) ** 2).sum(axis=2))
             score = score * np.where(near_prev <= p.cluster_radius_km, 1.0 + p.stickiness, 1.0)  # type: ignore[attr-defined]
-        owner = assign_clusters(score, alive)
+        owner = assign_clusters(np.ascontiguousarray(score), np.asarray(alive, dtype=np.bool_))
         self._assigned = np.where(owner[:, None] >= 0, peaks[np.maximum(owner, 0)], np.nan)
         cx = (np.arange(nx) + 0.5) * cell
         cy = (np.arange(ny) + 0.5) * cell
@@ -691,9 +726,10 @@ class LookaheadPlanner(Planner):
             return none
         carr = np.asarray(ctx.carries[i], dtype=bool)
         g = np.zeros(ncell)
+        top = self._miss_pow.shape[1] - 1
         for k in range(val.shape[0]):
             if carr[k]:
-                g += pd[k] * val[k] * (1.0 - pd[k]) ** occ[k]
+                g += pd[k] * val[k] * self._miss_pow[k][np.minimum(occ[k], top)]
         g = g.reshape(ctx.nx, ctx.ny)
         kp = np.ascontiguousarray(keep[i], dtype=float)
         gk = g * kp.reshape(ctx.nx, ctx.ny)
@@ -717,45 +753,84 @@ def find_clusters(g: np.ndarray, cell_km: float, scale_km: float, radius_km: flo
     ``radius_km`` of each (not shared: a cell counts for the first peak near it).
 
     Returns (peaks [J, 2] km, mass [J])."""
-    nx, ny = g.shape
     sm = smooth_value(g, cell_km, scale_km, "sum")
-    cx = (np.arange(nx) + 0.5) * cell_km
-    cy = (np.arange(ny) + 0.5) * cell_km
-    d2x = (cx[:, None] - cx[None, :]) ** 2
-    d2y = (cy[:, None] - cy[None, :]) ** 2
-    free = np.ones((nx, ny), dtype=bool)
-    peaks, mass = [], []
+    return peaks_nb(np.ascontiguousarray(g, dtype=float), sm, cell_km, radius_km, most)
+
+
+@njit(cache=True)
+def peaks_nb(g, sm, cell_km, radius_km, most):
+    """:func:`find_clusters` after the smoothing: greedy peaks, none under 5 % of the best, a
+    peak's disk of ``radius_km`` its mass, nothing within 2 x ``radius_km`` of it a later peak."""
+    nx, ny = g.shape
+    free = np.ones((nx, ny), dtype=np.bool_)
+    peaks = np.zeros((most, 2))
+    mass = np.zeros(most)
     top = sm.max()
     r2 = radius_km * radius_km
-    while len(peaks) < most and top > 0.0:
-        cand = np.where(free, sm, -1.0)
-        a = int(np.argmax(cand))
-        ix, iy = divmod(a, ny)
-        if cand[ix, iy] <= 0.05 * top:
+    j = 0
+    while j < most and top > 0.0:
+        best = -1.0
+        bx = 0
+        by = 0
+        for a in range(nx):
+            for b in range(ny):
+                if free[a, b] and sm[a, b] > best:
+                    best = sm[a, b]
+                    bx = a
+                    by = b
+        if best <= 0.05 * top:
             break
-        disk = d2x[ix][:, None] + d2y[iy][None, :] <= r2
-        peaks.append((cx[ix], cy[iy]))
-        mass.append(float(g[disk & free].sum()))
-        free &= ~(d2x[ix][:, None] + d2y[iy][None, :] <= 4.0 * r2)
-    return np.asarray(peaks, dtype=float).reshape(-1, 2), np.asarray(mass, dtype=float)
+        px = (bx + 0.5) * cell_km
+        py = (by + 0.5) * cell_km
+        peaks[j, 0] = px
+        peaks[j, 1] = py
+        tot = 0.0
+        for a in range(nx):
+            dx = (a + 0.5) * cell_km - px
+            for b in range(ny):
+                dy = (b + 0.5) * cell_km - py
+                d2 = dx * dx + dy * dy
+                if d2 <= r2 and free[a, b]:
+                    tot += g[a, b]
+        for a in range(nx):
+            dx = (a + 0.5) * cell_km - px
+            for b in range(ny):
+                dy = (b + 0.5) * cell_km - py
+                if dx * dx + dy * dy <= 4.0 * r2:
+                    free[a, b] = False
+        mass[j] = tot
+        j += 1
+    return peaks[:j].copy(), mass[:j].copy()
 
 
-def assign_clusters(score: np.ndarray, alive: np.ndarray) -> np.ndarray:
+@njit(cache=True)
+def assign_clusters(score, alive):
     """Greedy assignment of UAVs to clusters: repeatedly the (UAV, cluster) pair with the best
-    score among the UAVs still free takes it; a cluster's later UAVs count half the share of the
-    one before (diminishing returns).  Returns owner [N] (cluster index, -1: none)."""
-    n, j = score.shape
+    score among the UAVs still free takes it (the first such pair on a tie); a cluster's later
+    UAVs count half the share of the one before (diminishing returns).  Returns owner [N]
+    (cluster index, -1: none)."""
+    n, nj = score.shape
     owner = np.full(n, -1, dtype=np.int64)
-    share = np.ones(j)
-    free = np.asarray(alive, dtype=bool).copy()
-    while free.any():
-        s = np.where(free[:, None], score * share[None, :], -np.inf)
-        i, c = np.unravel_index(int(np.argmax(s)), s.shape)
-        if not np.isfinite(s[i, c]) or s[i, c] <= 0.0:
+    share = np.ones(nj)
+    free = alive.copy()
+    for _ in range(n):
+        bi = -1
+        bc = -1
+        bs = 0.0
+        for i in range(n):
+            if not free[i]:
+                continue
+            for c in range(nj):
+                v = score[i, c] * share[c]
+                if v > bs:
+                    bs = v
+                    bi = i
+                    bc = c
+        if bi < 0:
             break
-        owner[i] = c
-        free[i] = False
-        share[c] *= 0.5
+        owner[bi] = bc
+        free[bi] = False
+        share[bc] *= 0.5
     return owner
 
 
@@ -771,17 +846,22 @@ def threat_cells(threats, cell_km: float, nx: int, ny: int) -> np.ndarray:
     return out.reshape(-1)
 
 
-def decode_paths(ctx, plans: np.ndarray, xy0: np.ndarray) -> np.ndarray:
+@njit(cache=True)
+def decode_paths(ctx, plans, xy0):
     """[N, H+1, 2] the planned positions (index 0 the current one), for the trace and viewer."""
     n, h = plans.shape
     out = np.zeros((n, h + 1, 2))
     for i in range(n):
-        x, y = xy0[i]
+        x = xy0[i, 0]
+        y = xy0[i, 1]
         hidx = ctx.joff
-        out[i, 0] = x, y
+        out[i, 0, 0] = x
+        out[i, 0, 1] = y
         for t in range(h):
-            hidx += int(ctx.hu[plans[i, t]])
-            x += ctx.step_a[i, plans[i, t]] * ctx.cos_t[i, hidx]
-            y += ctx.step_a[i, plans[i, t]] * ctx.sin_t[i, hidx]
-            out[i, t + 1] = x, y
+            a = plans[i, t]
+            hidx += ctx.hu[a]
+            x += ctx.step_a[i, a] * ctx.cos_t[i, hidx]
+            y += ctx.step_a[i, a] * ctx.sin_t[i, hidx]
+            out[i, t + 1, 0] = x
+            out[i, t + 1, 1] = y
     return out

@@ -374,7 +374,7 @@ class PSOPlanner(SwarmPlanner):
     """Motion-encoded PSO (Phung & Ha 2020): the paper's PSO rival."""
 
     name = "pso"
-    description = "motion-encoded particle swarm (heading changes decoded to feasible moves)"
+    description = "motion-encoded particle swarm (per-step motion vectors to feasible moves)"
     Params = PSOParams
 
     def population(self) -> int:
