@@ -19,7 +19,9 @@ import pandas as pd  # noqa: E402
 from ..viz import CLASS_MARKERS, CONTACT_COLOURS, LAYER_NAMES, UAV_COLOURS  # noqa: E402
 
 PLANNER_COLOURS = ("tab:red", "tab:blue", "tab:green", "tab:purple", "tab:orange", "tab:brown",
-                   "tab:pink", "tab:gray", "tab:olive", "tab:cyan")
+                   "tab:pink", "tab:gray", "tab:olive", "tab:cyan", "black", "gold", "navy",
+                   "lime", "maroon")
+"""Distinct for the first 15 planners (a full reproduction draws 11)."""
 
 
 def colour_map(planners: Sequence[str]) -> dict[str, str]:
