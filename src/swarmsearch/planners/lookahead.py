@@ -614,14 +614,14 @@ class LookaheadPlanner(Planner):
         acts = np.where(alive, plans[:, 0], m.straight_action)
         paths = decode_paths(ctx, plans, np.asarray(obs.uav_xy, dtype=float))
         evals = int(math.ceil((scored + work[0]) / h))
-        live = best_scores[np.isfinite(best_scores)]
-        util = float(live.mean()) if live.size else None
+        # its scores are expected first detections, not eq 21's normalised utility: reported in
+        # extras, not as Decision.utility (the report's fitness column compares eq 21 values)
         return Decision(
             actions=acts,
             paths=paths,
             evaluations=evals,
-            utility=util,
-            extras={"plan": plans.copy(), "width": width, "children": scored},
+            extras={"plan": plans.copy(), "width": width, "children": scored,
+                    "score": best_scores.copy()},
         )
 
     def _unscored(self, obs: Observation, ctx, h: int) -> Decision:
