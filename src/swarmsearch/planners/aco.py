@@ -212,6 +212,8 @@ class AntColonyPlanner(SwarmPlanner):
         super().reset()
         self._tau: np.ndarray | None = None
         self._regions_key: int | None = None
+        self._static_key: tuple[int, int] | None = None
+        self._static: tuple = ()
 
     def population(self) -> int:
         p = self.params.ants  # type: ignore[attr-defined]
@@ -385,13 +387,20 @@ class RIMACPlanner(AntColonyPlanner):
         else:
             eta = revenue_heuristic(self, obs, ctx, p.eta_floor, p.eta_smooth)
             margin = p.eta_floor
-        lam = self._lambda(ctx, obs)
-        cells, fac, mask = threatened_cells(ctx, p.dtau0, p.threat_decrement)
+        # the rule and threat maps change only when a rule fires or a contact is declared:
+        # kept for the episode until then (issue 10's per-episode preparation)
+        key = (hash(np.asarray(obs.regions).tobytes()), hash(ctx.threats.tobytes()))
+        if self._static_key != key:
+            self._static_key = key
+            lam = self._lambda(ctx, obs)
+            self._static = (lam**p.sigma, *threatened_cells(ctx, p.dtau0, p.threat_decrement),
+                            discount_table(ctx, p.beta))
+        lam_s, cells, fac, mask, disc = self._static
         return AcoMaps(
             eta_b=eta**p.beta,
             eta_margin_b=margin**p.beta,
-            disc_eta=discount_table(ctx, p.beta),
-            lam_s=lam**p.sigma,
+            disc_eta=disc,
+            lam_s=lam_s,
             thr_cells=cells,
             thr_fac=fac,
             thr_mask=mask,
