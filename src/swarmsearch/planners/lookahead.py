@@ -6,7 +6,7 @@ back over a cell that just gave a detection (with turns of at most 45° the shor
 eight steps) — and the swarm optimisers, scoring every candidate plan from scratch, cannot
 afford a much longer horizon (issue 8: MAC at H = 12 found fewer targets than at H = 8).
 
-What it plans (docs/model.md, "The lookahead planner"):
+What it plans (docs/model.md, "lookahead — our own fleet planner"):
 
 * **Objective: expected first detections, exactly per look.**  A look of class k at cell c that
   is the n-th look at c in the fleet's plans (this UAV's earlier looks and the other UAVs'
@@ -99,7 +99,7 @@ class LookaheadParams(PlannerParams):
     exp(-distance / ``local_km``) (come back to a cell that just gave a detection)."""
     local_km: float = Field(default=1.0, gt=0.0, le=1e4)
     claim_km: float = Field(default=1.5, gt=0.0, le=1e4)
-    """sd of the Gaussian a UAV's tail claims around its best cluster (0 claims nothing)."""
+    """``allocation = "claims"``: sd of the Gaussian a UAV's tail claims around its best cell."""
     allocation: Literal["clusters", "claims", "none"] = "clusters"
     """How the fleet divides the map beyond the horizon.  ``clusters``: the residual value's
     clusters (peaks of the map summed over ``cluster_km``, at least ``cluster_radius_km`` apart)
