@@ -13,6 +13,12 @@ swarm planners' utility and does not change ``lookahead``'s (give ``--objectives
 
     python examples/fidelity.py paper-s2 --planner lookahead --runs 100 --horizons 8,12,16,20,24 \
         --budgets 1 --objectives paper
+
+Exhaustive on a small case (``--set`` changes every row): at H = 6 with dedup off, 5x the budget
+pays for the width 3^5, every UAV's exact optimum against the others' plans:
+
+    python examples/fidelity.py paper-s2 --planner lookahead --runs 100 --horizons 6 \
+        --budgets 1,5 --objectives paper --set planners.lookahead.dedup=false
 """
 
 from __future__ import annotations
@@ -27,8 +33,10 @@ from swarmsearch.planners import get_planner_class
 
 
 def _one(args: tuple) -> tuple[float, float]:
-    scen, planner, objective, horizon, budget_x, episode, step = args
+    scen, planner, objective, horizon, budget_x, episode, step, sets = args
     sc = load_scenario(scen)
+    if sets:
+        sc = sc.with_updates(**sets)
     d = sc.model_dump(by_alias=True)
     d["planning"]["horizon"] = horizon
     d["planning"]["budget"] = int(d["planning"]["budget"] * budget_x)
@@ -38,6 +46,18 @@ def _one(args: tuple) -> tuple[float, float]:
     sc = type(sc).model_validate(d)
     s = run_episode(sc, planner, seed=0, episode=episode, record=False).summary()
     return float(s["found_by_step"][step]), float(s["detected_by_step"][step])
+
+
+def _value(raw: str):
+    low = raw.lower()
+    if low in ("true", "false"):
+        return low == "true"
+    for t in (int, float):
+        try:
+            return t(raw)
+        except ValueError:
+            pass
+    return raw
 
 
 def main() -> None:
@@ -50,7 +70,13 @@ def main() -> None:
     ap.add_argument("--objectives", default="paper,declare")
     ap.add_argument("--step", type=int, default=180)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="a scenario change for every row, e.g. planners.lookahead.dedup=false")
     a = ap.parse_args()
+    sets = {}
+    for kv in a.set:
+        key, _, raw = kv.partition("=")
+        sets[key] = _value(raw)
     confs = [
         (o, int(h), float(b))
         for o in a.objectives.split(",")
@@ -63,7 +89,7 @@ def main() -> None:
     with ProcessPoolExecutor(a.workers) as ex:
         base: dict[str, np.ndarray] = {}
         for o, h, b in confs:
-            jobs = [(a.scenario, a.planner, o, h, b, e, a.step) for e in range(a.runs)]
+            jobs = [(a.scenario, a.planner, o, h, b, e, a.step, sets) for e in range(a.runs)]
             out = np.array(list(ex.map(_one, jobs)))
             found = out[:, 0]
             line = f"{o:10s} {h:3d} {b:6.1f}x {found.mean():9.2f} {out[:, 1].mean():9.2f}"
