@@ -36,7 +36,20 @@ from .pso import auto_size
 from .swarm import SearchResult, SwarmParams, SwarmPlanner
 
 
-class MACParams(SwarmParams):
+class AntParams(SwarmParams):
+    """The deposit settings ``mac`` and ``ri-mac`` share."""
+
+    elite: float = Field(default=1.0, ge=0.0)
+    """Elitist deposit: the colony's best plan so far also lays elite x its deposit each
+    iteration (0: off, the behaviour before issue 8)."""
+    deposit_unit: Literal["incumbent", "utility"] = "incumbent"
+    """Unit of the deposit's utility difference: ``incumbent``: the colony's best plan's
+    difference (so the best plan lays Q/H a cell whatever the utility's scale); ``utility``: 1
+    (the literal reading, before issue 8: with utilities ~0.1-0.5 the deposit was so small
+    against tau_0 and evaporation that the pheromone sat at tau_min and did not steer)."""
+
+
+class MACParams(AntParams):
     """Multi-colony ACO after Zhen, Xing & Gao (2018)."""
 
     ants: int | None = Field(default=None, ge=1, le=1000)
@@ -60,17 +73,9 @@ class MACParams(SwarmParams):
     """Share of the heuristic given to the probability mass nearby (a smoothed map); None: the
     utility's terminal_share and value-to-go map (before issue 8: with terminal_share = 0 the
     ants saw only the next cell's value and wandered the empty water)."""
-    elite: float = Field(default=1.0, ge=0.0)
-    """Elitist deposit: the colony's best plan so far also lays elite x its deposit each
-    iteration (0: off, the behaviour before issue 8)."""
-    deposit_unit: Literal["incumbent", "utility"] = "incumbent"
-    """Unit of the deposit's utility difference: ``incumbent``: the colony's best plan's
-    difference (so the best plan lays Q/H a cell whatever the utility's scale); ``utility``: 1
-    (the literal reading, before issue 8: with utilities ~0.1-0.5 the deposit was so small
-    against tau_0 and evaporation that the pheromone sat at tau_min and did not steer)."""
 
 
-class RIMACParams(SwarmParams):
+class RIMACParams(AntParams):
     """Rule-inspired multi-ant colony (Section 3)."""
 
     ants: int | None = Field(default=None, ge=1, le=1000)
@@ -104,14 +109,6 @@ class RIMACParams(SwarmParams):
     """delta_0 of eq 27: weight of the deposit on the whole plan."""
     delta1: float = Field(default=1.0, ge=0.0)
     """delta_1 of eq 27: weight of the extra deposit on hp cells while a rule is active."""
-    elite: float = Field(default=1.0, ge=0.0)
-    """Elitist deposit: the colony's best plan so far also lays elite x its deposit each
-    iteration (0: off, the behaviour before issue 8)."""
-    deposit_unit: Literal["incumbent", "utility"] = "incumbent"
-    """Unit of the deposit's utility difference: ``incumbent``: the colony's best plan's
-    difference (so the best plan lays Q/H a cell whatever the utility's scale); ``utility``: 1
-    (the literal reading, before issue 8: with utilities ~0.1-0.5 the deposit was so small
-    against tau_0 and evaporation that the pheromone sat at tau_min and did not steer)."""
     deposit: Literal["relative", "paper"] = "relative"
     """What an ant's deposit is proportional to (eq 27): ``paper``: J - J_floor (its utility made
     non-negative); ``relative``: J minus the iteration's worst ant (which deposits nothing)."""
