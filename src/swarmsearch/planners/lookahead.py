@@ -526,7 +526,8 @@ class LookaheadPlanner(Planner):
                                                         "objective": "paper"})
         ctx = build_context(m, obs, spec, h, m.tau_hp, m.tau_lp)
         n = m.n_uavs
-        if self.width() == 0:
+        width = self.width()
+        if width == 0:
             return self._unscored(obs, ctx, h)
         ncls, ncell = ctx.val.shape
         tpm = np.asarray(obs.tpm, dtype=float).reshape(ncls, -1)
@@ -542,8 +543,8 @@ class LookaheadPlanner(Planner):
         pd = np.asarray(m.pd, dtype=float)[:ncls]
         fs = max(1, m.footprint_size)
         looks = n * h * fs + 2
-        self._miss_pow = (1.0 - pd)[:, None] ** np.arange(looks)[None]
-        dpow = np.ascontiguousarray(pd[:, None] * self._miss_pow)
+        miss_pow = (1.0 - pd)[:, None] ** np.arange(looks)[None]
+        dpow = np.ascontiguousarray(pd[:, None] * miss_pow)
         thrcell = threat_cells(obs.threats, m.cell_km, ctx.nx, ctx.ny)
         nst = ncell * (2 * ctx.joff + 1) + 2 * ctx.joff + 1
         if self._stamp is None or self._stamp.shape[0] < nst:
@@ -578,7 +579,6 @@ class LookaheadPlanner(Planner):
                     nc = max(0, rescore(i, plans[i]))
                 ncells[i] = nc
                 add_looks_nb(ctx, occ_n, occ_t, i, cells[i], times[i], nc, 1)
-        width = self.width()
         gamma = float(p.discount)  # type: ignore[attr-defined]
         thr_pen = float(p.threat_penalty)  # type: ignore[attr-defined]
         keep, wval = self._allocate(ctx, obs, val, pd, alive)
@@ -591,7 +591,7 @@ class LookaheadPlanner(Planner):
                     continue
                 add_looks_nb(ctx, occ_n, occ_t, i, cells[i], times[i], ncells[i], -1)
                 vi = val if wval is None else np.ascontiguousarray(val * wval[i][None, :])
-                tail, kp, ktab, self_w = self._tail(ctx, i, vi, pd, occ_n, keep)
+                tail, kp, ktab, self_w = self._tail(ctx, i, vi, pd, miss_pow, occ_n, keep)
                 s_beam, sc_n = beam_uav_nb(ctx, i, h, width, vi, dpow, occ_t, tail, kp, ktab,
                                            self_w, gamma, thrcell, thr_pen, bool(p.dedup),
                                            self._stamp, out)
@@ -715,10 +715,11 @@ class LookaheadPlanner(Planner):
             wval[i] = np.where(theirs, p.poach_share, 1.0)  # type: ignore[attr-defined]
         return keep, wval
 
-    def _tail(self, ctx, i, val, pd, occ, keep):
+    def _tail(self, ctx, i, val, pd, miss_pow, occ, keep):
         """UAV i's value beyond the horizon: (tail [ncell] read at a plan's end, kp [ncell] the
         share of the plan's own looks taken out of it, ktab [nx + ny] the kernel by L1 cell
-        distance, self_w the weight of the own looks; 0 when the tail is not a sum)."""
+        distance, self_w the weight of the own looks; 0 when the tail is not a sum).
+        ``miss_pow`` [C, L] is (1 - pd)^n, the share of a cell's value that n looks leave."""
         p = self.params
         ncell = val.shape[1]
         none = (np.zeros(ncell), np.zeros(ncell), np.ones(ctx.nx + ctx.ny), 0.0)
@@ -726,10 +727,10 @@ class LookaheadPlanner(Planner):
             return none
         carr = np.asarray(ctx.carries[i], dtype=bool)
         g = np.zeros(ncell)
-        top = self._miss_pow.shape[1] - 1
+        top = miss_pow.shape[1] - 1
         for k in range(val.shape[0]):
             if carr[k]:
-                g += pd[k] * val[k] * self._miss_pow[k][np.minimum(occ[k], top)]
+                g += pd[k] * val[k] * miss_pow[k][np.minimum(occ[k], top)]
         g = g.reshape(ctx.nx, ctx.ny)
         kp = np.ascontiguousarray(keep[i], dtype=float)
         gk = g * kp.reshape(ctx.nx, ctx.ny)
