@@ -35,7 +35,7 @@ import numpy as np
 from .config import Scenario, load_scenario
 from .core.sim import Simulator
 from .planners import get_planner_class
-from .runner import run_episode
+from .runner import build_planner, run_episode
 
 SWARM = ("ri-mac", "mac", "abc", "pso")
 BENCH_DEFAULT = (*SWARM, "lookahead")
@@ -77,10 +77,8 @@ def bench_planner(
 ) -> dict[str, Any]:
     """Time one planner; see the module docstring for the figures."""
     sc = load_scenario(scenario)
-    cls = get_planner_class(name)
-    params = cls.parse_params(sc.planners.get(name, {}))
-    horizon = int(getattr(params, "horizon", None) or sc.planning.horizon)
-    if "backend" not in cls.Params.model_fields:  # no NumPy twin to compare with
+    horizon = build_planner(sc, name, seed).plan_horizon()  # its own (lookahead) or H
+    if "backend" not in get_planner_class(name).Params.model_fields:  # no NumPy twin
         reference_decisions = 0
     run_episode(sc, name, seed=seed, steps=2, record=False)  # compile / load the kernel cache
     res = run_episode(sc, name, seed=seed, steps=decisions, record=False)
