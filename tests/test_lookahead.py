@@ -180,3 +180,60 @@ def test_width_follows_the_budget_and_a_cap():
     assert build_planner(tiny, "lookahead", 0).width() == 0
     res = run_episode(tiny.with_updates(steps=5), "lookahead", seed=0, record=False)
     assert (res.evaluations == 0).all()
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 10_000), st.booleans(), st.sampled_from([0.0, 0.5]))
+def test_tail_kernel_equals_its_numpy_reading(seed, tail_sum, local_w):
+    """tail_nb against the formula in NumPy: g = sum_k pd·p·(1 - pd)^(others' looks), kept
+    share, seen through smooth_value (sum kernel, or the old peaks form)."""
+    from swarmsearch.core.utility import smooth_value
+    from swarmsearch.planners.lookahead import tail_nb
+
+    _, _, ctx, val, _ = small(seed)
+    rng = np.random.default_rng(seed)
+    pd = np.array([0.8])
+    miss_pow = (1.0 - pd)[:, None] ** np.arange(6)[None]
+    occ_n = rng.integers(0, 8, (1, 64))
+    keep = (rng.random((2, 64)) < 0.7).astype(float)
+    ktab = np.exp(-np.arange(16) * 0.5 / 4.0)
+
+    def r(km):
+        return float(np.exp(-0.5 / km))
+
+    tail, kp, kt, self_w = tail_nb(ctx, 1, val, pd, miss_pow, occ_n, keep, 0.5, tail_sum,
+                                   r(4.0), ktab, r(0.75), r(5.0), local_w, r(1.0))
+    g = (pd[0] * val[0] * miss_pow[0][np.minimum(occ_n[0], 5)]).reshape(8, 8)
+    gk = g * keep[1].reshape(8, 8)
+    if tail_sum:
+        want = 0.5 * smooth_value(gk, 0.5, 4.0, "sum").reshape(-1)
+        np.testing.assert_allclose(tail, want, rtol=1e-12, atol=1e-15)
+        np.testing.assert_array_equal(kp, keep[1])
+        assert self_w == 0.5 and np.array_equal(kt, ktab)
+    else:
+        far = smooth_value(smooth_value(gk, 0.5, 0.75, "sum"), 0.5, 5.0, "max")
+        want = 0.5 * far + local_w * smooth_value(g, 0.5, 1.0, "max")
+        np.testing.assert_allclose(tail, want.reshape(-1), rtol=1e-12, atol=1e-15)
+        assert self_w == 0.0 and not kp.any()
+    zero = tail_nb(ctx, 1, val, pd, miss_pow, occ_n, keep, 0.0, tail_sum, r(4.0), ktab, r(0.75),
+                   r(5.0), local_w, r(1.0))
+    assert not zero[0].any() and zero[3] == 0.0
+
+
+def test_cluster_shares_keep_the_own_disk_and_poach_the_others():
+    from swarmsearch.planners.lookahead import cluster_shares_nb
+
+    peaks = np.array([[1.0, 1.0], [3.0, 3.0]])
+    owner = np.array([0, 1, -1])
+    keep = np.ones((3, 64))
+    wval = np.ones((3, 64))
+    cluster_shares_nb(owner, peaks, 8, 8, 0.5, 0.5**2, 0.3, keep, wval)
+    cx = (np.arange(8) + 0.5) * 0.5
+    d2 = [((cx[:, None] - q[0]) ** 2 + (cx[None, :] - q[1]) ** 2 <= 0.25).reshape(-1)
+          for q in peaks]
+    np.testing.assert_array_equal(keep[0], d2[0].astype(float))
+    np.testing.assert_array_equal(keep[1], d2[1].astype(float))
+    np.testing.assert_array_equal(wval[0], np.where(d2[1] & ~d2[0], 0.3, 1.0))
+    np.testing.assert_array_equal(wval[1], np.where(d2[0] & ~d2[1], 0.3, 1.0))
+    assert (keep[2] == 1.0).all() and (wval[2] == 1.0).all()  # no cluster: untouched
+    assert keep[0].sum() == 4  # the four cells around (1, 1) km

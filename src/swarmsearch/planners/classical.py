@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 from pydantic import Field
 
 from ..core import kinematics as kin
@@ -131,22 +132,41 @@ class GreedyPlanner(Planner):
         for i in range(m.n_uavs):
             if not ctx.alive[i]:
                 continue
-            occ_update_nb(ctx, occ, pos, hid, i, -1)
-            a, p, hh = decode_batch_nb(ctx, i, every)
-            j, _ = utility_batch_nb(ctx, i, p, hh, a, occ, pos, others_mask_nb(ctx, i))
+            a, p, hh, j = greedy_scores_nb(ctx, i, every, occ, pos, hid)
             evals += every.shape[0]
-            feas = np.asarray(obs.feasible[i])
-            ok = feas[a[:, 0]] if feas.any() else np.ones(every.shape[0], dtype=bool)
-            j = np.where(ok, j, -np.inf)
             best = np.flatnonzero(j >= j.max() - 1e-15)
             b = int(best[self.rng.integers(best.size)]) if best.size > 1 else int(best[0])
-            acts[i], pos[i], hid[i] = a[b], p[b], hh[b]
-            occ_update_nb(ctx, occ, pos, hid, i, 1)
+            greedy_commit_nb(ctx, occ, acts, pos, hid, i, a[b], p[b], hh[b])
         xy0 = np.asarray(obs.uav_xy, dtype=float)
         paths = np.concatenate([xy0[:, None, :], pos], axis=1)
         return Decision(
             acts[:, 0].copy(), paths=paths, evaluations=evals, extras={"plan": acts.copy()}
         )
+
+
+@njit(cache=True)
+def greedy_scores_nb(ctx, i, every, occ, pos, hid):
+    """Greedy's scoring of UAV i in one compiled call: take its incumbent out of the occupancy,
+    decode and score every continuation against the others' plans; an infeasible first move
+    scores -inf (unless none is feasible).  Returns (actions, positions, headings, utility)."""
+    occ_update_nb(ctx, occ, pos, hid, i, -1)
+    a, p, hh = decode_batch_nb(ctx, i, every)
+    j, _ = utility_batch_nb(ctx, i, p, hh, a, occ, pos, others_mask_nb(ctx, i))
+    feas = ctx.feasible0[i]
+    if feas.any():
+        for r in range(a.shape[0]):
+            if not feas[a[r, 0]]:
+                j[r] = -np.inf
+    return a, p, hh, j
+
+
+@njit(cache=True)
+def greedy_commit_nb(ctx, occ, acts, pos, hid, i, a, p, hh):
+    """Make (a, p, hh) UAV i's incumbent and put it into the occupancy."""
+    acts[i] = a
+    pos[i] = p
+    hid[i] = hh
+    occ_update_nb(ctx, occ, pos, hid, i, 1)
 
 
 def continuations(k: int, h: int, straight: int) -> np.ndarray:

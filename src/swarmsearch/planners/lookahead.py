@@ -64,6 +64,7 @@ from ..core.utility import (
     cell_at,
     explained_cells,
     region_weights,
+    smooth_l1_nb,
     smooth_value,
     swath_cells,
     tail_claims,
@@ -485,6 +486,130 @@ def beam_uav_nb(ctx, i, h_len, width, val, dpow, occ_t, tail, kp, ktab, self_w, 
     return bs[cur, best], scored
 
 
+@njit(cache=True)
+def tail_nb(ctx, i, val, pd, miss_pow, occ_n, keep, lam, tail_sum, r_tail, ktab, r_near, r_far,
+            local_w, r_local):
+    """UAV i's value beyond the horizon: (tail [ncell] read at a plan's end, kp [ncell] the
+    share of the plan's own looks taken out of it, ktab [nx + ny] the kernel by L1 cell distance,
+    self_w the weight of the own looks; 0 when the tail is not a sum).  The residual first-look
+    value g = sum over carried classes of pd·p·(1 - pd)^(others' looks) (``miss_pow`` [C, L]),
+    seen through :func:`~swarmsearch.core.utility.smooth_l1_nb` with the per-cell factors r."""
+    ncls, ncell = val.shape
+    nx = ctx.nx
+    ny = ctx.ny
+    if lam == 0.0:
+        return np.zeros(ncell), np.zeros(ncell), np.ones(nx + ny), 0.0
+    top = miss_pow.shape[1] - 1
+    g = np.zeros(ncell)
+    for k in range(ncls):
+        if ctx.carries[i, k]:
+            for c in range(ncell):
+                g[c] += pd[k] * val[k, c] * miss_pow[k, min(occ_n[k, c], top)]
+    kp = keep[i]
+    gk = np.empty(ncell)
+    for c in range(ncell):
+        gk[c] = g[c] * kp[c]
+    if tail_sum:
+        sm = smooth_l1_nb(gk.reshape(nx, ny), r_tail, False)
+        tail = np.empty(ncell)
+        f = sm.reshape(-1)
+        for c in range(ncell):
+            tail[c] = lam * f[c]
+        return tail, kp, ktab, lam
+    near = smooth_l1_nb(gk.reshape(nx, ny), r_near, False)
+    far = smooth_l1_nb(near, r_far, True).reshape(-1)
+    out = np.empty(ncell)
+    for c in range(ncell):
+        out[c] = lam * far[c]
+    if local_w > 0.0:
+        loc = smooth_l1_nb(g.reshape(nx, ny), r_local, True).reshape(-1)
+        for c in range(ncell):
+            out[c] = out[c] + local_w * loc[c]
+    return out, np.zeros(ncell), np.ones(nx + ny), 0.0
+
+
+@njit(cache=True)
+def fleet_plan_nb(ctx, plans, alive, h, width, passes, warm, straight, val, use_w, wval, keep,
+                  pd, dpow, miss_pow, lam, tail_sum, r_tail, ktab, r_near, r_far, local_w,
+                  r_local, gamma, thrcell, thr_pen, dedup, stamp, best_scores):
+    """One decision of the fleet, UAV after UAV (Gauss-Seidel), in one compiled call.
+
+    ``plans`` [N, H] holds the warm plans (the previous decision's, shifted) and receives the
+    chosen ones; ``best_scores`` [N] their scores.  First the warm plans' looks are recorded
+    (a warm plan the decoder's rules now refuse is replaced by straight on); then for each pass
+    and each living UAV its looks are taken out, its tail built (:func:`tail_nb`) against the
+    others' looks, its beam searched (:func:`beam_uav_nb`), the warm plan competes if ``warm``,
+    and the choice's looks go back in.  ``wval`` [N, ncell] weights each UAV's look values
+    (``use_w``; the clusters' poaching share).  Returns (children scored, path steps rescored).
+    """
+    n = plans.shape[0]
+    ncls, ncell = val.shape
+    fs = max(1, ctx.foot_size)
+    cells = np.full((n, h * fs), -1, dtype=np.int64)
+    times = np.zeros((n, h * fs), dtype=np.int64)
+    ncells = np.zeros(n, dtype=np.int64)
+    occ_n = np.zeros((ncls, ncell), dtype=np.int64)
+    occ_t = np.full((ncls, ncell, SLOTS), NEVER, dtype=np.int64)
+    buf = np.empty(fs, dtype=np.int64)
+    zero_tail = np.zeros(ncell)
+    ktab0 = np.ones(ctx.nx + ctx.ny)
+    work = 0
+    for i in range(n):  # the warm plans' looks
+        if not alive[i]:
+            continue
+        work += h
+        sc, nc = score_plan_nb(ctx, i, plans[i], h, val, dpow, occ_t, zero_tail, zero_tail,
+                               ktab0, 0.0, 1.0, thrcell, 0.0, buf, cells[i], times[i])
+        if not np.isfinite(sc):
+            plans[i, :] = straight
+            work += h
+            sc, nc = score_plan_nb(ctx, i, plans[i], h, val, dpow, occ_t, zero_tail, zero_tail,
+                                   ktab0, 0.0, 1.0, thrcell, 0.0, buf, cells[i], times[i])
+            if not np.isfinite(sc):
+                nc = 0
+        ncells[i] = nc
+        add_looks_nb(ctx, occ_n, occ_t, i, cells[i], times[i], nc, 1)
+    scored = 0
+    out = np.empty(h, dtype=np.int64)
+    choice = np.empty(h, dtype=np.int64)
+    vi = val.copy()
+    for _ in range(passes):
+        for i in range(n):
+            if not alive[i]:
+                continue
+            add_looks_nb(ctx, occ_n, occ_t, i, cells[i], times[i], ncells[i], -1)
+            if use_w:
+                for k in range(ncls):
+                    for c in range(ncell):
+                        vi[k, c] = val[k, c] * wval[i, c]
+            tail, kp, ktab_i, self_w = tail_nb(ctx, i, vi, pd, miss_pow, occ_n, keep, lam,
+                                               tail_sum, r_tail, ktab, r_near, r_far, local_w,
+                                               r_local)
+            s_beam, sc_n = beam_uav_nb(ctx, i, h, width, vi, dpow, occ_t, tail, kp, ktab_i,
+                                       self_w, gamma, thrcell, thr_pen, dedup, stamp, out)
+            scored += sc_n
+            choice[:] = out
+            s_best = s_beam
+            if warm:
+                s_warm, _ = score_plan_nb(ctx, i, plans[i], h, vi, dpow, occ_t, tail, kp, ktab_i,
+                                          self_w, gamma, thrcell, thr_pen, buf, cells[i],
+                                          times[i])
+                scored += h
+                if s_warm >= s_beam:
+                    choice[:] = plans[i]
+                    s_best = s_warm
+            work += h
+            sc, nc = score_plan_nb(ctx, i, choice, h, val, dpow, occ_t, zero_tail, zero_tail,
+                                   ktab0, 0.0, 1.0, thrcell, 0.0, buf, cells[i], times[i])
+            if not np.isfinite(sc):
+                nc = 0
+            plans[i, :] = choice
+            ncells[i] = nc
+            best_scores[i] = s_best
+            add_looks_nb(ctx, occ_n, occ_t, i, cells[i], times[i], nc, 1)
+    return scored, work
+
+
 # --------------------------------------------------------------------------- the planner
 @register
 class LookaheadPlanner(Planner):
@@ -554,66 +679,21 @@ class LookaheadPlanner(Planner):
         else:
             plans = shift_plan(self._prev, m.straight_action)
         alive = np.asarray(obs.uav_alive, dtype=bool)
-        cells = np.full((n, h * fs), -1, dtype=np.int64)
-        times = np.zeros((n, h * fs), dtype=np.int64)
-        ncells = np.zeros(n, dtype=np.int64)
-        occ_n = np.zeros((ncls, ncell), dtype=np.int64)
-        occ_t = np.full((ncls, ncell, SLOTS), NEVER, dtype=np.int64)
-        buf = np.empty(fs, dtype=np.int64)
-        zero_tail = np.zeros(ncell)
-        ktab0 = np.ones(ctx.nx + ctx.ny)
-
-        work = [0]
-
-        def rescore(i: int, plan: np.ndarray) -> int:
-            work[0] += h
-            sc, nc = score_plan_nb(ctx, i, plan, h, val, dpow, occ_t, zero_tail, zero_tail, ktab0,
-                                   0.0, 1.0, thrcell, 0.0, buf, cells[i], times[i])
-            return int(nc) if np.isfinite(sc) else -1
-
-        for i in range(n):  # the warm plans' looks
-            if alive[i]:
-                nc = rescore(i, plans[i])
-                if nc < 0:
-                    plans[i] = m.straight_action
-                    nc = max(0, rescore(i, plans[i]))
-                ncells[i] = nc
-                add_looks_nb(ctx, occ_n, occ_t, i, cells[i], times[i], nc, 1)
-        gamma = float(p.discount)  # type: ignore[attr-defined]
-        thr_pen = float(p.threat_penalty)  # type: ignore[attr-defined]
         keep, wval = self._allocate(ctx, obs, val, pd, alive)
-        scored = 0
+        lam, tail_sum, r_tail, ktab, r_near, r_far, local_w, r_local = self._tail_spec(ctx)
         best_scores = np.full(n, np.nan)
-        out = np.empty(h, dtype=np.int64)
-        for _ in range(int(p.passes)):  # type: ignore[attr-defined]
-            for i in range(n):
-                if not alive[i]:
-                    continue
-                add_looks_nb(ctx, occ_n, occ_t, i, cells[i], times[i], ncells[i], -1)
-                vi = val if wval is None else np.ascontiguousarray(val * wval[i][None, :])
-                tail, kp, ktab, self_w = self._tail(ctx, i, vi, pd, miss_pow, occ_n, keep)
-                s_beam, sc_n = beam_uav_nb(ctx, i, h, width, vi, dpow, occ_t, tail, kp, ktab,
-                                           self_w, gamma, thrcell, thr_pen, bool(p.dedup),
-                                           self._stamp, out)
-                scored += sc_n
-                choice = out.copy()
-                s_best = s_beam
-                if p.warm and self._prev is not None:  # type: ignore[attr-defined]
-                    s_warm, _ = score_plan_nb(ctx, i, plans[i], h, vi, dpow, occ_t, tail, kp,
-                                              ktab, self_w, gamma, thrcell, thr_pen, buf,
-                                              cells[i], times[i])
-                    scored += h
-                    if s_warm >= s_beam:
-                        choice, s_best = plans[i].copy(), s_warm
-                nc = max(0, rescore(i, choice))
-                plans[i] = choice
-                ncells[i] = nc
-                best_scores[i] = s_best
-                add_looks_nb(ctx, occ_n, occ_t, i, cells[i], times[i], nc, 1)
+        warm = bool(p.warm and self._prev is not None)  # type: ignore[attr-defined]
+        scored, work = fleet_plan_nb(
+            ctx, plans, alive, h, width, int(p.passes), warm, m.straight_action,  # type: ignore[attr-defined]
+            val, wval is not None, keep if wval is None else wval, keep, pd, dpow, miss_pow,
+            lam, tail_sum, r_tail, ktab, r_near, r_far, local_w, r_local,
+            float(p.discount), thrcell, float(p.threat_penalty), bool(p.dedup),  # type: ignore[attr-defined]
+            self._stamp, best_scores,
+        )
         self._prev = plans.copy()
         acts = np.where(alive, plans[:, 0], m.straight_action)
         paths = decode_paths(ctx, plans, np.asarray(obs.uav_xy, dtype=float))
-        evals = int(math.ceil((scored + work[0]) / h))
+        evals = int(math.ceil((scored + work) / h))
         # its scores are expected first detections, not eq 21's normalised utility: reported in
         # extras, not as Decision.utility (the report's fitness column compares eq 21 values)
         return Decision(
@@ -694,58 +774,25 @@ class LookaheadPlanner(Planner):
             score = score * np.where(near_prev <= p.cluster_radius_km, 1.0 + p.stickiness, 1.0)  # type: ignore[attr-defined]
         owner = assign_clusters(np.ascontiguousarray(score), np.asarray(alive, dtype=np.bool_))
         self._assigned = np.where(owner[:, None] >= 0, peaks[np.maximum(owner, 0)], np.nan)
-        cx = (np.arange(nx) + 0.5) * cell
-        cy = (np.arange(ny) + 0.5) * cell
         r2 = float(p.cluster_radius_km) ** 2  # type: ignore[attr-defined]
-        inside = np.stack(  # [J, ncell]
-            [((cx[:, None] - q[0]) ** 2 + (cy[None, :] - q[1]) ** 2 <= r2).reshape(-1)
-             for q in peaks]
-        )
-        for i in range(n):
-            j = owner[i]
-            if j < 0:
-                continue
-            mine = inside[j]
-            theirs = np.zeros_like(mine)
-            for o in range(n):
-                if o != i and owner[o] >= 0 and owner[o] != j:
-                    theirs |= inside[owner[o]]
-            theirs &= ~mine
-            keep[i] = mine
-            wval[i] = np.where(theirs, p.poach_share, 1.0)  # type: ignore[attr-defined]
+        cluster_shares_nb(owner, peaks, nx, ny, cell, r2, float(p.poach_share), keep, wval)  # type: ignore[attr-defined]
         return keep, wval
 
-    def _tail(self, ctx, i, val, pd, miss_pow, occ, keep):
-        """UAV i's value beyond the horizon: (tail [ncell] read at a plan's end, kp [ncell] the
-        share of the plan's own looks taken out of it, ktab [nx + ny] the kernel by L1 cell
-        distance, self_w the weight of the own looks; 0 when the tail is not a sum).
-        ``miss_pow`` [C, L] is (1 - pd)^n, the share of a cell's value that n looks leave."""
+    def _tail_spec(self, ctx) -> tuple:
+        """The value beyond the horizon, as :func:`tail_nb` reads it: (lam, sum kernel?, r of
+        ``tail_km``, ktab [nx + ny] exp(-d·cell / ``tail_km``), r of ``tail_near_km``, r of
+        ``tail_far_km``, ``local_weight``, r of ``local_km``), r = exp(-cell / scale) the
+        per-cell factor of :func:`~swarmsearch.core.utility.smooth_value`."""
         p = self.params
-        ncell = val.shape[1]
-        none = (np.zeros(ncell), np.zeros(ncell), np.ones(ctx.nx + ctx.ny), 0.0)
-        if p.tail_weight == 0.0:  # type: ignore[attr-defined]
-            return none
-        carr = np.asarray(ctx.carries[i], dtype=bool)
-        g = np.zeros(ncell)
-        top = miss_pow.shape[1] - 1
-        for k in range(val.shape[0]):
-            if carr[k]:
-                g += pd[k] * val[k] * miss_pow[k][np.minimum(occ[k], top)]
-        g = g.reshape(ctx.nx, ctx.ny)
-        kp = np.ascontiguousarray(keep[i], dtype=float)
-        gk = g * kp.reshape(ctx.nx, ctx.ny)
-        lam = float(p.tail_weight)  # type: ignore[attr-defined]
-        if p.tail_kernel == "sum":  # type: ignore[attr-defined]
-            km = float(p.tail_km)  # type: ignore[attr-defined]
-            tail = lam * smooth_value(gk, ctx.cell, km, "sum")
-            ktab = np.exp(-np.arange(ctx.nx + ctx.ny) * ctx.cell / km)
-            return np.ascontiguousarray(tail.reshape(-1)), kp, ktab, lam
-        near = smooth_value(gk, ctx.cell, p.tail_near_km, "sum")  # type: ignore[attr-defined]
-        far = smooth_value(near, ctx.cell, p.tail_far_km, "max")  # type: ignore[attr-defined]
-        out = lam * far
-        if p.local_weight > 0.0:  # type: ignore[attr-defined]
-            out = out + p.local_weight * smooth_value(g, ctx.cell, p.local_km, "max")  # type: ignore[attr-defined]
-        return np.ascontiguousarray(out.reshape(-1)), none[1], none[2], 0.0
+        cell = ctx.cell
+
+        def r(km: float) -> float:
+            return math.exp(-cell / km)
+
+        km = float(p.tail_km)  # type: ignore[attr-defined]
+        ktab = np.exp(-np.arange(ctx.nx + ctx.ny) * cell / km)
+        return (float(p.tail_weight), p.tail_kernel == "sum", r(km), ktab,  # type: ignore[attr-defined]
+                r(p.tail_near_km), r(p.tail_far_km), float(p.local_weight), r(p.local_km))  # type: ignore[attr-defined]
 
 
 def find_clusters(g: np.ndarray, cell_km: float, scale_km: float, radius_km: float, most: int):
@@ -833,6 +880,37 @@ def assign_clusters(score, alive):
         free[bi] = False
         share[bc] *= 0.5
     return owner
+
+
+@njit(cache=True)
+def cluster_shares_nb(owner, peaks, nx, ny, cell, r2, poach, keep, wval):
+    """Fill keep [N, ncell] and wval [N, ncell] (both ones on entry) from the clusters'
+    owners: a UAV's tail keeps only the disk (radius² ``r2``) of its own cluster, and in its
+    plan the cells of the other UAVs' clusters (outside its own) count ``poach`` of their value."""
+    n = owner.shape[0]
+    nj = peaks.shape[0]
+    ncell = nx * ny
+    inside = np.zeros((nj, ncell), dtype=np.bool_)
+    for j in range(nj):
+        for a in range(nx):
+            dx = (a + 0.5) * cell - peaks[j, 0]
+            for b in range(ny):
+                dy = (b + 0.5) * cell - peaks[j, 1]
+                inside[j, a * ny + b] = dx * dx + dy * dy <= r2
+    for i in range(n):
+        j = owner[i]
+        if j < 0:
+            continue
+        for c in range(ncell):
+            mine = inside[j, c]
+            theirs = False
+            if not mine:
+                for o in range(n):
+                    if o != i and owner[o] >= 0 and owner[o] != j and inside[owner[o], c]:
+                        theirs = True
+                        break
+            keep[i, c] = 1.0 if mine else 0.0
+            wval[i, c] = poach if theirs else 1.0
 
 
 def threat_cells(threats, cell_km: float, nx: int, ny: int) -> np.ndarray:
