@@ -237,3 +237,24 @@ def test_cluster_shares_keep_the_own_disk_and_poach_the_others():
     np.testing.assert_array_equal(wval[1], np.where(d2[0] & ~d2[1], 0.3, 1.0))
     assert (keep[2] == 1.0).all() and (wval[2] == 1.0).all()  # no cluster: untouched
     assert keep[0].sum() == 4  # the four cells around (1, 1) km
+
+
+def test_model_tables_are_built_once_and_match_the_model():
+    """build_context's model-only arrays are cached on the model, and a changed model (a new
+    instance) gets its own."""
+    import dataclasses
+    import math
+
+    from swarmsearch.core.utility import model_tables
+
+    model, obs, ctx, _, _ = small(3)
+    tb = model_tables(model)
+    assert model_tables(model) is tb
+    ctx2 = build_context(model, obs, UtilitySpec(), 4)
+    assert ctx2.step_a is ctx.step_a and ctx2.disc_pow is ctx.disc_pow
+    loop = model.step_km / (2 * math.sin(model.max_turn_rad / 2))
+    np.testing.assert_array_equal(ctx.loop_r, loop)
+    np.testing.assert_allclose(ctx.disc_pow[0], 0.2 ** np.arange(ctx.disc_pow.shape[1]))
+    faster = dataclasses.replace(model, step_km=model.step_km * 2.0)
+    assert model_tables(faster) is not tb
+    np.testing.assert_array_equal(build_context(faster, obs, UtilitySpec(), 4).step, faster.step_km)

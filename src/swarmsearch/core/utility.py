@@ -508,6 +508,69 @@ def evenly_spaced(v: np.ndarray) -> bool:
     return all(abs((b - a) - d) <= tol for a, b in zip(v[:-1], v[1:], strict=True))
 
 
+class ModelTables(NamedTuple):
+    """The parts of a decision's :class:`Context` that depend on the model only (and, for
+    ``disc_pow``, on the horizon): built once per model and kept on it (a frozen dataclass's
+    instance dictionary, like ``functools.cached_property``)."""
+
+    k: int
+    carries: np.ndarray  # [N, C] bool
+    carries_f: np.ndarray  # [N, C] float
+    cells_across: np.ndarray
+    hu: np.ndarray
+    step_factor: np.ndarray
+    step: np.ndarray
+    step_a: np.ndarray
+    loop_r: np.ndarray
+    loop_rc: np.ndarray
+    turn_abs: np.ndarray
+    half_swath: np.ndarray
+    grid: bool
+    stay: bool
+    disc_pow: dict  # horizon -> [C, looks]
+
+
+def model_tables(model: SearchModel) -> ModelTables:
+    """:class:`ModelTables` of ``model``, computed on first use."""
+    cached = model.__dict__.get("_context_tables")
+    if cached is not None:
+        return cached
+    turns = np.asarray(model.turns, dtype=float)
+    k = turns.shape[0]
+    stay = bool(getattr(model, "allow_stay", False))
+    even = turns[1:] if stay else turns  # the stay's turn is 0
+    if even.shape[0] >= 2 and not evenly_spaced(even):
+        raise ValueError("the planners need evenly spaced turns (model.turns = linspace)")
+    carries = np.ascontiguousarray(np.asarray(model.carries, dtype=bool))
+    cells_across = np.maximum(1.0, np.round(np.asarray(model.swath_km) / model.cell_km))
+    if model.footprint_kind == "cell":
+        cells_across = np.ones(model.n_uavs)
+    grid = getattr(model, "motion", "turns") != "turns"
+    hu, step_factor = kin.action_tables(k, stay)
+    step = np.asarray(model.step_km, dtype=float)
+    tables = ModelTables(
+        k=k,
+        carries=carries,
+        carries_f=carries.astype(float),
+        cells_across=cells_across,
+        hu=hu,
+        step_factor=step_factor,
+        step=step,
+        step_a=np.ascontiguousarray(step[:, None] * step_factor[None, :]),
+        loop_r=step / (2.0 * math.sin(model.max_turn_rad / 2.0)),
+        loop_rc=step / (2.0 * math.tan(model.max_turn_rad / 2.0))
+        if model.max_turn_rad < math.pi
+        else np.zeros(model.n_uavs),
+        turn_abs=np.zeros(k) if grid else np.abs(turns),
+        half_swath=np.asarray(model.swath_km, dtype=float) / 2.0,
+        grid=grid,
+        stay=stay,
+        disc_pow={},
+    )
+    model.__dict__["_context_tables"] = tables
+    return tables
+
+
 def build_context(
     model: SearchModel,
     obs: Observation,
@@ -517,11 +580,8 @@ def build_context(
     tau_lp: float = 0.5,
 ) -> Context:
     """Gather the arrays of one decision (NumPy; shared by the kernels and the reference)."""
-    turns = np.asarray(model.turns, dtype=float)
-    k = turns.shape[0]
-    even = turns[1:] if getattr(model, "allow_stay", False) else turns  # the stay's turn is 0
-    if even.shape[0] >= 2 and not evenly_spaced(even):
-        raise ValueError("the planners need evenly spaced turns (model.turns = linspace)")
+    tb = model_tables(model)
+    k = tb.k
     n = model.n_uavs
     tpm = np.asarray(obs.tpm, dtype=float)
     c, nx, ny = tpm.shape
@@ -530,14 +590,11 @@ def build_context(
     if spec.objective == "declare" and spec.explain_radius_km > 0 and obs.contacts:
         mask = mask & ~explained_cells(model, obs, spec.explain_radius_km, c, nx, ny)
     val = look_values(model, tpm, mask, regions, spec, tau_hp, tau_lp)
-    carries = np.asarray(model.carries, dtype=bool)[:, :c]
+    carries = tb.carries[:, :c]
     vflat = val.reshape(c, -1)
-    vsum = np.einsum("nk,kc->nc", carries.astype(float), vflat).reshape(n, -1)  # no BLAS
+    vsum = np.einsum("nk,kc->nc", tb.carries_f[:, :c], vflat).reshape(n, -1)  # no BLAS
     vmax = vsum.max(axis=1) if vsum.size else np.zeros(n)
-    cells_across = np.maximum(1.0, np.round(np.asarray(model.swath_km) / model.cell_km))
-    if model.footprint_kind == "cell":
-        cells_across = np.ones(n)
-    vnorm = horizon * cells_across * np.maximum(vmax, 1e-12)
+    vnorm = horizon * tb.cells_across * np.maximum(vmax, 1e-12)
     declare = spec.objective == "declare"
     n_looks = int(spec.max_looks) if declare else 1
     if declare:
@@ -580,9 +637,12 @@ def build_context(
             if key not in cache:
                 cache[key] = value_to_go(vsum[i].reshape(nx, ny), model.cell_km, spec).reshape(-1)
             phi[i] = cache[key]
-    pd = np.asarray(model.pd, dtype=float)[:c]
-    looks = horizon * model.footprint_size + 1
-    disc_pow = (1.0 - pd)[:, None] ** np.arange(looks)[None, :]
+    disc_pow = tb.disc_pow.get((horizon, c))
+    if disc_pow is None:
+        pd = np.asarray(model.pd, dtype=float)[:c]
+        looks = horizon * model.footprint_size + 1
+        disc_pow = np.ascontiguousarray((1.0 - pd)[:, None] ** np.arange(looks)[None, :])
+        tb.disc_pow[(horizon, c)] = disc_pow
     carried_layers = carries.any(axis=0)
     reg_c = regions[carried_layers] if carried_layers.any() else regions[:0]
     hpcell = (reg_c == 1).any(axis=0).reshape(-1) if reg_c.size else np.zeros(nx * ny, bool)
@@ -591,9 +651,9 @@ def build_context(
     cos_t, sin_t, joff = heading_tables(
         np.asarray(obs.uav_heading, dtype=float), model.max_turn_rad, k, horizon
     )
-    grid = getattr(model, "motion", "turns") != "turns"
-    stay = bool(getattr(model, "allow_stay", False))
-    hu, step_factor = kin.action_tables(k, stay)
+    grid = tb.grid
+    stay = tb.stay
+    hu = tb.hu
     if grid:  # exact cell offsets (√2 on a diagonal); a grid move costs no turning
         cos_t, sin_t = kin.grid_step_tables(
             np.asarray(obs.uav_heading, dtype=float), k, joff, model.motion
@@ -617,17 +677,13 @@ def build_context(
         joff=joff,
         hu=hu,
         stay_action=kin.STAY_ACTION if stay else -1,
-        turn_abs=np.zeros(k) if grid else np.abs(turns),
+        turn_abs=tb.turn_abs,
         max_turn=float(model.max_turn_rad),
         kmax=k - 1,
-        step=np.asarray(model.step_km, dtype=float),
-        step_a=np.ascontiguousarray(
-            np.asarray(model.step_km, dtype=float)[:, None] * step_factor[None, :]
-        ),
-        loop_r=np.asarray(model.step_km, dtype=float) / (2.0 * math.sin(model.max_turn_rad / 2.0)),
-        loop_rc=np.asarray(model.step_km, dtype=float) / (2.0 * math.tan(model.max_turn_rad / 2.0))
-        if model.max_turn_rad < math.pi
-        else np.zeros(n),
+        step=tb.step,
+        step_a=tb.step_a,
+        loop_r=tb.loop_r,
+        loop_rc=tb.loop_rc,
         xy0=np.ascontiguousarray(np.asarray(obs.uav_xy, dtype=float)),
         cos_t=cos_t,
         sin_t=sin_t,
@@ -635,7 +691,7 @@ def build_context(
         alive=np.asarray(obs.uav_alive, dtype=bool).copy(),
         carries=np.ascontiguousarray(carries),
         val=np.ascontiguousarray(vflat),
-        disc_pow=np.ascontiguousarray(disc_pow),
+        disc_pow=disc_pow,
         vnorm=vnorm.astype(float),
         phi=phi,
         vsum=np.ascontiguousarray(vsum),
@@ -647,7 +703,7 @@ def build_context(
         foot_kind=fk,
         foot_r=r,
         foot_size=int(model.footprint_size),
-        half_swath=np.asarray(model.swath_km, dtype=float) / 2.0,
+        half_swath=tb.half_swath,
         zeta=float(spec.terminal_share),
         turn_share=float(spec.turn_share),
         omega1=float(spec.omega1),
