@@ -7,6 +7,7 @@ from __future__ import annotations
 import itertools
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -20,6 +21,7 @@ from swarmsearch.planners.lookahead import (
     add_looks_nb,
     assign_clusters,
     beam_uav_nb,
+    declare_marginals,
     find_clusters,
     look_gain_nb,
     own_tail_nb,
@@ -89,7 +91,7 @@ def test_score_counts_own_revisits_with_diminishing_value():
     acts = np.array([1, 1, 1])
     z = np.zeros(64)
     s, nc = score_plan_nb(ctx, 0, acts, 3, val, dpow, occ_t, z, z, np.ones(16), 0.0, 1.0, thr,
-                          0.0, buf, cells, times)
+                          0.0, np.zeros((1, 1, 1)), 0.0, buf, cells, times)
     by_hand = 0.0
     for e in range(nc):
         before = int((cells[:e] == cells[e]).sum())
@@ -108,7 +110,8 @@ def test_own_tail_is_the_kernel_sum_of_the_plans_looks():
     assert abs(own_tail_nb(cells, gains, 1, 9, 8, ktab) - 0.2) < 1e-15
 
 
-def test_beam_is_exact_at_the_exhaustive_width_without_dedup():
+@pytest.mark.parametrize("w_dec", [0.0, 2.0])
+def test_beam_is_exact_at_the_exhaustive_width_without_dedup(w_dec):
     for seed in range(4):
         _, _, ctx, val, dpow = small(seed, n_uavs=2, horizon=5)
         occ_n, occ_t = empty_record(1, 64)
@@ -121,7 +124,9 @@ def test_beam_is_exact_at_the_exhaustive_width_without_dedup():
         thr[rng.integers(0, 64, 5)] = True
         stamp = np.zeros((64 + 1) * (2 * ctx.joff + 1) + 2 * ctx.joff + 1, np.int64)
         out = np.empty(5, np.int64)
-        args = (val, dpow, occ_t, tail, kp, ktab, 0.5, 0.9, thr, 0.05)
+        dtab = declare_marginals(val, np.ones_like(val, bool), np.array([0.8]), np.array([0.05]),
+                                 0.9, 4, 1.0)
+        args = (val, dpow, occ_t, tail, kp, ktab, 0.5, 0.9, thr, 0.05, dtab, w_dec)
         s, _ = beam_uav_nb(ctx, 0, 5, 3**4, *args, False, stamp, out)
         buf = np.empty(1, np.int64)
         cells = np.empty(5, np.int64)
@@ -258,3 +263,18 @@ def test_model_tables_are_built_once_and_match_the_model():
     faster = dataclasses.replace(model, step_km=model.step_km * 2.0)
     assert model_tables(faster) is not tb
     np.testing.assert_array_equal(build_context(faster, obs, UtilitySpec(), 4).step, faster.step_km)
+
+
+def test_declare_marginals_by_hand():
+    """pd 0.8, pf 0.05, threshold 0.9: from p = 0.5 one detection (odds 16) declares, so the
+    first look adds p·pd - (1 - p)·pf = 0.375 declarations net of false ones; from p = 0.05 one
+    detection gives 0.457 and two give 0.931 (declared), so the first look adds nothing and the
+    second p·pd² - (1 - p)·pf² = 0.029625."""
+    val = np.array([[0.5, 0.05, 0.0]])
+    mask = np.array([[True, True, False]])
+    d = declare_marginals(val, mask, np.array([0.8]), np.array([0.05]), 0.9, 3, 1.0)
+    assert d.shape == (1, 3, 4)
+    assert abs(d[0, 0, 0] - (0.5 * 0.8 - 0.5 * 0.05)) < 1e-12
+    assert abs(d[0, 1, 0]) < 1e-15
+    assert abs(d[0, 1, 1] - (0.05 * 0.64 - 0.95 * 0.0025)) < 1e-12
+    assert not d[0, 2].any() and not d[0, :, 3].any()

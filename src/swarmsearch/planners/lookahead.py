@@ -62,6 +62,7 @@ from ..core.utility import (
     FOOT_SWATH,
     build_context,
     cell_at,
+    declare_table_nb,
     explained_cells,
     region_weights,
     smooth_l1_nb,
@@ -125,6 +126,14 @@ class LookaheadParams(PlannerParams):
     (:func:`~swarmsearch.core.utility.region_weights`); ``none``: the posterior alone (the rules
     act through the map)."""
     threat_penalty: float = Field(default=0.05, ge=0.0, le=1e6)
+    declare_weight: float = Field(default=0.0, ge=0.0, le=1e6)
+    """Value of one expected declaration, on top of the first detections: a look that is the
+    (n+1)-th at its cell adds ``declare_weight`` x the declarations it makes more likely (exact
+    sequential Bayes over the readings of n + 1 looks against n, :func:`declare_marginals`), less
+    ``false_weight`` x the false contacts (0: first detections only)."""
+    false_weight: float = Field(default=1.0, ge=0.0, le=1e6)
+    declare_looks: int = Field(default=6, ge=1, le=32)
+    """Looks per cell the declaration term counts; later ones add nothing."""
     dedup: bool = True
     """Keep only the best prefix per end state (cell, heading) at each level."""
     warm: bool = True
@@ -204,6 +213,26 @@ def look_gain_nb(ctx, i, val, dpow, occ_t, c, n_self, t):
 
 
 @njit(cache=True)
+def decl_gain_nb(ctx, i, dtab, occ_t, c, n_self, t):
+    """The declarations UAV i's look at cell c at step t adds: sum over carried classes of
+    ``dtab[k, c, n]`` (:func:`declare_marginals`) with n the looks before it, counted as in
+    :func:`look_gain_nb`."""
+    g = 0.0
+    top = dtab.shape[2] - 1
+    slots = occ_t.shape[2]
+    for k in range(dtab.shape[0]):
+        if ctx.carries[i, k]:
+            n = n_self
+            for s in range(slots):
+                if occ_t[k, c, s] <= t:
+                    n += 1
+                else:
+                    break
+            g += dtab[k, c, min(n, top)]
+    return g
+
+
+@njit(cache=True)
 def own_tail_nb(cells, gains, n, ce, ny, ktab):
     """The part of the tail map at cell ``ce`` that the plan's own looks have taken:
     sum over its looks e of gains[e]·exp(-L1(ce, c_e) / L) (``ktab`` [d] = exp(-d·cell / L))."""
@@ -219,7 +248,7 @@ def own_tail_nb(cells, gains, n, ce, ny, ktab):
 
 @njit(cache=True)
 def score_plan_nb(ctx, i, acts, h_len, val, dpow, occ_t, tail, kp, ktab, self_w, gamma, thrcell,
-                  thr_pen, buf, cells_out, times_out):
+                  thr_pen, dtab, w_dec, buf, cells_out, times_out):
     """Score an action sequence of UAV i the way the beam does (value so far + tail at the end).
 
     Returns (score, number of look cells written to ``cells_out``); -inf when the plan breaks
@@ -263,6 +292,8 @@ def score_plan_nb(ctx, i, acts, h_len, val, dpow, occ_t, tail, kp, ktab, self_w,
             gf = look_gain_nb(ctx, i, val, dpow, occ_t, c, ns, h)
             gains[nc + f] = gf * kp[c]
             g += gf
+            if w_dec > 0.0:
+                g += w_dec * decl_gain_nb(ctx, i, dtab, occ_t, c, ns, h)
         ce = cell_at(x, y, ctx.cell, ctx.nx, ctx.ny)
         if ce >= 0 and thrcell[ce]:
             g -= thr_pen
@@ -279,7 +310,7 @@ def score_plan_nb(ctx, i, acts, h_len, val, dpow, occ_t, tail, kp, ktab, self_w,
 
 @njit(cache=True)
 def beam_uav_nb(ctx, i, h_len, width, val, dpow, occ_t, tail, kp, ktab, self_w, gamma, thrcell,
-                thr_pen, dedup, stamp, out_acts):
+                thr_pen, dtab, w_dec, dedup, stamp, out_acts):
     """Beam search of UAV i's plan (see the module docstring) into ``out_acts`` [H].
 
     Scores exactly as :func:`score_plan_nb` (its look value and own-tail terms are written out
@@ -307,6 +338,8 @@ def beam_uav_nb(ctx, i, h_len, width, val, dpow, occ_t, tail, kp, ktab, self_w, 
     hs = ctx.half_swath[i]
     ncls = val.shape[0]
     top = dpow.shape[1] - 1
+    dtop = dtab.shape[2] - 1
+    decl = w_dec > 0.0
     slots = occ_t.shape[2]
     nst = 2 * ctx.joff + 1
     anyf = False
@@ -383,19 +416,25 @@ def beam_uav_nb(ctx, i, h_len, width, val, dpow, occ_t, tail, kp, ktab, self_w, 
                     for e in range(pnc):
                         if bcells[cur, b, e] == c:
                             ns += 1
-                    gf = 0.0  # look_gain_nb, written out
+                    gf = 0.0  # look_gain_nb (and decl_gain_nb), written out
+                    gd = 0.0
                     for kc in range(ncls):
                         if carr[kc]:
                             v = val[kc, c]
-                            if v > 0.0:
+                            if v > 0.0 or decl:
                                 n = ns
                                 for sl in range(slots):
                                     if occ_t[kc, c, sl] <= lev:
                                         n += 1
                                     else:
                                         break
-                                gf += v * dpow[kc, min(n, top)]
+                                if v > 0.0:
+                                    gf += v * dpow[kc, min(n, top)]
+                                if decl:
+                                    gd += dtab[kc, c, min(n, dtop)]
                     g += gf
+                    if decl:
+                        g += w_dec * gd
                     c_cells[m, f] = c
                     c_gain[m, f] = gf * kp[c]
                 if ce >= 0 and thrcell[ce]:
@@ -531,7 +570,7 @@ def tail_nb(ctx, i, val, pd, miss_pow, occ_n, keep, lam, tail_sum, r_tail, ktab,
 @njit(cache=True)
 def fleet_plan_nb(ctx, plans, alive, h, width, passes, warm, straight, val, use_w, wval, keep,
                   pd, dpow, miss_pow, lam, tail_sum, r_tail, ktab, r_near, r_far, local_w,
-                  r_local, gamma, thrcell, thr_pen, dedup, stamp, best_scores):
+                  r_local, gamma, thrcell, thr_pen, dtab, w_dec, dedup, stamp, best_scores):
     """One decision of the fleet, UAV after UAV (Gauss-Seidel), in one compiled call.
 
     ``plans`` [N, H] holds the warm plans (the previous decision's, shifted) and receives the
@@ -559,12 +598,13 @@ def fleet_plan_nb(ctx, plans, alive, h, width, passes, warm, straight, val, use_
             continue
         work += h
         sc, nc = score_plan_nb(ctx, i, plans[i], h, val, dpow, occ_t, zero_tail, zero_tail,
-                               ktab0, 0.0, 1.0, thrcell, 0.0, buf, cells[i], times[i])
+                               ktab0, 0.0, 1.0, thrcell, 0.0, dtab, 0.0, buf, cells[i], times[i])
         if not np.isfinite(sc):
             plans[i, :] = straight
             work += h
             sc, nc = score_plan_nb(ctx, i, plans[i], h, val, dpow, occ_t, zero_tail, zero_tail,
-                                   ktab0, 0.0, 1.0, thrcell, 0.0, buf, cells[i], times[i])
+                                   ktab0, 0.0, 1.0, thrcell, 0.0, dtab, 0.0, buf, cells[i],
+                                   times[i])
             if not np.isfinite(sc):
                 nc = 0
         ncells[i] = nc
@@ -586,21 +626,23 @@ def fleet_plan_nb(ctx, plans, alive, h, width, passes, warm, straight, val, use_
                                                tail_sum, r_tail, ktab, r_near, r_far, local_w,
                                                r_local)
             s_beam, sc_n = beam_uav_nb(ctx, i, h, width, vi, dpow, occ_t, tail, kp, ktab_i,
-                                       self_w, gamma, thrcell, thr_pen, dedup, stamp, out)
+                                       self_w, gamma, thrcell, thr_pen, dtab, w_dec, dedup, stamp,
+                                       out)
             scored += sc_n
             choice[:] = out
             s_best = s_beam
             if warm:
                 s_warm, _ = score_plan_nb(ctx, i, plans[i], h, vi, dpow, occ_t, tail, kp, ktab_i,
-                                          self_w, gamma, thrcell, thr_pen, buf, cells[i],
-                                          times[i])
+                                          self_w, gamma, thrcell, thr_pen, dtab, w_dec, buf,
+                                          cells[i], times[i])
                 scored += h
                 if s_warm >= s_beam:
                     choice[:] = plans[i]
                     s_best = s_warm
             work += h
             sc, nc = score_plan_nb(ctx, i, choice, h, val, dpow, occ_t, zero_tail, zero_tail,
-                                   ktab0, 0.0, 1.0, thrcell, 0.0, buf, cells[i], times[i])
+                                   ktab0, 0.0, 1.0, thrcell, 0.0, dtab, 0.0, buf, cells[i],
+                                   times[i])
             if not np.isfinite(sc):
                 nc = 0
             plans[i, :] = choice
@@ -681,13 +723,18 @@ class LookaheadPlanner(Planner):
         alive = np.asarray(obs.uav_alive, dtype=bool)
         keep, wval = self._allocate(ctx, obs, val, pd, alive)
         lam, tail_sum, r_tail, ktab, r_near, r_far, local_w, r_local = self._tail_spec(ctx)
+        w_dec = float(p.declare_weight)  # type: ignore[attr-defined]
+        dtab = (declare_marginals(val, mask, pd, np.asarray(m.pf, dtype=float)[:ncls],
+                                  m.confirm_threshold, int(p.declare_looks),  # type: ignore[attr-defined]
+                                  float(p.false_weight))  # type: ignore[attr-defined]
+                if w_dec > 0.0 else np.zeros((ncls, 1, 1)))
         best_scores = np.full(n, np.nan)
         warm = bool(p.warm and self._prev is not None)  # type: ignore[attr-defined]
         scored, work = fleet_plan_nb(
             ctx, plans, alive, h, width, int(p.passes), warm, m.straight_action,  # type: ignore[attr-defined]
             val, wval is not None, keep if wval is None else wval, keep, pd, dpow, miss_pow,
             lam, tail_sum, r_tail, ktab, r_near, r_far, local_w, r_local,
-            float(p.discount), thrcell, float(p.threat_penalty), bool(p.dedup),  # type: ignore[attr-defined]
+            float(p.discount), thrcell, float(p.threat_penalty), dtab, w_dec, bool(p.dedup),  # type: ignore[attr-defined]
             self._stamp, best_scores,
         )
         self._prev = plans.copy()
@@ -793,6 +840,19 @@ class LookaheadPlanner(Planner):
         ktab = np.exp(-np.arange(ctx.nx + ctx.ny) * cell / km)
         return (float(p.tail_weight), p.tail_kernel == "sum", r(km), ktab,  # type: ignore[attr-defined]
                 r(p.tail_near_km), r(p.tail_far_km), float(p.local_weight), r(p.local_km))  # type: ignore[attr-defined]
+
+
+def declare_marginals(val, mask, pd, pf, thr: float, looks: int, false_weight: float):
+    """[C, ncell, looks + 1]: the expected declarations the (n+1)-th look at a cell adds to n
+    looks (n = 0..looks-1; the last entry 0): p·ΔA(n) - false_weight·(1 - p)·ΔB(n), with A and
+    B the chances that n looks' readings take the cell's posterior across the confirmation
+    threshold with a target there and without (:func:`~swarmsearch.core.utility.declare_table_nb`,
+    the declare objective's exact sequential Bayes), p the cell's look value ``val``."""
+    v = declare_table_nb(np.ascontiguousarray(val), np.ascontiguousarray(mask), pd, pf, float(thr),
+                         int(looks), 1.0, 0.0, float(false_weight))
+    out = np.zeros((v.shape[0], v.shape[1], looks + 1))
+    out[:, :, :looks] = np.diff(v, axis=2)
+    return out
 
 
 def find_clusters(g: np.ndarray, cell_km: float, scale_km: float, radius_km: float, most: int):
