@@ -278,3 +278,89 @@ def test_declare_marginals_by_hand():
     assert abs(d[0, 1, 0]) < 1e-15
     assert abs(d[0, 1, 1] - (0.05 * 0.64 - 0.95 * 0.0025)) < 1e-12
     assert not d[0, 2].any() and not d[0, :, 3].any()
+
+
+@settings(max_examples=20, deadline=None)
+@given(st.integers(0, 10_000), st.integers(1, 2), st.booleans(), st.booleans(),
+       st.sampled_from([0.0, 1.5]))
+def test_fleet_plan_is_the_uav_after_uav_loop_of_its_kernels(seed, passes, warm, use_w, w_dec):
+    """fleet_plan_nb against the same allocation written as Python calls of its kernels (the
+    planner's loop before it was compiled): same plans, scores, children and work."""
+    from swarmsearch.planners.lookahead import fleet_plan_nb, tail_nb
+
+    _, _, ctx, val, dpow = small(seed, n_uavs=3, horizon=5)
+    rng = np.random.default_rng(seed)
+    h, width, n, ncell = 5, 4, 3, 64
+    plans0 = rng.integers(0, 3, (n, h))
+    alive = np.array([True, rng.random() < 0.7, True])
+    pd = np.array([0.8])
+    miss_pow = (1.0 - pd)[:, None] ** np.arange(n * h + 2)[None]
+    keep = (rng.random((n, ncell)) < 0.8).astype(float)
+    wval = np.where(rng.random((n, ncell)) < 0.3, 0.3, 1.0)
+    ktab = np.exp(-np.arange(16) * 0.5 / 4.0)
+    tl = (0.5, True, float(np.exp(-0.5 / 4.0)), ktab, 0.5, 0.9, 0.0, 0.6)
+    thr = np.zeros(ncell, bool)
+    thr[rng.integers(0, ncell, 4)] = True
+    dtab = declare_marginals(val, np.ones_like(val, bool), pd, np.array([0.05]), 0.9, 4, 1.0)
+    nst = ncell * (2 * ctx.joff + 1) + 2 * ctx.joff + 1
+
+    plans = plans0.copy()
+    best = np.full(n, np.nan)
+    got = fleet_plan_nb(ctx, plans, alive, h, width, passes, warm, 1, val, use_w, wval, keep, pd,
+                        dpow, miss_pow, *tl, 0.95, thr, 0.05, dtab, w_dec, True,
+                        np.zeros(nst, np.int64), best)
+
+    # the reference: the same steps, one kernel call at a time
+    ref = plans0.copy()
+    cells = np.full((n, h), -1, np.int64)
+    times = np.zeros((n, h), np.int64)
+    ncells = np.zeros(n, np.int64)
+    occ_n, occ_t = empty_record(1, ncell)
+    buf = np.empty(1, np.int64)
+    z = np.zeros(ncell)
+    work = 0
+
+    def record(i, plan):
+        sc, nc = score_plan_nb(ctx, i, plan, h, val, dpow, occ_t, z, z, np.ones(16), 0.0, 1.0,
+                               thr, 0.0, dtab, 0.0, buf, cells[i], times[i])
+        return int(nc) if np.isfinite(sc) else -1
+
+    for i in range(n):
+        if alive[i]:
+            work += h
+            nc = record(i, ref[i])
+            if nc < 0:
+                ref[i] = 1
+                work += h
+                nc = max(0, record(i, ref[i]))
+            ncells[i] = nc
+            add_looks_nb(ctx, occ_n, occ_t, i, cells[i], times[i], nc, 1)
+    scored = 0
+    ref_best = np.full(n, np.nan)
+    out = np.empty(h, np.int64)
+    stamp = np.zeros(nst, np.int64)
+    for _ in range(passes):
+        for i in range(n):
+            if not alive[i]:
+                continue
+            add_looks_nb(ctx, occ_n, occ_t, i, cells[i], times[i], ncells[i], -1)
+            vi = val * wval[i][None, :] if use_w else val
+            tail, kp, kt, sw = tail_nb(ctx, i, vi, pd, miss_pow, occ_n, keep, *tl)
+            s_b, k_b = beam_uav_nb(ctx, i, h, width, vi, dpow, occ_t, tail, kp, kt, sw, 0.95, thr,
+                                   0.05, dtab, w_dec, True, stamp, out)
+            scored += k_b
+            choice, s_best = out.copy(), s_b
+            if warm:
+                s_w, _ = score_plan_nb(ctx, i, ref[i], h, vi, dpow, occ_t, tail, kp, kt, sw, 0.95,
+                                       thr, 0.05, dtab, w_dec, buf, cells[i], times[i])
+                scored += h
+                if s_w >= s_b:
+                    choice, s_best = ref[i].copy(), s_w
+            work += h
+            ncells[i] = max(0, record(i, choice))
+            ref[i] = choice
+            ref_best[i] = s_best
+            add_looks_nb(ctx, occ_n, occ_t, i, cells[i], times[i], ncells[i], 1)
+    np.testing.assert_array_equal(plans, ref)
+    np.testing.assert_array_equal(best, ref_best)
+    assert got == (scored, work)
