@@ -322,7 +322,8 @@ def test_reproduce_end_to_end_on_tiny_settings(tmp_path):
         **{(s, p): 30 for s in ("paper-s1", "paper-s2") for p in ("greedy", "random", "oracle")},
         **{(s, p): 4 for s in ("paper-s3", "paper-s3-norules") for p in default_s3_planners()},
     }
-    assert default_s3_planners() == [p3, "oracle"]
+    assert default_s3_planners() == [p3, "lookahead", "oracle"]
+    assert default_s3_planners(["greedy", "oracle"]) == ["greedy", "oracle"]
     steps = st.read_steps()
     episodes = st.read_episodes()
     d = pd.read_csv(out / "tables" / "discovery_paper-s1.csv")
@@ -347,7 +348,7 @@ def test_reproduce_end_to_end_on_tiny_settings(tmp_path):
     assert {"paper-s3", "paper-s3-norules"} <= set(b.scenario)
     e = pd.read_csv(out / "tables" / "rules_effect.csv")
     assert set(e[e.on == "paper-s2"].planner) == {"greedy", "random", "oracle"}
-    assert set(e[e.on == "paper-s3"].planner) == {p3, "oracle"}
+    assert set(e[e.on == "paper-s3"].planner) == {p3, "lookahead", "oracle"}
     assert "`paper-s3`: by step" in md
     run = json.loads((out / "store" / "run.json").read_text())
     assert run["scenarios"]["paper-s3"]["steps"] == 30

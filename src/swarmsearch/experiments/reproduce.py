@@ -3,8 +3,8 @@
 * ``paper-s1`` and ``paper-s2`` with every registered planner (the paper's RI-MAC, MAC, ABC and
   PSO when registered, and the classical references), 500 runs by default;
 * ``paper-s3`` and its rules-off twin ``paper-s3-norules`` (Fig. 9) with RI-MAC when registered,
-  else greedy, and the oracle (the bound the report sets beside the paper's "all 20 by step
-  120"), 150 runs by default.
+  else greedy, our ``lookahead`` (the paper's planner against ours on 20 targets) and the oracle
+  (the bound the report sets beside the paper's "all 20 by step 120"), 150 runs by default.
 """
 
 from __future__ import annotations
@@ -44,9 +44,10 @@ def s3_planner(available: Sequence[str] | None = None) -> str:
 
 
 def default_s3_planners(available: Sequence[str] | None = None) -> list[str]:
-    """Scenario 3's planners: :func:`s3_planner` and the oracle bound when registered."""
+    """Scenario 3's planners: :func:`s3_planner`, then ``lookahead`` and the oracle bound when
+    registered."""
     names = list(available if available is not None else planner_names())
-    return [s3_planner(names)] + (["oracle"] if "oracle" in names else [])
+    return [s3_planner(names)] + [p for p in ("lookahead", "oracle") if p in names]
 
 
 def missing_paper_planners(available: Sequence[str] | None = None) -> list[str]:
