@@ -518,7 +518,6 @@ class ModelTables(NamedTuple):
     carries_f: np.ndarray  # [N, C] float
     cells_across: np.ndarray
     hu: np.ndarray
-    step_factor: np.ndarray
     step: np.ndarray
     step_a: np.ndarray
     loop_r: np.ndarray
@@ -554,7 +553,6 @@ def model_tables(model: SearchModel) -> ModelTables:
         carries_f=carries.astype(float),
         cells_across=cells_across,
         hu=hu,
-        step_factor=step_factor,
         step=step,
         step_a=np.ascontiguousarray(step[:, None] * step_factor[None, :]),
         loop_r=step / (2.0 * math.sin(model.max_turn_rad / 2.0)),

@@ -193,22 +193,28 @@ NEVER = 1 << 30
 
 
 @njit(cache=True)
+def looks_before_nb(occ_t, k, c, n_self, t):
+    """Looks of class k at cell c before a look at step t: the plan's own earlier ``n_self`` and
+    the other UAVs' recorded looks at steps <= t (``occ_t`` slots are sorted)."""
+    n = n_self
+    for s in range(occ_t.shape[2]):
+        if occ_t[k, c, s] <= t:
+            n += 1
+        else:
+            break
+    return n
+
+
+@njit(cache=True)
 def look_gain_nb(ctx, i, val, dpow, occ_t, c, n_self, t):
     """Value of UAV i's look at cell c at step t: sum over carried classes of
     p·pd·(1 - pd)^(looks before it), the chance it is the first to detect a target there; the
     looks before it are this plan's earlier ones and the other UAVs' looks at steps <= t."""
     g = 0.0
     top = dpow.shape[1] - 1
-    slots = occ_t.shape[2]
     for k in range(val.shape[0]):
         if ctx.carries[i, k] and val[k, c] > 0.0:
-            n = n_self
-            for s in range(slots):
-                if occ_t[k, c, s] <= t:
-                    n += 1
-                else:
-                    break
-            g += val[k, c] * dpow[k, min(n, top)]
+            g += val[k, c] * dpow[k, min(looks_before_nb(occ_t, k, c, n_self, t), top)]
     return g
 
 
@@ -219,16 +225,9 @@ def decl_gain_nb(ctx, i, dtab, occ_t, c, n_self, t):
     :func:`look_gain_nb`."""
     g = 0.0
     top = dtab.shape[2] - 1
-    slots = occ_t.shape[2]
     for k in range(dtab.shape[0]):
         if ctx.carries[i, k]:
-            n = n_self
-            for s in range(slots):
-                if occ_t[k, c, s] <= t:
-                    n += 1
-                else:
-                    break
-            g += dtab[k, c, min(n, top)]
+            g += dtab[k, c, min(looks_before_nb(occ_t, k, c, n_self, t), top)]
     return g
 
 
@@ -612,7 +611,7 @@ def fleet_plan_nb(ctx, plans, alive, h, width, passes, warm, straight, val, use_
     scored = 0
     out = np.empty(h, dtype=np.int64)
     choice = np.empty(h, dtype=np.int64)
-    vi = val.copy()
+    vi = val.copy() if use_w else val  # the UAV's poach-weighted look values
     for _ in range(passes):
         for i in range(n):
             if not alive[i]:
