@@ -385,8 +385,9 @@ class RIMACPlanner(AntColonyPlanner):
             eta = revenue_heuristic(self, obs, ctx, p.eta_floor, p.eta_smooth)
             margin = p.eta_floor
         # the rule and threat maps change only when a rule fires or a contact is declared:
-        # kept for the episode until then (issue 10's per-episode preparation)
-        key = (hash(np.asarray(obs.regions).tobytes()), hash(ctx.threats.tobytes()))
+        # kept for the episode until then (issue 10's per-episode preparation); _search has
+        # just keyed this decision's regions
+        key = (self._regions_key, hash(ctx.threats.tobytes()))
         if self._static_key != key:
             self._static_key = key
             lam = self._lambda(ctx, obs)

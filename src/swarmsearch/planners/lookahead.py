@@ -668,6 +668,7 @@ class LookaheadPlanner(Planner):
         self._prev: np.ndarray | None = None
         self._stamp: np.ndarray | None = None
         self._assigned: np.ndarray | None = None
+        self._consts: tuple | None = None
 
     def plan_horizon(self) -> int:
         return int(self.params.horizon)  # type: ignore[attr-defined]
@@ -706,11 +707,8 @@ class LookaheadPlanner(Planner):
             w = region_weights(np.asarray(obs.regions), m.tau_hp, m.tau_lp, p.rule_terms)  # type: ignore[attr-defined]
             val = val * w.reshape(ncls, -1)
         val = np.ascontiguousarray(val)
-        pd = np.asarray(m.pd, dtype=float)[:ncls]
-        fs = max(1, m.footprint_size)
-        looks = n * h * fs + 2
-        miss_pow = (1.0 - pd)[:, None] ** np.arange(looks)[None]
-        dpow = np.ascontiguousarray(pd[:, None] * miss_pow)
+        pd, miss_pow, dpow, tail = self._constants(ctx, ncls)
+        lam, tail_sum, r_tail, ktab, r_near, r_far, local_w, r_local = tail
         thrcell = threat_cells(obs.threats, m.cell_km, ctx.nx, ctx.ny)
         nst = ncell * (2 * ctx.joff + 1) + 2 * ctx.joff + 1
         if self._stamp is None or self._stamp.shape[0] < nst:
@@ -721,7 +719,6 @@ class LookaheadPlanner(Planner):
             plans = shift_plan(self._prev, m.straight_action)
         alive = np.asarray(obs.uav_alive, dtype=bool)
         keep, wval = self._allocate(ctx, obs, val, pd, alive)
-        lam, tail_sum, r_tail, ktab, r_near, r_far, local_w, r_local = self._tail_spec(ctx)
         w_dec = float(p.declare_weight)  # type: ignore[attr-defined]
         dtab = (declare_marginals(val, mask, pd, np.asarray(m.pf, dtype=float)[:ncls],
                                   m.confirm_threshold, int(p.declare_looks),  # type: ignore[attr-defined]
@@ -823,6 +820,19 @@ class LookaheadPlanner(Planner):
         r2 = float(p.cluster_radius_km) ** 2  # type: ignore[attr-defined]
         cluster_shares_nb(owner, peaks, nx, ny, cell, r2, float(p.poach_share), keep, wval)  # type: ignore[attr-defined]
         return keep, wval
+
+    def _constants(self, ctx, ncls: int) -> tuple:
+        """What a decision reads that depends on the model and the parameters only, built on
+        the first decision and kept: (pd [C], miss_pow [C, L] = (1 - pd)^n, dpow = pd·miss_pow,
+        :meth:`_tail_spec`), L = N·H·F + 2 the most looks a cell can get in one decision."""
+        if self._consts is None:
+            m = self.model
+            pd = np.asarray(m.pd, dtype=float)[:ncls]
+            looks = m.n_uavs * int(self.params.horizon) * max(1, m.footprint_size) + 2  # type: ignore[attr-defined]
+            miss_pow = (1.0 - pd)[:, None] ** np.arange(looks)[None]
+            self._consts = (pd, miss_pow, np.ascontiguousarray(pd[:, None] * miss_pow),
+                            self._tail_spec(ctx))
+        return self._consts
 
     def _tail_spec(self, ctx) -> tuple:
         """The value beyond the horizon, as :func:`tail_nb` reads it: (lam, sum kernel?, r of
