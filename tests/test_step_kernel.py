@@ -70,6 +70,9 @@ def test_compiled_step_equals_reference_variants():
         {"threats.loss_prob": 0.5, "threats.radius_km": 3.0, "fleet.min_separation_km": 2.0},
         {"tpm.diffusion_speed_kmh": 0.0, "threats.enabled": False},
         {"tpm.confirm_threshold": 0.2},  # false and duplicate contacts, many rule firings
+        {"tpm.prediction": "diffusion", "tpm.update": "independent"},  # before issue 8's belief
+        # fast targets (several substeps), a wide exclusion block, 5 headings
+        {"tpm.diffusion_speed_kmh": 150.0, "tpm.exclusion_cells": 2, "tpm.heading_bins": 5},
     ]
     kinds: set[str] = set()
     lost = 0
@@ -217,9 +220,11 @@ def test_likelihood_powers_by_multiplication():
 @given(
     nx=st.integers(6, 30), ny=st.integers(6, 30), n=st.integers(1, 7),
     seed=st.integers(0, 10_000), thr=st.floats(0.15, 0.95), swath=st.booleans(),
-    paper=st.booleans(), xs=st.lists(st.floats(0.1, 0.9), min_size=7, max_size=7),
+    paper=st.sampled_from(["paper", "diffusion", "headings"]),
+    excl=st.integers(0, 2), xs=st.lists(st.floats(0.1, 0.9), min_size=7, max_size=7),
 )
-def test_compiled_step_equals_reference_on_random_worlds(nx, ny, n, seed, thr, swath, paper, xs):
+def test_compiled_step_equals_reference_on_random_worlds(nx, ny, n, seed, thr, swath, paper, excl,
+                                                         xs):
     """Odd grids, crowded fleets (several looks at a cell in one step), swaths, eq 6, random
     thresholds: the two steps stay identical under random actions."""
     from hypothesis import assume
@@ -230,7 +235,8 @@ def test_compiled_step_equals_reference_on_random_worlds(nx, ny, n, seed, thr, s
     w, h = nx * cell, ny * cell
     upd = {
         "area.nx": nx, "area.ny": ny, "area.width_km": w, "area.height_km": h,
-        "tpm.confirm_threshold": thr, "tpm.prediction": "paper" if paper else "diffusion",
+        "tpm.confirm_threshold": thr, "tpm.prediction": paper,
+        "tpm.update": "exclusive" if excl else "independent", "tpm.exclusion_cells": max(1, excl),
         "formations": [{"start_km": (0.5 * w, 0.5 * h), "speed_kmh": 3.0,
                         "members": [{"target_class": "surface"},
                                     {"target_class": "subsurface", "distance_km": 0.5,

@@ -42,13 +42,22 @@ def check_trace(tr: dict, summary: dict) -> None:
                         miss[c, m, n] += 1
                     else:
                         assert not tr["carries"][i, c]
+        r = int(tr["exclusion_cells"])
+        nx_, ny_ = pred.shape[1:]
         for c in range(C):
+            # np.nonzero walks the cells in m * ny + n order, the exclusive update's order
             for m, n in zip(*np.nonzero(det[c] + miss[c]), strict=True):
-                p = pred[c, m, n]
+                p = expect[c, m, n]
                 l1 = pd[c] ** det[c, m, n] * (1 - pd[c]) ** miss[c, m, n]
                 l0 = pf[c] ** det[c, m, n] * (1 - pf[c]) ** miss[c, m, n]
-                expect[c, m, n] = p * l1 / (p * l1 + (1 - p) * l0)
-        np.testing.assert_allclose(post, expect, rtol=1e-10, atol=1e-14)
+                z = p * l1 + (1 - p) * l0
+                own = p * l1 / z
+                if r:  # tpm.update = "exclusive": the block's other cells are scaled by l0 / z
+                    for mm in range(max(0, m - r), min(nx_, m + r + 1)):
+                        for nn in range(max(0, n - r), min(ny_, n + r + 1)):
+                            expect[c, mm, nn] = min(expect[c, mm, nn] * l0 / z, 1 - own)
+                expect[c, m, n] = own
+        np.testing.assert_allclose(post, expect, rtol=1e-9, atol=1e-14)
     # --- UAV kinematics: speed, turn, airspace
     xy, hd, alive = tr["uav_xy"], tr["uav_heading"], tr["uav_alive"]
     step = tr["speed_kmh"] * tr["dt_s"] / 3600.0

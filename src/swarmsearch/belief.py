@@ -2,8 +2,9 @@
 
 :class:`BeliefMap` holds the TPM layers and applies the simulator's own functions to them —
 the motion prediction of ``tpm.prediction`` (:func:`~swarmsearch.core.tpm.predict_diffusion`,
-:func:`~swarmsearch.core.tpm.predict_paper`) and the Bayes update of eq 7 / eq 11
-(:func:`~swarmsearch.core.sensing.bayes_update_sparse`) — so a loop around a simulator of your
+:func:`~swarmsearch.core.tpm.predict_headings`, :func:`~swarmsearch.core.tpm.predict_paper`) and
+the Bayes update of ``tpm.update`` (eq 7 / eq 11 cell by cell, or the exclusive update;
+:func:`~swarmsearch.core.sensing.bayes_update_sparse`) — so a loop around a simulator of your
 own is: observe → ``update`` → :func:`swarmsearch.plan` → act → ``predict``.
 
 >>> import numpy as np, swarmsearch
@@ -23,9 +24,16 @@ from typing import Any
 import numpy as np
 
 from .core import sensing
-from .core.tpm import diffusion_rate, predict_diffusion, predict_paper
+from .core.tpm import (
+    diffusion_rate,
+    heading_courant,
+    predict_diffusion,
+    predict_headings,
+    predict_paper,
+)
 
-PREDICTIONS = ("diffusion", "paper", "none")
+PREDICTIONS = ("diffusion", "headings", "paper", "none")
+UPDATES = ("independent", "exclusive")
 
 
 def _prob(name: str, v: Any, c: int) -> np.ndarray:
@@ -52,10 +60,16 @@ class BeliefMap:
             detection with pf = 0 confirms it.
         prediction: ``diffusion`` (the default motion model: a share ``diffusion`` of each
             cell's probability moves to its 4 neighbours per step, the edge reflecting),
-            ``paper`` (eq 6: unsensed cells decay, p ← tau1·p) or ``none`` (static targets).
+            ``headings`` (the simulator's default: targets keep one of ``heading_bins``
+            unknown headings at ``target_speed_kmh``; needs ``dt_s``), ``paper`` (eq 6:
+            unsensed cells decay, p ← tau1·p) or ``none`` (static targets).
         diffusion: the share that moves per step; or give ``target_speed_kmh`` and ``dt_s``
             (with ``cell_km``) and it is (4/π)·v·dt/cell, as the simulator derives it.
         tau1: eq 6's decay for ``prediction="paper"``.
+        update: ``independent`` (default: eq 7 / 11, each read cell on its own) or
+            ``exclusive`` (the simulator's default: at most one target per block of
+            ``exclusion_cells`` around a read cell, so a miss on a hot cell raises its
+            neighbours; docs/model.md).
 
     Attributes:
         layers: [C, nx, ny] the current map.  map: the same, [nx, ny] for a single layer.
@@ -73,6 +87,9 @@ class BeliefMap:
         dt_s: float | None = None,
         cell_km: float = 0.5,
         tau1: float = 0.999,
+        heading_bins: int = 8,
+        update: str = "independent",
+        exclusion_cells: int = 1,
     ) -> None:
         try:
             p = np.array(prior, dtype=float)
@@ -111,6 +128,22 @@ class BeliefMap:
             raise ValueError(f"diffusion must be a share in [0, 1] per step, got {diffusion!r}")
         if not (isinstance(tau1, int | float) and 0.0 <= tau1 <= 1.0):
             raise ValueError(f"tau1 must be in [0, 1], got {tau1!r}")
+        if update not in UPDATES:
+            raise ValueError(f"update must be one of {', '.join(UPDATES)}, got {update!r}")
+        if not (isinstance(exclusion_cells, int) and 1 <= exclusion_cells <= 5):
+            raise ValueError(f"exclusion_cells must be an integer in 1..5, got {exclusion_cells!r}")
+        self._courant = np.zeros((1, 2))
+        self._headings: np.ndarray | None = None
+        if prediction == "headings":
+            if target_speed_kmh is None or dt_s is None:
+                raise ValueError("prediction='headings' needs target_speed_kmh and dt_s")
+            if not (isinstance(heading_bins, int) and 2 <= heading_bins <= 64):
+                raise ValueError(f"heading_bins must be an integer in 2..64, got {heading_bins!r}")
+            self._courant = heading_courant(float(target_speed_kmh), float(dt_s), float(cell_km),
+                                            heading_bins)
+            self._headings = np.repeat(p[:, None] / heading_bins, heading_bins, axis=1)
+        self.update_rule = update
+        self.exclusion = exclusion_cells if update == "exclusive" else 0
         self.prediction = prediction
         self.diffusion = float(diffusion)
         self.tau1 = float(tau1)
@@ -137,12 +170,17 @@ class BeliefMap:
     def predict(self, sensed: Any = None) -> BeliefMap:
         """Move the map one step forward in time (the targets move).
 
-        ``diffusion``: :func:`~swarmsearch.core.tpm.predict_diffusion`.  ``paper`` (eq 6): cells
+        ``diffusion``: :func:`~swarmsearch.core.tpm.predict_diffusion`.  ``headings``:
+        :func:`~swarmsearch.core.tpm.predict_headings` (the per-heading shares are kept between
+        calls, and follow any change you make to ``layers``).  ``paper`` (eq 6): cells
         not in ``sensed`` (the [R, 2] cells about to be read this step, or a [C, nx, ny] mask)
         decay by tau1.  ``none``: unchanged.  Returns ``self``.
         """
         if self.prediction == "diffusion":
             self.layers = predict_diffusion(self.layers, self.diffusion)
+        elif self.prediction == "headings":
+            assert self._headings is not None
+            self.layers = predict_headings(self.layers, self._headings, self._courant)
         elif self.prediction == "paper":
             mask = np.zeros(self.layers.shape, dtype=bool)
             if sensed is not None:
@@ -156,7 +194,8 @@ class BeliefMap:
         return self
 
     def update(self, cells: Any, readings: Any) -> BeliefMap:
-        """Bayes update on the step's readings (eq 7 for a detection, eq 11 for none).
+        """Bayes update on the step's readings (eq 7 for a detection, eq 11 for none; with
+        ``update="exclusive"`` the read cells' neighbours too).
 
         Args:
             cells: [R, 2] cells (m, n) read this step (a cell may appear several times: the
@@ -187,7 +226,8 @@ class BeliefMap:
         if self._powers is None or self._powers.shape[2] < len(cl) + 1:
             self._powers = sensing.likelihood_powers(self.pd, self.pf, max(len(cl), 64))
         self.layers = sensing.bayes_update_sparse(
-            self.layers, cl[None], r[None].astype(np.int8), self.pd, self.pf, self._powers
+            self.layers, cl[None], r[None].astype(np.int8), self.pd, self.pf, self._powers,
+            exclusion=self.exclusion,
         )
         return self
 

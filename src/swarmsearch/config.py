@@ -373,13 +373,24 @@ class PriorSpec(_Frozen):
 class TPMSpec(_Frozen):
     """TPM prediction and contact declaration (eq 6, Sec. 2.2 steps 1-4)."""
 
-    prediction: Literal["diffusion", "paper"] = "diffusion"
+    prediction: Literal["headings", "diffusion", "paper"] = "headings"
     """``paper``: unsensed cells p <- tau1·p (eq 6).  ``diffusion``: a motion model matching the
-    targets' speed moves probability to the 4-neighbours (see docs/model.md)."""
+    targets' speed moves probability to the 4-neighbours.  ``headings``: targets keep a heading
+    the searcher does not know; each of ``heading_bins`` headings' share moves straight at the
+    speed (see docs/model.md)."""
+    heading_bins: Annotated[int, Field(ge=2, le=64)] = 8
+    """Headings of the ``headings`` prediction (uniform on the circle)."""
     tau1: Prob = 0.999
     confirm_threshold: Annotated[float, finite(gt=0.0, lt=1.0)] = 0.9
     diffusion_speed_kmh: Annotated[float, finite(ge=0.0, le=1000.0, unit="km/h")] | None = None
-    """Speed used by the diffusion model; default: the fastest formation's speed."""
+    """Speed used by the diffusion and headings models; default: the fastest formation's speed."""
+    update: Literal["exclusive", "independent"] = "exclusive"
+    """How a cell's readings update the map.  ``independent`` (eq 7, 11 as the paper writes
+    them): each sensed cell on its own.  ``exclusive``: as if at most one target of the class lay
+    in the block of ``exclusion_cells`` around the sensed cell, so a miss on a hot cell raises
+    its neighbours (the target has moved) and a detection lowers them (docs/model.md)."""
+    exclusion_cells: Annotated[int, Field(ge=1, le=5)] = 1
+    """Half-width in cells of the exclusive update's block (1: the 3 x 3 block)."""
 
 
 # --------------------------------------------------------------------------- rules

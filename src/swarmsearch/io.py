@@ -72,6 +72,7 @@ def trace_arrays(res: EpisodeResult) -> dict[str, np.ndarray]:
     out["airspace_km"] = np.array(m.airspace, dtype=float)
     out["pd"] = m.pd.copy()
     out["pf"] = m.pf.copy()
+    out["exclusion_cells"] = np.int64(sim._exclusion)
     out["carries"] = m.carries.copy()
     out["found_by_step"] = sim.found_series.copy()
     out["first_found_step"] = sim.first_found.copy()

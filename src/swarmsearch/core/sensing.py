@@ -138,6 +138,42 @@ def reading_counts(
     return det, miss
 
 
+def exclusive_update(
+    p: np.ndarray, det: np.ndarray, miss: np.ndarray, powers: np.ndarray, r: int
+) -> None:
+    """The exclusive Bayes update of one class layer, in place (``tpm.update = "exclusive"``).
+
+    For each cell a with readings, in increasing ``m * ny + n`` order: with the step's
+    likelihoods L1 = pd^d (1-pd)^m (a target at a) and L0 = pf^d (1-pf)^m (none there) and
+    Z = p_a L1 + (1 - p_a) L0, the cell becomes p_a L1 / Z (eq 7 / 11) and every other cell c of
+    the (2r + 1)² block around a becomes min(p_c L0 / Z, 1 - p_a'): Bayes' rule when the block
+    holds at most one target, so that "the target is at a" and "it is at c" exclude each other
+    (the cap keeps that exclusion where the map's cells sum to more than one, and keeps a
+    neighbour off the absorbing value 1).  A miss
+    on a hot cell moves its belief to the neighbours the target may have moved to; a detection
+    takes it from them.  Z = 0 (a reading impossible under the map) leaves the block as it was.
+
+    Args:
+        p: [nx, ny] the predicted layer, updated in place.  det, miss: [nx, ny] counts.
+        powers: [4, n + 1] the class's :func:`likelihood_powers` row.
+    """
+    nx, ny = p.shape
+    for lin in np.flatnonzero((det + miss).ravel() > 0).tolist():
+        m, q = divmod(lin, ny)
+        d, ms = int(det[m, q]), int(miss[m, q])
+        l1 = powers[0, d] * powers[1, ms]
+        l0 = powers[2, d] * powers[3, ms]
+        pa = p[m, q]
+        z = pa * l1 + (1.0 - pa) * l0
+        if not z > 0.0:
+            continue
+        f = l0 / z
+        own = min(max(pa * l1 / z, 0.0), 1.0)
+        blk = p[max(0, m - r):min(nx, m + r + 1), max(0, q - r):min(ny, q + r + 1)]
+        np.minimum(blk * f, 1.0 - own, out=blk)
+        p[m, q] = own
+
+
 def bayes_update(
     p: np.ndarray, det: np.ndarray, miss: np.ndarray, pd: np.ndarray, pf: np.ndarray
 ) -> np.ndarray:
@@ -168,11 +204,18 @@ def bayes_update_sparse(
     pd: np.ndarray,
     pf: np.ndarray,
     powers: np.ndarray | None = None,
+    exclusion: int = 0,
 ) -> np.ndarray:
     """:func:`bayes_update` computed only on the cells that got readings.
 
     The likelihoods come from :func:`likelihood_powers` (``powers``, built here when not given),
     so the result equals the compiled step's bit for bit, and :func:`bayes_update` to a few ulp.
+
+    ``exclusion = r > 0`` is the ``tpm.update = "exclusive"`` reading (docs/model.md): a sensed
+    cell's readings are weighed as if at most one target of the class lies in the
+    (2r + 1) x (2r + 1) block around it, so the block's other cells are scaled by L0 / Z
+    (:func:`exclusive_update`).  The sensed cells are taken one after another in increasing
+    ``m * ny + n`` order, each on the values the ones before it left (sequential Bayes).
 
     Args:
         p: [C, nx, ny] predicted map.  cells: [N, F, 2].  readings: [N, F, C].
@@ -181,6 +224,11 @@ def bayes_update_sparse(
     c = readings.shape[-1]
     if powers is None:
         powers = likelihood_powers(pd, pf, cells.shape[0] * cells.shape[1])
+    if exclusion > 0:
+        det, miss = reading_counts(cells, readings, p.shape[1], p.shape[2])
+        for k in range(c):
+            exclusive_update(out[k], det[k], miss[k], powers[k], exclusion)
+        return out
     for k in range(c):
         r = readings[..., k]
         sel = r >= 0

@@ -22,7 +22,15 @@ from .rules import Contact, apply_rule, merge_codes, rule_regions, select_rules
 from .sensing import bayes_update_sparse, draw_readings, footprints, likelihood_powers
 from .state import Observation, Truth, readonly
 from .targets import init_targets, member_cells, move_targets, occupancy
-from .tpm import build_prior, diffusion_rate, predict_diffusion, predict_paper
+from .tpm import (
+    build_prior,
+    diffusion_rate,
+    heading_courant,
+    heading_substeps,
+    predict_diffusion,
+    predict_headings,
+    predict_paper,
+)
 
 BACKENDS = ("numba", "numpy")
 """``numba``: the compiled step (:mod:`swarmsearch.core.step_nb`), one call per step.
@@ -144,6 +152,13 @@ class Simulator:
         if speed is None:
             speed = max((f.speed_kmh for f in sc.formations), default=0.0)
         self._q = diffusion_rate(speed, m.dt_s, m.cell_km)
+        self._exclusion = tp.exclusion_cells if tp.update == "exclusive" else 0
+        if tp.prediction == "headings":
+            self._courant = heading_courant(speed, m.dt_s, m.cell_km, tp.heading_bins)
+            self._layers = np.repeat(self.tpm[:, None] / tp.heading_bins, tp.heading_bins, axis=1)
+        else:  # the compiled step's placeholders
+            self._courant = np.zeros((1, 2))
+            self._layers = np.zeros((m.n_classes, 1, 1, 1))
         self._foot = m.footprint_cells
         # a cell is listed at most once per UAV footprint: at most N looks per cell and step
         self._powers = likelihood_powers(m.pd, m.pf, m.n_uavs)
@@ -179,6 +194,8 @@ class Simulator:
             "swath": int(m.footprint_kind == "swath"), "foot_r": m.footprint_radius,
             "foot_f": f, "threats_on": int(th.enabled),
             "grid": kin.GRID_DIRECTIONS.get(m.motion, 0), "stay": int(m.allow_stay),
+            "excl": self._exclusion, "headings": int(sc.tpm.prediction == "headings"),
+            "hsub": heading_substeps(self._courant),
         }
         self._parf = np.array([parf[x] for x in nb.PAR_F], dtype=float)
         self._pari = np.array([pari[x] for x in nb.PAR_I], dtype=np.int64)
@@ -348,7 +365,7 @@ class Simulator:
             self._threat_u, self._cnt, self._min_sep,
             self.found_series, self.detected_series, self.false_series,
             self._acts, self._cells, self._reads, self._new_c, self._new_p, self._lost,
-            self._tcell, self._det, self._miss,
+            self._tcell, self._det, self._miss, self._layers, self._courant,
         )
         if nnew < 0:
             raise self._bad_actions(actions)
@@ -431,12 +448,15 @@ class Simulator:
         # predict (eq 6 or the motion model), then Bayes (eq 7, 11)
         if sc.tpm.prediction == "paper":
             pred = predict_paper(self.tpm, sensed, sc.tpm.tau1)
+        elif sc.tpm.prediction == "headings":
+            pred = predict_headings(self.tpm, self._layers, self._courant)
         else:
             pred = predict_diffusion(self.tpm, self._q)
         self._hand_off(pred)
         occ, _ = occupancy(self.targets, m.cell_km, m.nx, m.ny)
         readings = draw_readings(m, cells, occ, self._sensor_key, t + 1)
-        post = bayes_update_sparse(pred, cells, readings, m.pd, m.pf, self._powers)
+        post = bayes_update_sparse(pred, cells, readings, m.pd, m.pf, self._powers,
+                                   exclusion=self._exclusion)
         self.tpm = post
         self._note_detections(cells, readings, t + 1)
 

@@ -35,7 +35,8 @@ PAR_F = (
     "min_sep", "comm", "max_turn", "loss_prob", "threat_r",
 )
 # int parameters
-PAR_I = ("nx", "ny", "paper_pred", "swath", "foot_r", "foot_f", "threats_on", "grid", "stay")
+PAR_I = ("nx", "ny", "paper_pred", "swath", "foot_r", "foot_f", "threats_on", "grid", "stay",
+         "excl", "headings", "hsub")
 # int64 state counters
 CNT = (
     "t", "false", "duplicate", "steps_in_threat", "uavs_lost", "separation", "comm",
@@ -43,7 +44,8 @@ CNT = (
 )
 (F_CELL, F_W, F_H, F_X0, F_X1, F_Y0, F_Y1, F_DT, F_Q, F_TAU1, F_THR, F_BG, F_MINSEP, F_COMM,
  F_MAXTURN, F_LOSS, F_THREATR) = range(len(PAR_F))
-I_NX, I_NY, I_PAPER, I_SWATH, I_FR, I_FF, I_THREATS, I_GRID, I_STAY = range(len(PAR_I))
+(I_NX, I_NY, I_PAPER, I_SWATH, I_FR, I_FF, I_THREATS, I_GRID, I_STAY, I_EXCL, I_HEADINGS,
+ I_HSUB) = range(len(PAR_I))
 (C_T, C_FALSE, C_DUP, C_INTHREAT, C_LOST, C_SEP, C_COMM, C_AIR, C_NTH, C_NHO,
  C_NEW) = range(len(CNT))
 KIND_TRUE, KIND_DUPLICATE, KIND_FALSE = 0, 1, 2
@@ -163,12 +165,84 @@ def footprint_nb(x, y, h, alive, half_swath, pari, parf, out):
 
 
 @njit(cache=True)
+def _advect_line_nb(line, c):
+    """:func:`swarmsearch.core.tpm._advect` on one line, in place, with its operation order."""
+    if c == 0.0:
+        return
+    a = abs(c)
+    b = 1.0 - a
+    n = line.shape[0]
+    if c > 0.0:
+        prev = 0.0
+        for i in range(n):
+            cur = line[i]
+            v = b * cur
+            if i > 0:
+                v += a * prev
+            if i == n - 1:
+                v += a * cur
+            line[i] = v
+            prev = cur
+    else:
+        for i in range(n):
+            cur = line[i]
+            v = b * cur
+            if i < n - 1:
+                v += a * line[i + 1]
+            if i == 0:
+                v += a * cur
+            line[i] = v
+
+
+@njit(cache=True)
+def predict_headings_nb(tpm, layers, courant, n_sub, pred):
+    """The compiled :func:`swarmsearch.core.tpm.predict_headings` (same operations, same order)."""
+    ncls, kn, nx, ny = layers.shape
+    for c in range(ncls):
+        for m in range(nx):
+            for q in range(ny):
+                s = layers[c, 0, m, q]
+                for k in range(1, kn):
+                    s += layers[c, k, m, q]
+                p = tpm[c, m, q]
+                if s > 0.0:
+                    r = p / s
+                    for k in range(kn):
+                        layers[c, k, m, q] = layers[c, k, m, q] * r
+                elif p > 0.0:
+                    share = p / kn
+                    for k in range(kn):
+                        layers[c, k, m, q] = share
+                else:
+                    for k in range(kn):
+                        layers[c, k, m, q] = layers[c, k, m, q] * 0.0
+    for c in range(ncls):
+        for k in range(kn):
+            cx = courant[k, 0] / n_sub
+            cy = courant[k, 1] / n_sub
+            for _ in range(n_sub):
+                if cx != 0.0:
+                    for q in range(ny):
+                        _advect_line_nb(layers[c, k, :, q], cx)
+                if cy != 0.0:
+                    for m in range(nx):
+                        _advect_line_nb(layers[c, k, m, :], cy)
+    for c in range(ncls):
+        for m in range(nx):
+            for q in range(ny):
+                v = layers[c, 0, m, q]
+                for k in range(1, kn):
+                    v += layers[c, k, m, q]
+                pred[c, m, q] = min(v, 1.0)
+
+
+@njit(cache=True)
 def sim_step_nb(
     acts_in, turns, step_km, carries, powers, half_swath, threat_cls, key, parf, pari,
     uav_xy, uav_h, alive, path_km, tgt_ref, tgt_vel, tgt_off, tgt_group, tgt_cls,
     tpm, pred, post, search_mask, feas, first_found, first_detected,
     handoff, threats, threat_u, cnt, min_sep, found_s, det_s, false_s,
-    acts, cells, reads, new_c, new_p, lost, tcell, det, miss,
+    acts, cells, reads, new_c, new_p, lost, tcell, det, miss, layers, courant,
 ):
     """One simulator step in place; returns the number of contacts declared (rows of new_c),
     or -1 (and changes nothing) when an action is out of range.
@@ -185,6 +259,8 @@ def sim_step_nb(
         cells [N, F, 2], reads [N, F, C] (out).  new_c [H, 5] (class, m, n, target, kind),
         new_p [H] (out).  lost: [N] bool (out).  tcell: [K, 2] scratch.
         det, miss: [C, nx·ny] int64 scratch, zero on entry and on return.
+        layers: [C, K, nx, ny] the ``headings`` prediction's layers (updated; unused
+            otherwise), courant [K, 2] its Courant numbers (:func:`~swarmsearch.core.tpm.predict_headings`).
     """
     n = uav_xy.shape[0]
     ncls, nx, ny = tpm.shape
@@ -277,6 +353,8 @@ def sim_step_nb(
                 for k in range(ncls):
                     if carries[i, k]:
                         pred[k, m, cells[i, f, 1]] = tpm[k, m, cells[i, f, 1]]
+    elif pari[I_HEADINGS] == 1:
+        predict_headings_nb(tpm, layers, courant, pari[I_HSUB], pred)
     else:
         qq = parf[F_Q]
         if qq <= 0.0:
@@ -297,7 +375,7 @@ def sim_step_nb(
                             v += tpm[k, m, q - 1] - p
                         if q < ny - 1:
                             v += tpm[k, m, q + 1] - p
-                        pred[k, m, q] = a1 * p + a2 * v
+                        pred[k, m, q] = max(a1 * p + a2 * v, 0.0)
     bg = parf[F_BG]
     for h_ in range(cnt[C_NHO]):
         k, ci, cj = handoff[h_, 0], handoff[h_, 1], handoff[h_, 2]
@@ -340,6 +418,31 @@ def sim_step_nb(
                     det[k, lin] += 1
                 elif r == 0:
                     miss[k, lin] += 1
+    excl = pari[I_EXCL]
+    if excl > 0:  # tpm.update = "exclusive": sequential, in m * ny + n order (sensing.py)
+        for k in range(ncls):
+            for lin in range(nx * ny):
+                d = det[k, lin]
+                ms = miss[k, lin]
+                if d == 0 and ms == 0:
+                    continue
+                det[k, lin] = 0
+                miss[k, lin] = 0
+                m = lin // ny
+                q = lin % ny
+                l1 = powers[k, 0, d] * powers[k, 1, ms]
+                l0 = powers[k, 2, d] * powers[k, 3, ms]
+                pa = post[k, m, q]
+                z = pa * l1 + (1.0 - pa) * l0
+                if not z > 0.0:
+                    continue
+                fz = l0 / z
+                own = min(max(pa * l1 / z, 0.0), 1.0)
+                cap = 1.0 - own
+                for mm in range(max(0, m - excl), min(nx, m + excl + 1)):
+                    for qq_ in range(max(0, q - excl), min(ny, q + excl + 1)):
+                        post[k, mm, qq_] = min(post[k, mm, qq_] * fz, cap)
+                post[k, m, q] = own
     for i in range(n):
         for f in range(ff):
             m = cells[i, f, 0]
@@ -351,7 +454,7 @@ def sim_step_nb(
                 d = det[k, lin]
                 ms = miss[k, lin]
                 if d == 0 and ms == 0:
-                    continue  # not sensed for this class, or already updated
+                    continue  # not sensed for this class, already updated, or exclusive
                 pk = pred[k, m, q]
                 l1 = powers[k, 0, d] * powers[k, 1, ms]
                 l0 = powers[k, 2, d] * powers[k, 3, ms]

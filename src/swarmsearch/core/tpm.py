@@ -44,7 +44,76 @@ def predict_diffusion(p: np.ndarray, q: float) -> np.ndarray:
     nb[:, :-1, :] += p[:, 1:, :] - p[:, :-1, :]
     nb[:, :, 1:] += p[:, :, :-1] - p[:, :, 1:]
     nb[:, :, :-1] += p[:, :, 1:] - p[:, :, :-1]
-    return (1.0 - q) * p + 0.25 * q * nb
+    # the neighbour differences can leave an isolated cell's sum a rounding below zero
+    return np.maximum((1.0 - q) * p + 0.25 * q * nb, 0.0)
+
+
+def heading_courant(speed_kmh: float, dt_s: float, cell_km: float, bins: int) -> np.ndarray:
+    """[K, 2] the cells a target moves per step along x and y on each of ``bins`` headings
+    (k + 1/2)·2π/K, at ``speed_kmh`` (the ``headings`` prediction's Courant numbers)."""
+    delta = speed_kmh * dt_s / 3600.0 / cell_km
+    th = (np.arange(bins) + 0.5) * (2.0 * math.pi / bins)
+    return np.stack([delta * np.cos(th), delta * np.sin(th)], axis=1)
+
+
+def _advect(layer: np.ndarray, c: float, axis: int) -> np.ndarray:
+    """Shift a share |c| <= 1 of every cell one cell along ``axis`` (towards the sign of c); the
+    edge keeps what would leave the area (the formation reflects), so mass is conserved."""
+    if c == 0.0:
+        return layer
+    a = abs(c)
+    out = (1.0 - a) * layer
+    lo = [slice(None)] * layer.ndim
+    hi = [slice(None)] * layer.ndim
+    edge = [slice(None)] * layer.ndim
+    lo[axis], hi[axis] = slice(None, -1), slice(1, None)
+    if c > 0.0:
+        out[tuple(hi)] += a * layer[tuple(lo)]
+        edge[axis] = -1
+    else:
+        out[tuple(lo)] += a * layer[tuple(hi)]
+        edge[axis] = 0
+    out[tuple(edge)] += a * layer[tuple(edge)]
+    return out
+
+
+def heading_substeps(courant: np.ndarray) -> int:
+    """Substeps per step that keep every |Courant number| <= 1."""
+    return max(1, int(math.ceil(float(np.abs(courant).max(initial=0.0)) - 1e-12)))
+
+
+def predict_headings(p: np.ndarray, layers: np.ndarray, courant: np.ndarray) -> np.ndarray:
+    """The ``headings`` motion model: returns the predicted map, updating ``layers`` in place.
+
+    ``layers`` [C, K, nx, ny] splits each cell's probability by the heading its target keeps
+    (targets move straight at their formation's speed, in a direction unknown to the searcher):
+    first the layers are brought in line with ``p`` (each cell's layers are scaled by p / their
+    sum — the Bayes update and the rules change a cell's probability, not which way its target
+    heads — and a cell that had none gets p / K on every heading); then layer k is moved by its
+    Courant numbers ``courant[k]`` (x, then y, in :func:`heading_substeps` substeps); the map is
+    the sum of the layers.  Sums run over k in order, as in the compiled step.
+    """
+    k_n = layers.shape[1]
+    s = layers[:, 0].copy()
+    for k in range(1, k_n):
+        s += layers[:, k]
+    has = s > 0.0
+    ratio = np.where(has, p / np.where(has, s, 1.0), 0.0)
+    fresh = ~has & (p > 0.0)
+    share = p / k_n
+    for k in range(k_n):
+        layers[:, k] = np.where(fresh, share, layers[:, k] * ratio)
+    n_sub = heading_substeps(courant)
+    for k in range(k_n):
+        cx, cy = courant[k, 0] / n_sub, courant[k, 1] / n_sub
+        lay = layers[:, k]
+        for _ in range(n_sub):
+            lay = _advect(_advect(lay, cx, 1), cy, 2)
+        layers[:, k] = lay
+    out = layers[:, 0].copy()
+    for k in range(1, k_n):
+        out += layers[:, k]
+    return np.minimum(out, 1.0)
 
 
 def gaussian_blob(
