@@ -18,7 +18,9 @@ and the paired change against the scenario as it is (mean, 95% CI):
     python examples/gap_decomposition.py paper-s2 --planner lookahead --runs 200
 
 The oracle is the bound the planner is compared with; it sees the truth, so the targets' motion
-costs it nothing.  ``--worlds`` picks the rows (comma-separated).
+costs it nothing.  ``--worlds`` picks the rows (comma-separated); ``--set KEY=VALUE`` changes the
+scenario in every row (e.g. ``--set tpm.update=independent --set tpm.prediction=diffusion``, the
+belief before issue 8's belief work).
 """
 
 from __future__ import annotations
@@ -48,8 +50,22 @@ class FreezeAtDetection(Simulator):
         return info
 
 
-def _world(scenario: str, world: str):
+def _value(raw: str):
+    low = raw.lower()
+    if low in ("true", "false"):
+        return low == "true"
+    for t in (int, float):
+        try:
+            return t(raw)
+        except ValueError:
+            pass
+    return raw
+
+
+def _world(scenario: str, world: str, sets: dict):
     sc = load_scenario(scenario)
+    if sets:
+        sc = sc.with_updates(**sets)
     if world in ("static", "static-belief"):
         d = sc.model_dump(by_alias=True)
         speed = max(float(f["speed_kmh"]) for f in d["formations"])
@@ -62,8 +78,8 @@ def _world(scenario: str, world: str):
 
 
 def _one(args: tuple) -> tuple[float, float, float]:
-    scenario, world, planner, seed, episode, step = args
-    sc, sim_cls = _world(scenario, world)
+    scenario, world, planner, seed, episode, step, sets = args
+    sc, sim_cls = _world(scenario, world, sets)
     sim = sim_cls(sc, seed, episode, record=False)
     p = build_planner(sc, planner, seed, episode, None, sim)
     for _ in range(sim.steps):
@@ -89,7 +105,13 @@ def main() -> None:
     ap.add_argument("--worlds", default=",".join(WORLDS))
     ap.add_argument("--oracle", action="store_true", help="add the oracle's row (as-is world)")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="a scenario change for every row, e.g. tpm.update=independent")
     a = ap.parse_args()
+    sets = {}
+    for kv in a.set:
+        key, _, raw = kv.partition("=")
+        sets[key] = _value(raw)
     worlds = [w.strip() for w in a.worlds.split(",") if w.strip()]
     for w in worlds:
         if w not in WORLDS:
@@ -101,8 +123,8 @@ def main() -> None:
           "  declared - as-is (95% CI)")
     with ProcessPoolExecutor(a.workers) as ex:
         for world, planner in rows:
-            out = np.array(list(ex.map(_one, [(a.scenario, world, planner, a.seed, e, a.step)
-                                              for e in range(a.runs)])))
+            out = np.array(list(ex.map(_one, [(a.scenario, world, planner, a.seed, e, a.step,
+                                               sets) for e in range(a.runs)])))
             med = np.median(out[:, 2])
             line = (f"{world:14s} {planner:10s} {out[:, 0].mean():9.2f} {out[:, 1].mean():9.2f} "
                     f"{(f'{med:.0f}' if np.isfinite(med) else 'never'):>10s}")

@@ -155,6 +155,7 @@ def episode_summary(res: EpisodeResult) -> dict[str, Any]:
         "plan_ms": float(np.median(res.plan_ms)) if len(res.plan_ms) else 0.0,
         "dt_s": sim.model.dt_s,
         "prediction": sc.tpm.prediction,
+        "update": sc.tpm.update,
         "rules": bool(sc.association.enabled),
         "params": sc.to_dict(),
         "version": __version__,

@@ -165,75 +165,220 @@ def footprint_nb(x, y, h, alive, half_swath, pari, parf, out):
 
 
 @njit(cache=True)
-def _advect_line_nb(line, c):
-    """:func:`swarmsearch.core.tpm._advect` on one line, in place, with its operation order."""
-    if c == 0.0:
-        return
+def _advect_cols_nb(lay, c, cur):
+    """:func:`swarmsearch.core.tpm._advect` along axis 1 of a [nx, ny] layer in place, with its
+    operation order (each row is copied to ``cur`` [ny] first, so the inner loops carry no
+    dependency)."""
     a = abs(c)
     b = 1.0 - a
-    n = line.shape[0]
+    nx, ny = lay.shape
+    for m in range(nx):
+        for q in range(ny):
+            cur[q] = lay[m, q]
+        if c > 0.0:
+            lay[m, 0] = b * cur[0]
+            for q in range(1, ny):
+                lay[m, q] = b * cur[q] + a * cur[q - 1]
+            lay[m, ny - 1] += a * cur[ny - 1]
+        else:
+            for q in range(ny - 1):
+                lay[m, q] = b * cur[q] + a * cur[q + 1]
+            lay[m, ny - 1] = b * cur[ny - 1]
+            lay[m, 0] += a * cur[0]
+
+
+@njit(cache=True)
+def _advect_rows_nb(lay, c, prev, cur):
+    """The same along axis 0, a whole (contiguous) row at a time; ``prev``, ``cur``: [ny]."""
+    a = abs(c)
+    b = 1.0 - a
+    nx, ny = lay.shape
     if c > 0.0:
-        prev = 0.0
-        for i in range(n):
-            cur = line[i]
-            v = b * cur
-            if i > 0:
-                v += a * prev
-            if i == n - 1:
-                v += a * cur
-            line[i] = v
-            prev = cur
+        for q in range(ny):
+            prev[q] = lay[0, q]
+            lay[0, q] = b * prev[q]
+        for m in range(1, nx):
+            for q in range(ny):
+                cur[q] = lay[m, q]
+                lay[m, q] = b * cur[q] + a * prev[q]
+                prev[q] = cur[q]
+        for q in range(ny):
+            lay[nx - 1, q] += a * prev[q]  # prev is the last row's old value
     else:
-        for i in range(n):
-            cur = line[i]
-            v = b * cur
-            if i < n - 1:
-                v += a * line[i + 1]
-            if i == 0:
-                v += a * cur
-            line[i] = v
+        for q in range(ny):
+            cur[q] = lay[0, q]
+        for m in range(nx - 1):
+            for q in range(ny):
+                lay[m, q] = b * lay[m, q] + a * lay[m + 1, q]
+        for q in range(ny):
+            lay[nx - 1, q] = b * lay[nx - 1, q]
+            lay[0, q] += a * cur[q]
+
+
+@njit(cache=True)
+def _sync_row_nb(tpm, layers, c, m, out, ratio, case):
+    """Row m of class c's heading shares brought in line with the map (the first step of
+    :func:`swarmsearch.core.tpm.predict_headings`), into ``out`` [K, ny]; ``layers`` unchanged.
+    ``ratio`` [ny] float and ``case`` [ny] int8 are scratch."""
+    kn, ny = out.shape
+    for q in range(ny):
+        ratio[q] = layers[c, 0, m, q]
+    for k in range(1, kn):
+        for q in range(ny):
+            ratio[q] += layers[c, k, m, q]
+    for q in range(ny):
+        s = ratio[q]
+        p = tpm[c, m, q]
+        if s > 0.0:
+            ratio[q] = p / s
+            case[q] = 0
+        elif p > 0.0:
+            ratio[q] = p / kn
+            case[q] = 1
+        else:
+            ratio[q] = 0.0
+            case[q] = 0
+    for k in range(kn):
+        for q in range(ny):
+            out[k, q] = layers[c, k, m, q] * ratio[q]
+        for q in range(ny):
+            if case[q] == 1:
+                out[k, q] = ratio[q]
+
+
+@njit(cache=True)
+def _predict_headings_stream_nb(tpm, layers, courant, pred):
+    """:func:`predict_headings_nb` for at most one cell a step, in one pass over the shares:
+    row by row, the synced rows m - 1, m, m + 1 of every heading are kept in a ring of three
+    row buffers, so each share is read and written once.  Same operations per cell."""
+    ncls, kn, nx, ny = layers.shape
+    rows = np.empty((3, kn, ny))
+    tmp = np.empty(ny)
+    ratio = np.empty(ny)
+    case = np.empty(ny, dtype=np.int8)
+    for c in range(ncls):
+        _sync_row_nb(tpm, layers, c, 0, rows[0], ratio, case)
+        if nx > 1:
+            _sync_row_nb(tpm, layers, c, 1, rows[1], ratio, case)
+        for m in range(nx):
+            cur = rows[m % 3]
+            prv = rows[(m + 2) % 3]  # row m - 1 (valid when m > 0)
+            nxt = rows[(m + 1) % 3]  # row m + 1 (valid when m < nx - 1)
+            for k in range(kn):
+                cx = courant[k, 0]
+                cy = courant[k, 1]
+                a = abs(cx)
+                b = 1.0 - a
+                if cx > 0.0:
+                    if m > 0:
+                        for q in range(ny):
+                            tmp[q] = b * cur[k, q] + a * prv[k, q]
+                    else:
+                        for q in range(ny):
+                            tmp[q] = b * cur[k, q]
+                    if m == nx - 1:
+                        for q in range(ny):
+                            tmp[q] += a * cur[k, q]
+                elif cx < 0.0:
+                    if m < nx - 1:
+                        for q in range(ny):
+                            tmp[q] = b * cur[k, q] + a * nxt[k, q]
+                    else:
+                        for q in range(ny):
+                            tmp[q] = b * cur[k, q]
+                    if m == 0:
+                        for q in range(ny):
+                            tmp[q] += a * cur[k, q]
+                else:
+                    for q in range(ny):
+                        tmp[q] = cur[k, q]
+                if cy != 0.0:
+                    a = abs(cy)
+                    b = 1.0 - a
+                    if cy > 0.0:
+                        layers[c, k, m, 0] = b * tmp[0]
+                        for q in range(1, ny):
+                            layers[c, k, m, q] = b * tmp[q] + a * tmp[q - 1]
+                        layers[c, k, m, ny - 1] += a * tmp[ny - 1]
+                    else:
+                        for q in range(ny - 1):
+                            layers[c, k, m, q] = b * tmp[q] + a * tmp[q + 1]
+                        layers[c, k, m, ny - 1] = b * tmp[ny - 1]
+                        layers[c, k, m, 0] += a * tmp[0]
+                else:
+                    for q in range(ny):
+                        layers[c, k, m, q] = tmp[q]
+                if k == 0:
+                    for q in range(ny):
+                        pred[c, m, q] = layers[c, 0, m, q]
+                else:
+                    for q in range(ny):
+                        pred[c, m, q] += layers[c, k, m, q]
+            for q in range(ny):
+                pred[c, m, q] = min(pred[c, m, q], 1.0)
+            if m + 2 < nx:  # row m + 2 into the buffer row m - 1 held (rows m + 2 are unread)
+                _sync_row_nb(tpm, layers, c, m + 2, prv, ratio, case)
 
 
 @njit(cache=True)
 def predict_headings_nb(tpm, layers, courant, n_sub, pred):
-    """The compiled :func:`swarmsearch.core.tpm.predict_headings` (same operations, same order)."""
+    """The compiled :func:`swarmsearch.core.tpm.predict_headings` (same operations in the same
+    order per cell; every loop runs over contiguous rows)."""
+    if n_sub == 1:
+        _predict_headings_stream_nb(tpm, layers, courant, pred)
+        return
     ncls, kn, nx, ny = layers.shape
+    ratio = np.empty((nx, ny))
+    case = np.empty((nx, ny), dtype=np.int8)
+    prev = np.empty(ny)
+    cur = np.empty(ny)
     for c in range(ncls):
         for m in range(nx):
             for q in range(ny):
-                s = layers[c, 0, m, q]
-                for k in range(1, kn):
-                    s += layers[c, k, m, q]
+                ratio[m, q] = layers[c, 0, m, q]
+        for k in range(1, kn):
+            for m in range(nx):
+                for q in range(ny):
+                    ratio[m, q] += layers[c, k, m, q]
+        for m in range(nx):
+            for q in range(ny):
+                s = ratio[m, q]
                 p = tpm[c, m, q]
                 if s > 0.0:
-                    r = p / s
-                    for k in range(kn):
-                        layers[c, k, m, q] = layers[c, k, m, q] * r
+                    ratio[m, q] = p / s
+                    case[m, q] = 0
                 elif p > 0.0:
-                    share = p / kn
-                    for k in range(kn):
-                        layers[c, k, m, q] = share
+                    ratio[m, q] = p / kn
+                    case[m, q] = 1
                 else:
-                    for k in range(kn):
-                        layers[c, k, m, q] = layers[c, k, m, q] * 0.0
-    for c in range(ncls):
+                    ratio[m, q] = 0.0
+                    case[m, q] = 0
         for k in range(kn):
+            lay = layers[c, k]
+            for m in range(nx):
+                for q in range(ny):
+                    if case[m, q] == 1:
+                        lay[m, q] = ratio[m, q]
+                    else:
+                        lay[m, q] = lay[m, q] * ratio[m, q]
             cx = courant[k, 0] / n_sub
             cy = courant[k, 1] / n_sub
             for _ in range(n_sub):
                 if cx != 0.0:
-                    for q in range(ny):
-                        _advect_line_nb(layers[c, k, :, q], cx)
+                    _advect_rows_nb(lay, cx, prev, cur)
                 if cy != 0.0:
-                    for m in range(nx):
-                        _advect_line_nb(layers[c, k, m, :], cy)
-    for c in range(ncls):
+                    _advect_cols_nb(lay, cy, cur)
+            if k == 0:
+                for m in range(nx):
+                    for q in range(ny):
+                        pred[c, m, q] = lay[m, q]
+            else:
+                for m in range(nx):
+                    for q in range(ny):
+                        pred[c, m, q] += lay[m, q]
         for m in range(nx):
             for q in range(ny):
-                v = layers[c, 0, m, q]
-                for k in range(1, kn):
-                    v += layers[c, k, m, q]
-                pred[c, m, q] = min(v, 1.0)
+                pred[c, m, q] = min(pred[c, m, q], 1.0)
 
 
 @njit(cache=True)

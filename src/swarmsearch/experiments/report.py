@@ -569,6 +569,13 @@ def differences(spec: SweepSpec, tables: ReportTables, status: StoreStatus) -> l
             "when a cell's posterior crosses a threshold and only then drive rules and threats "
             "(the paper is not explicit). See docs/model.md."
         )
+    if any(sc.tpm.update == "exclusive" for sc in spec.scenarios.values()):
+        out.append(
+            "Bayes update: `exclusive` — eq 7 / 11 on the read cell, and its 3 x 3 neighbours "
+            "weighed as if the block held at most one target (a miss on a hot cell raises them: "
+            "the target has likely moved); `tpm.update = \"independent\"` is the paper's cell-by-"
+            "cell reading. See docs/model.md."
+        )
     out.append(
         "The paper's 'iterations' in Tables 4-5 and Fig. 9 are read as simulation steps (one "
         "decision and one move of every UAV per step)."
@@ -639,11 +646,12 @@ def render_markdown(
     for name, sc in spec.scenarios.items():
         runs = sorted({c.runs for c in spec.cells if c.scenario == name})
         rows.append([f"`{name}`", sc.description or "—", str(sc.n_targets), str(sc.steps),
-                     "on" if sc.association.enabled else "off", sc.tpm.prediction,
+                     "on" if sc.association.enabled else "off",
+                     f"{sc.tpm.prediction} / {sc.tpm.update}",
                      f"{sc.planning.budget} / {sc.planning.horizon}",
                      "/".join(map(str, runs)), ", ".join(spec.planners_of(name))])
-    L.append(md_table(["scenario", "description", "targets", "steps", "rules", "prediction",
-                       "budget / horizon", "runs", "planners"], rows))
+    L.append(md_table(["scenario", "description", "targets", "steps", "rules",
+                       "prediction / update", "budget / horizon", "runs", "planners"], rows))
     L.append("")
     if bound:
         L.append(f"`{'`, `'.join(bound)}` sees the true targets: it is a bound, never a "
