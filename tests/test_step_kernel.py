@@ -107,13 +107,18 @@ def test_raw_actions_any_value_repaired_identically():
 @pytest.mark.parametrize("backend", ["numba", "numpy"])
 def test_bad_actions_refused_and_nothing_changes(backend):
     sim = Simulator(load_scenario("paper-s2"), 0, 0, backend=backend, record=False)
-    xy = sim.uav_xy.copy()
+    sim.step(np.array([1, 1, 1, 1]))
+    xy, tpm, shares = sim.uav_xy.copy(), sim.tpm.copy(), sim._layers.copy()
     with pytest.raises(ValueError, match="actions must be in"):
         sim.step(np.array([0, 1, 99, 0]))
+    with pytest.raises(ValueError, match="actions must be in"):
+        sim.step(np.array([0, -1, 1, 0]))
     with pytest.raises(ValueError, match="expected 4 actions"):
         sim.step(np.array([0, 1]))
-    assert sim.t == 0
+    assert sim.t == 1
     np.testing.assert_array_equal(sim.uav_xy, xy)
+    np.testing.assert_array_equal(sim.tpm, tpm)
+    np.testing.assert_array_equal(sim._layers, shares)  # the headings prediction did not run
 
 
 def test_unknown_backend():

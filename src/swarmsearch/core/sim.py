@@ -355,6 +355,12 @@ class Simulator:
         t = self.t
         tg = self.targets
         post = np.empty_like(self.tpm)
+        if self._pari[nb.I_HEADINGS]:
+            # the kernel refuses bad actions before it changes anything; so must the prediction
+            if acts.min(initial=0) < 0 or acts.max(initial=0) >= m.turns.shape[0]:
+                raise self._bad_actions(actions)
+            nb.predict_headings_nb(self.tpm, self._layers, self._courant, self._pari[nb.I_HSUB],
+                                   self._pred)
         nnew = nb.sim_step_nb(
             acts, m.turns, m.step_km, m.carries, self._powers, self._half_swath,
             self._threat_cls, self._sensor_key, self._parf, self._pari,
@@ -365,7 +371,7 @@ class Simulator:
             self._threat_u, self._cnt, self._min_sep,
             self.found_series, self.detected_series, self.false_series,
             self._acts, self._cells, self._reads, self._new_c, self._new_p, self._lost,
-            self._tcell, self._det, self._miss, self._layers, self._courant,
+            self._tcell, self._det, self._miss,
         )
         if nnew < 0:
             raise self._bad_actions(actions)

@@ -165,62 +165,16 @@ def footprint_nb(x, y, h, alive, half_swath, pari, parf, out):
 
 
 @njit(cache=True)
-def _advect_cols_nb(lay, c, cur):
-    """:func:`swarmsearch.core.tpm._advect` along axis 1 of a [nx, ny] layer in place, with its
-    operation order (each row is copied to ``cur`` [ny] first, so the inner loops carry no
-    dependency)."""
-    a = abs(c)
-    b = 1.0 - a
-    nx, ny = lay.shape
-    for m in range(nx):
-        for q in range(ny):
-            cur[q] = lay[m, q]
-        if c > 0.0:
-            lay[m, 0] = b * cur[0]
-            for q in range(1, ny):
-                lay[m, q] = b * cur[q] + a * cur[q - 1]
-            lay[m, ny - 1] += a * cur[ny - 1]
-        else:
-            for q in range(ny - 1):
-                lay[m, q] = b * cur[q] + a * cur[q + 1]
-            lay[m, ny - 1] = b * cur[ny - 1]
-            lay[m, 0] += a * cur[0]
-
-
-@njit(cache=True)
-def _advect_rows_nb(lay, c, prev, cur):
-    """The same along axis 0, a whole (contiguous) row at a time; ``prev``, ``cur``: [ny]."""
-    a = abs(c)
-    b = 1.0 - a
-    nx, ny = lay.shape
-    if c > 0.0:
-        for q in range(ny):
-            prev[q] = lay[0, q]
-            lay[0, q] = b * prev[q]
-        for m in range(1, nx):
-            for q in range(ny):
-                cur[q] = lay[m, q]
-                lay[m, q] = b * cur[q] + a * prev[q]
-                prev[q] = cur[q]
-        for q in range(ny):
-            lay[nx - 1, q] += a * prev[q]  # prev is the last row's old value
-    else:
-        for q in range(ny):
-            cur[q] = lay[0, q]
-        for m in range(nx - 1):
-            for q in range(ny):
-                lay[m, q] = b * lay[m, q] + a * lay[m + 1, q]
-        for q in range(ny):
-            lay[nx - 1, q] = b * lay[nx - 1, q]
-            lay[0, q] += a * cur[q]
-
-
-@njit(cache=True)
-def _sync_row_nb(tpm, layers, c, m, out, ratio, case):
-    """Row m of class c's heading shares brought in line with the map (the first step of
-    :func:`swarmsearch.core.tpm.predict_headings`), into ``out`` [K, ny]; ``layers`` unchanged.
-    ``ratio`` [ny] float and ``case`` [ny] int8 are scratch."""
+def _load_row_nb(tpm, layers, c, m, out, ratio, case, sync):
+    """Row m of class c's heading shares into ``out`` [K, ny], brought in line with the map first
+    when ``sync`` (the first step of :func:`swarmsearch.core.tpm.predict_headings`); ``layers``
+    unchanged.  ``ratio`` [ny] float and ``case`` [ny] int8 are scratch."""
     kn, ny = out.shape
+    if not sync:
+        for k in range(kn):
+            for q in range(ny):
+                out[k, q] = layers[c, k, m, q]
+        return
     for q in range(ny):
         ratio[q] = layers[c, 0, m, q]
     for k in range(1, kn):
@@ -247,26 +201,27 @@ def _sync_row_nb(tpm, layers, c, m, out, ratio, case):
 
 
 @njit(cache=True)
-def _predict_headings_stream_nb(tpm, layers, courant, pred):
-    """:func:`predict_headings_nb` for at most one cell a step, in one pass over the shares:
-    row by row, the synced rows m - 1, m, m + 1 of every heading are kept in a ring of three
-    row buffers, so each share is read and written once.  Same operations per cell."""
+def _headings_pass_nb(tpm, layers, courant, div, sync, pred):
+    """One (sub)step of :func:`predict_headings_nb` in one pass over the shares: row by row, the
+    rows m - 1, m, m + 1 of every heading (synced to ``tpm`` when ``sync``) are kept in a ring of
+    three row buffers, so each share is read and written once.  Courant numbers ``courant / div``.
+    Same operations per cell as :func:`swarmsearch.core.tpm.predict_headings`."""
     ncls, kn, nx, ny = layers.shape
     rows = np.empty((3, kn, ny))
     tmp = np.empty(ny)
     ratio = np.empty(ny)
     case = np.empty(ny, dtype=np.int8)
     for c in range(ncls):
-        _sync_row_nb(tpm, layers, c, 0, rows[0], ratio, case)
+        _load_row_nb(tpm, layers, c, 0, rows[0], ratio, case, sync)
         if nx > 1:
-            _sync_row_nb(tpm, layers, c, 1, rows[1], ratio, case)
+            _load_row_nb(tpm, layers, c, 1, rows[1], ratio, case, sync)
         for m in range(nx):
             cur = rows[m % 3]
             prv = rows[(m + 2) % 3]  # row m - 1 (valid when m > 0)
             nxt = rows[(m + 1) % 3]  # row m + 1 (valid when m < nx - 1)
             for k in range(kn):
-                cx = courant[k, 0]
-                cy = courant[k, 1]
+                cx = courant[k, 0] / div
+                cy = courant[k, 1] / div
                 a = abs(cx)
                 b = 1.0 - a
                 if cx > 0.0:
@@ -317,68 +272,16 @@ def _predict_headings_stream_nb(tpm, layers, courant, pred):
             for q in range(ny):
                 pred[c, m, q] = min(pred[c, m, q], 1.0)
             if m + 2 < nx:  # row m + 2 into the buffer row m - 1 held (rows m + 2 are unread)
-                _sync_row_nb(tpm, layers, c, m + 2, prv, ratio, case)
+                _load_row_nb(tpm, layers, c, m + 2, prv, ratio, case, sync)
 
 
 @njit(cache=True)
 def predict_headings_nb(tpm, layers, courant, n_sub, pred):
-    """The compiled :func:`swarmsearch.core.tpm.predict_headings` (same operations in the same
-    order per cell; every loop runs over contiguous rows)."""
-    if n_sub == 1:
-        _predict_headings_stream_nb(tpm, layers, courant, pred)
-        return
-    ncls, kn, nx, ny = layers.shape
-    ratio = np.empty((nx, ny))
-    case = np.empty((nx, ny), dtype=np.int8)
-    prev = np.empty(ny)
-    cur = np.empty(ny)
-    for c in range(ncls):
-        for m in range(nx):
-            for q in range(ny):
-                ratio[m, q] = layers[c, 0, m, q]
-        for k in range(1, kn):
-            for m in range(nx):
-                for q in range(ny):
-                    ratio[m, q] += layers[c, k, m, q]
-        for m in range(nx):
-            for q in range(ny):
-                s = ratio[m, q]
-                p = tpm[c, m, q]
-                if s > 0.0:
-                    ratio[m, q] = p / s
-                    case[m, q] = 0
-                elif p > 0.0:
-                    ratio[m, q] = p / kn
-                    case[m, q] = 1
-                else:
-                    ratio[m, q] = 0.0
-                    case[m, q] = 0
-        for k in range(kn):
-            lay = layers[c, k]
-            for m in range(nx):
-                for q in range(ny):
-                    if case[m, q] == 1:
-                        lay[m, q] = ratio[m, q]
-                    else:
-                        lay[m, q] = lay[m, q] * ratio[m, q]
-            cx = courant[k, 0] / n_sub
-            cy = courant[k, 1] / n_sub
-            for _ in range(n_sub):
-                if cx != 0.0:
-                    _advect_rows_nb(lay, cx, prev, cur)
-                if cy != 0.0:
-                    _advect_cols_nb(lay, cy, cur)
-            if k == 0:
-                for m in range(nx):
-                    for q in range(ny):
-                        pred[c, m, q] = lay[m, q]
-            else:
-                for m in range(nx):
-                    for q in range(ny):
-                        pred[c, m, q] += lay[m, q]
-        for m in range(nx):
-            for q in range(ny):
-                pred[c, m, q] = min(pred[c, m, q], 1.0)
+    """The compiled :func:`swarmsearch.core.tpm.predict_headings`: ``n_sub`` streaming passes
+    (:func:`_headings_pass_nb`), the first also syncing the shares to ``tpm``; ``pred`` gets the
+    capped sum.  Same operations in the same order per cell as the reference."""
+    for s in range(n_sub):
+        _headings_pass_nb(tpm, layers, courant, float(n_sub), s == 0, pred)
 
 
 @njit(cache=True)
@@ -387,7 +290,7 @@ def sim_step_nb(
     uav_xy, uav_h, alive, path_km, tgt_ref, tgt_vel, tgt_off, tgt_group, tgt_cls,
     tpm, pred, post, search_mask, feas, first_found, first_detected,
     handoff, threats, threat_u, cnt, min_sep, found_s, det_s, false_s,
-    acts, cells, reads, new_c, new_p, lost, tcell, det, miss, layers, courant,
+    acts, cells, reads, new_c, new_p, lost, tcell, det, miss,
 ):
     """One simulator step in place; returns the number of contacts declared (rows of new_c),
     or -1 (and changes nothing) when an action is out of range.
@@ -404,8 +307,9 @@ def sim_step_nb(
         cells [N, F, 2], reads [N, F, C] (out).  new_c [H, 5] (class, m, n, target, kind),
         new_p [H] (out).  lost: [N] bool (out).  tcell: [K, 2] scratch.
         det, miss: [C, nx·ny] int64 scratch, zero on entry and on return.
-        layers: [C, K, nx, ny] the ``headings`` prediction's layers (updated; unused
-            otherwise), courant [K, 2] its Courant numbers (:func:`~swarmsearch.core.tpm.predict_headings`).
+        With ``tpm.prediction = "headings"`` (``pari[I_HEADINGS]``) ``pred`` must hold the
+        prediction on entry: the caller runs :func:`predict_headings_nb` first (a kernel of its
+        own, so this one stays small to compile; the prediction reads only ``tpm``).
     """
     n = uav_xy.shape[0]
     ncls, nx, ny = tpm.shape
@@ -499,7 +403,7 @@ def sim_step_nb(
                     if carries[i, k]:
                         pred[k, m, cells[i, f, 1]] = tpm[k, m, cells[i, f, 1]]
     elif pari[I_HEADINGS] == 1:
-        predict_headings_nb(tpm, layers, courant, pari[I_HSUB], pred)
+        pass  # pred is already the headings prediction (predict_headings_nb, called before)
     else:
         qq = parf[F_Q]
         if qq <= 0.0:
