@@ -149,9 +149,9 @@ def exclusive_update(
     the (2r + 1)² block around a becomes min(p_c L0 / Z, 1 - p_a'): Bayes' rule when the block
     holds at most one target, so that "the target is at a" and "it is at c" exclude each other
     (the cap keeps that exclusion where the map's cells sum to more than one, and keeps a
-    neighbour off the absorbing value 1).  A miss
-    on a hot cell moves its belief to the neighbours the target may have moved to; a detection
-    takes it from them.  Z = 0 (a reading impossible under the map) leaves the block as it was.
+    neighbour off the absorbing value 1).  A miss on a hot cell moves its belief to the
+    neighbours the target may have moved to; a detection takes it from them.  Z = 0 (a reading
+    impossible under the map) leaves the block as it was.
 
     Args:
         p: [nx, ny] the predicted layer, updated in place.  det, miss: [nx, ny] counts.
