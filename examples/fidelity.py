@@ -29,6 +29,7 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 
 from swarmsearch import load_scenario, run_episode
+from swarmsearch.cli.common import parse_set
 from swarmsearch.planners import get_planner_class
 
 
@@ -48,18 +49,6 @@ def _one(args: tuple) -> tuple[float, float]:
     return float(s["found_by_step"][step]), float(s["detected_by_step"][step])
 
 
-def _value(raw: str):
-    low = raw.lower()
-    if low in ("true", "false"):
-        return low == "true"
-    for t in (int, float):
-        try:
-            return t(raw)
-        except ValueError:
-            pass
-    return raw
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("scenario")
@@ -73,10 +62,7 @@ def main() -> None:
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="a scenario change for every row, e.g. planners.lookahead.dedup=false")
     a = ap.parse_args()
-    sets = {}
-    for kv in a.set:
-        key, _, raw = kv.partition("=")
-        sets[key] = _value(raw)
+    sets = parse_set(tuple(a.set))  # the CLI's own --set reading (TOML values)
     confs = [
         (o, int(h), float(b))
         for o in a.objectives.split(",")

@@ -31,6 +31,7 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 
 from swarmsearch import load_scenario
+from swarmsearch.cli.common import parse_set
 from swarmsearch.core.sim import Simulator
 from swarmsearch.runner import build_planner
 
@@ -48,18 +49,6 @@ class FreezeAtDetection(Simulator):
             ts = self.targets
             ts.offset[seen] = keep - ts.ref_xy[ts.group[seen]]
         return info
-
-
-def _value(raw: str):
-    low = raw.lower()
-    if low in ("true", "false"):
-        return low == "true"
-    for t in (int, float):
-        try:
-            return t(raw)
-        except ValueError:
-            pass
-    return raw
 
 
 def _world(scenario: str, world: str, sets: dict):
@@ -108,10 +97,7 @@ def main() -> None:
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="a scenario change for every row, e.g. tpm.update=independent")
     a = ap.parse_args()
-    sets = {}
-    for kv in a.set:
-        key, _, raw = kv.partition("=")
-        sets[key] = _value(raw)
+    sets = parse_set(tuple(a.set))  # the CLI's own --set reading (TOML values)
     worlds = [w.strip() for w in a.worlds.split(",") if w.strip()]
     for w in worlds:
         if w not in WORLDS:
