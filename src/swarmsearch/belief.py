@@ -132,7 +132,6 @@ class BeliefMap:
             raise ValueError(f"update must be one of {', '.join(UPDATES)}, got {update!r}")
         if not (isinstance(exclusion_cells, int) and 1 <= exclusion_cells <= 5):
             raise ValueError(f"exclusion_cells must be an integer in 1..5, got {exclusion_cells!r}")
-        self._courant = np.zeros((1, 2))
         self._headings: np.ndarray | None = None
         if prediction == "headings":
             if target_speed_kmh is None or dt_s is None:
@@ -142,7 +141,6 @@ class BeliefMap:
             self._courant = heading_courant(float(target_speed_kmh), float(dt_s), float(cell_km),
                                             heading_bins)
             self._headings = np.repeat(p[:, None] / heading_bins, heading_bins, axis=1)
-        self.update_rule = update
         self.exclusion = exclusion_cells if update == "exclusive" else 0
         self.prediction = prediction
         self.diffusion = float(diffusion)

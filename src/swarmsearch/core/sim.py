@@ -153,12 +153,9 @@ class Simulator:
             speed = max((f.speed_kmh for f in sc.formations), default=0.0)
         self._q = diffusion_rate(speed, m.dt_s, m.cell_km)
         self._exclusion = tp.exclusion_cells if tp.update == "exclusive" else 0
-        if tp.prediction == "headings":
+        if tp.prediction == "headings":  # the per-heading shares and their Courant numbers
             self._courant = heading_courant(speed, m.dt_s, m.cell_km, tp.heading_bins)
             self._layers = np.repeat(self.tpm[:, None] / tp.heading_bins, tp.heading_bins, axis=1)
-        else:  # the compiled step's placeholders
-            self._courant = np.zeros((1, 2))
-            self._layers = np.zeros((m.n_classes, 1, 1, 1))
         self._foot = m.footprint_cells
         # a cell is listed at most once per UAV footprint: at most N looks per cell and step
         self._powers = likelihood_powers(m.pd, m.pf, m.n_uavs)
@@ -195,7 +192,7 @@ class Simulator:
             "foot_f": f, "threats_on": int(th.enabled),
             "grid": kin.GRID_DIRECTIONS.get(m.motion, 0), "stay": int(m.allow_stay),
             "excl": self._exclusion, "headings": int(sc.tpm.prediction == "headings"),
-            "hsub": heading_substeps(self._courant),
+            "hsub": heading_substeps(self._courant) if sc.tpm.prediction == "headings" else 1,
         }
         self._parf = np.array([parf[x] for x in nb.PAR_F], dtype=float)
         self._pari = np.array([pari[x] for x in nb.PAR_I], dtype=np.int64)

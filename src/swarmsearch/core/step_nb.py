@@ -469,8 +469,17 @@ def sim_step_nb(
                     miss[k, lin] += 1
     excl = pari[I_EXCL]
     if excl > 0:  # tpm.update = "exclusive": sequential, in m * ny + n order (sensing.py)
+        seen = np.empty(n * ff, dtype=np.int64)  # the read cells, sorted: no pass over the map
+        ns = 0
+        for i in range(n):
+            for f in range(ff):
+                if cells[i, f, 0] >= 0:
+                    seen[ns] = cells[i, f, 0] * ny + cells[i, f, 1]
+                    ns += 1
+        seen = np.sort(seen[:ns])
         for k in range(ncls):
-            for lin in range(nx * ny):
+            for z_ in range(ns):
+                lin = seen[z_]
                 d = det[k, lin]
                 ms = miss[k, lin]
                 if d == 0 and ms == 0:
