@@ -571,8 +571,9 @@ def differences(spec: SweepSpec, tables: ReportTables, status: StoreStatus) -> l
         )
     if any(sc.tpm.update == "exclusive" for sc in spec.scenarios.values()):
         out.append(
-            "Bayes update: `exclusive` — eq 7 / 11 on the read cell, and its 3 x 3 neighbours "
-            "weighed as if the block held at most one target (a miss on a hot cell raises them: "
+            "Bayes update: `exclusive` — eq 7 / 11 on the read cell, and the other cells of the "
+            "block of `tpm.exclusion_cells` around it (3 x 3 by default) weighed as if the block "
+            "held at most one target (a miss on a hot cell raises them: "
             "the target has likely moved); `tpm.update = \"independent\"` is the paper's cell-by-"
             "cell reading. See docs/model.md."
         )
