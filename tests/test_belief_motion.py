@@ -188,6 +188,42 @@ def test_headings_prediction_stays_a_probability_and_keeps_mass(p, speed, bins, 
         np.testing.assert_allclose(out.sum(), p.sum(), rtol=1e-9, atol=1e-12)
 
 
+@settings(max_examples=60, deadline=None)
+@given(
+    nx=st.integers(1, 9), ny=st.integers(1, 9), speed=st.floats(0.0, 400.0),
+    bins=st.integers(1, 9), seed=st.integers(0, 2**31 - 1),
+)
+def test_compiled_headings_equal_the_reference_across_steps(nx, ny, speed, bins, seed):
+    """predict_headings_nb (blocks, offset views, shares synced only where the map changed)
+    gives the reference's bits, step after step, while Bayes-like edits, zeros, fresh mass and
+    the cap at 1 change the map between the calls."""
+    from swarmsearch.core import step_nb as nb
+
+    rng = np.random.default_rng(seed)
+    c = heading_courant(speed, 18.0, 0.5, bins)
+    p = rng.uniform(0.0, 0.05, (2, nx, ny))
+    p[rng.random(p.shape) < 0.2] = 0.0
+    ref_layers = np.repeat(p[:, None] / bins, bins, axis=1)
+    layers, out = ref_layers.copy(), np.empty_like(ref_layers)
+    usum = np.full_like(p, np.nan)
+    p_ref, p_nb = p.copy(), p.copy()
+    for step in range(6):
+        want = predict_headings(p_ref, ref_layers, c)
+        got = np.empty_like(p)
+        nb.predict_headings_nb(p_nb, layers, out, usum, c, heading_substeps(c), got)
+        layers, out = out, layers
+        np.testing.assert_array_equal(got, want)
+        np.testing.assert_array_equal(layers, ref_layers)
+        post = want.copy()
+        edits = rng.integers(0, 4, 3)
+        for k, e in enumerate(edits):
+            m, q = rng.integers(nx), rng.integers(ny)
+            post[k % 2, m, q] = (rng.random(), 0.0, 1.0, post[k % 2, m, q] * 0.3)[e]
+        if step == 2:
+            post[:] = rng.uniform(0.0, 0.5, post.shape)  # a rule rewrites the map
+        p_ref, p_nb = post.copy(), post.copy()
+
+
 def test_zero_speed_headings_and_diffusion_leave_the_map_alone():
     p = np.random.default_rng(0).uniform(0, 0.2, (2, 6, 6))
     layers = np.repeat(p[:, None] / 8, 8, axis=1)

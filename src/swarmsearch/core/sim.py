@@ -156,6 +156,8 @@ class Simulator:
         if tp.prediction == "headings":  # the per-heading shares and their Courant numbers
             self._courant = heading_courant(speed, m.dt_s, m.cell_km, tp.heading_bins)
             self._layers = np.repeat(self.tpm[:, None] / tp.heading_bins, tp.heading_bins, axis=1)
+            self._layers_out = np.empty_like(self._layers)  # predict_headings_nb's output
+            self._usum = np.full_like(self.tpm, np.nan)  # and its record of the last sums
         self._foot = m.footprint_cells
         # a cell is listed at most once per UAV footprint: at most N looks per cell and step
         self._powers = likelihood_powers(m.pd, m.pf, m.n_uavs)
@@ -356,8 +358,9 @@ class Simulator:
             # the kernel refuses bad actions before it changes anything; so must the prediction
             if acts.min(initial=0) < 0 or acts.max(initial=0) >= m.turns.shape[0]:
                 raise self._bad_actions(actions)
-            nb.predict_headings_nb(self.tpm, self._layers, self._courant, self._pari[nb.I_HSUB],
-                                   self._pred)
+            nb.predict_headings_nb(self.tpm, self._layers, self._layers_out, self._usum,
+                                   self._courant, self._pari[nb.I_HSUB], self._pred)
+            self._layers, self._layers_out = self._layers_out, self._layers
         nnew = nb.sim_step_nb(
             acts, m.turns, m.step_km, m.carries, self._powers, self._half_swath,
             self._threat_cls, self._sensor_key, self._parf, self._pari,

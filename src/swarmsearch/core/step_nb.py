@@ -165,123 +165,182 @@ def footprint_nb(x, y, h, alive, half_swath, pari, parf, out):
 
 
 @njit(cache=True)
-def _load_row_nb(tpm, layers, c, m, out, ratio, case, sync):
-    """Row m of class c's heading shares into ``out`` [K, ny], brought in line with the map first
-    when ``sync`` (the first step of :func:`swarmsearch.core.tpm.predict_headings`); ``layers``
-    unchanged.  ``ratio`` [ny] float and ``case`` [ny] int8 are scratch."""
-    kn, ny = out.shape
-    if not sync:
-        for k in range(kn):
-            for q in range(ny):
-                out[k, q] = layers[c, k, m, q]
-        return
-    for q in range(ny):
-        ratio[q] = layers[c, 0, m, q]
-    for k in range(1, kn):
-        for q in range(ny):
-            ratio[q] += layers[c, k, m, q]
-    for q in range(ny):
-        s = ratio[q]
-        p = tpm[c, m, q]
-        if s > 0.0:
-            ratio[q] = p / s
-            case[q] = 0
-        elif p > 0.0:
-            ratio[q] = p / kn
-            case[q] = 1
-        else:
-            ratio[q] = 0.0
-            case[q] = 0
-    for k in range(kn):
-        for q in range(ny):
-            out[k, q] = layers[c, k, m, q] * ratio[q]
-        for q in range(ny):
-            if case[q] == 1:
-                out[k, q] = ratio[q]
-
-
-@njit(cache=True)
-def _headings_pass_nb(tpm, layers, courant, div, sync, pred):
-    """One (sub)step of :func:`predict_headings_nb` in one pass over the shares: row by row, the
-    rows m - 1, m, m + 1 of every heading (synced to ``tpm`` when ``sync``) are kept in a ring of
-    three row buffers, so each share is read and written once.  Courant numbers ``courant / div``.
-    Same operations per cell as :func:`swarmsearch.core.tpm.predict_headings`."""
+def _sync_shares_nb(tpm, layers, usum):
+    """Bring the heading shares in line with the map (the first step of
+    :func:`swarmsearch.core.tpm.predict_headings`) where it changed: a cell whose map value is not
+    bit for bit the sum its shares had at the last prediction (``usum``, NaN before the first)
+    gets its shares scaled by p / (their sum), or p / K each when it had none.  Elsewhere that
+    ratio is exactly 1 and the scaling a no-op, so skipping those cells keeps the reference's
+    bits; the Bayes update, the rules and the cap at 1 all show up as such a mismatch."""
     ncls, kn, nx, ny = layers.shape
-    rows = np.empty((3, kn, ny))
-    tmp = np.empty(ny)
-    ratio = np.empty(ny)
-    case = np.empty(ny, dtype=np.int8)
+    n = nx * ny
+    flat = layers.reshape(ncls * kn * n)
     for c in range(ncls):
-        _load_row_nb(tpm, layers, c, 0, rows[0], ratio, case, sync)
-        if nx > 1:
-            _load_row_nb(tpm, layers, c, 1, rows[1], ratio, case, sync)
-        for m in range(nx):
-            cur = rows[m % 3]
-            prv = rows[(m + 2) % 3]  # row m - 1 (valid when m > 0)
-            nxt = rows[(m + 1) % 3]  # row m + 1 (valid when m < nx - 1)
-            for k in range(kn):
-                cx = courant[k, 0] / div
-                cy = courant[k, 1] / div
-                a = abs(cx)
-                b = 1.0 - a
-                if cx > 0.0:
-                    if m > 0:
-                        for q in range(ny):
-                            tmp[q] = b * cur[k, q] + a * prv[k, q]
-                    else:
-                        for q in range(ny):
-                            tmp[q] = b * cur[k, q]
-                    if m == nx - 1:
-                        for q in range(ny):
-                            tmp[q] += a * cur[k, q]
-                elif cx < 0.0:
-                    if m < nx - 1:
-                        for q in range(ny):
-                            tmp[q] = b * cur[k, q] + a * nxt[k, q]
-                    else:
-                        for q in range(ny):
-                            tmp[q] = b * cur[k, q]
-                    if m == 0:
-                        for q in range(ny):
-                            tmp[q] += a * cur[k, q]
+        p_c = tpm[c].reshape(n)
+        u_c = usum[c].reshape(n)
+        base = c * kn * n
+        for j0 in range(0, n, 64):  # a branch-free test per chunk of 64 cells (it vectorises)
+            j1 = min(n, j0 + 64)
+            p_j = p_c[j0:j1]
+            u_j = u_c[j0:j1]
+            same = True
+            for i in range(j1 - j0):
+                same &= p_j[i] == u_j[i]
+            if same:
+                continue
+            for i in range(j0, j1):
+                p = p_c[i]
+                if p == u_c[i]:
+                    continue
+                s = flat[base + i]
+                for k in range(1, kn):
+                    s += flat[base + k * n + i]
+                if s > 0.0:
+                    r = p / s
+                    for k in range(kn):
+                        flat[base + k * n + i] = flat[base + k * n + i] * r
                 else:
-                    for q in range(ny):
-                        tmp[q] = cur[k, q]
-                if cy != 0.0:
-                    a = abs(cy)
-                    b = 1.0 - a
-                    if cy > 0.0:
-                        layers[c, k, m, 0] = b * tmp[0]
-                        for q in range(1, ny):
-                            layers[c, k, m, q] = b * tmp[q] + a * tmp[q - 1]
-                        layers[c, k, m, ny - 1] += a * tmp[ny - 1]
-                    else:
-                        for q in range(ny - 1):
-                            layers[c, k, m, q] = b * tmp[q] + a * tmp[q + 1]
-                        layers[c, k, m, ny - 1] = b * tmp[ny - 1]
-                        layers[c, k, m, 0] += a * tmp[0]
-                else:
-                    for q in range(ny):
-                        layers[c, k, m, q] = tmp[q]
-                if k == 0:
-                    for q in range(ny):
-                        pred[c, m, q] = layers[c, 0, m, q]
-                else:
-                    for q in range(ny):
-                        pred[c, m, q] += layers[c, k, m, q]
-            for q in range(ny):
-                pred[c, m, q] = min(pred[c, m, q], 1.0)
-            if m + 2 < nx:  # row m + 2 into the buffer row m - 1 held (rows m + 2 are unread)
-                _load_row_nb(tpm, layers, c, m + 2, prv, ratio, case, sync)
+                    v = p / kn if p > 0.0 else 0.0
+                    for k in range(kn):
+                        flat[base + k * n + i] = v
 
 
 @njit(cache=True)
-def predict_headings_nb(tpm, layers, courant, n_sub, pred):
-    """The compiled :func:`swarmsearch.core.tpm.predict_headings`: ``n_sub`` streaming passes
-    (:func:`_headings_pass_nb`), the first also syncing the shares to ``tpm``; ``pred`` gets the
-    capped sum.  Same operations in the same order per cell as the reference."""
-    for s in range(n_sub):
-        _headings_pass_nb(tpm, layers, courant, float(n_sub), s == 0, pred)
+def _advect_row_nb(src, dst, m, nx, ny, ax, bx, px, ay, by, py, row):
+    """Row m of :func:`_advect_rows_nb`, exactly as the reference: its x pass (the outflow kept
+    on the edge row) into ``row`` [ny], then its y pass (the outflow kept on the edge column)."""
+    i0 = m * ny
+    up = m - 1 if px else m + 1  # the upwind row
+    if 0 <= up < nx:
+        j0 = up * ny
+        for q in range(ny):
+            row[q] = bx * src[i0 + q] + ax * src[j0 + q]
+    else:
+        for q in range(ny):
+            row[q] = bx * src[i0 + q]
+    if (px and m == nx - 1) or (not px and m == 0):
+        for q in range(ny):
+            row[q] += ax * src[i0 + q]
+    if py:
+        dst[i0] = by * row[0]
+        for q in range(1, ny):
+            dst[i0 + q] = by * row[q] + ay * row[q - 1]
+        dst[i0 + ny - 1] += ay * row[ny - 1]
+    else:
+        for q in range(ny - 1):
+            dst[i0 + q] = by * row[q] + ay * row[q + 1]
+        dst[i0 + ny - 1] = by * row[ny - 1]
+        dst[i0] += ay * row[0]
+
+
+@njit(cache=True)
+def _advect_rows_nb(src, dst, m0, m1, nx, ny, cx, cy, row):
+    """Rows m0..m1-1 of one heading's share ``src`` (flat [nx·ny]) moved by Courant numbers
+    (cx, cy), into the same rows of ``dst``: the reference's x pass then y pass
+    (:func:`swarmsearch.core.tpm._advect`), the same bits.  Off the area's edge a cell is
+    by·(bx·src[i] + ax·src[i+dx]) + ay·(bx·src[i+dy] + ax·src[i+dx+dy]) — the x pass's value at
+    the cell and at its upwind neighbour, combined as the y pass combines them — in one loop over
+    offset views (it vectorises; offset indices src[i - ny] do not); the edge rows
+    (:func:`_advect_row_nb`) and the edge columns, where the reference keeps the outflow, after.
+    ``row`` [ny] is scratch."""
+    n = nx * ny
+    ax = abs(cx)
+    bx = 1.0 - ax
+    px = cx > 0.0
+    ay = abs(cy)
+    by = 1.0 - ay
+    py = cy > 0.0
+    if nx < 3 or ny < 3:
+        for m in range(m0, m1):
+            _advect_row_nb(src, dst, m, nx, ny, ax, bx, px, ay, by, py, row)
+        return
+    dx = -ny if px else ny
+    dy = -1 if py else 1
+    lo = max(0, -dx, -dy, -dx - dy, m0 * ny)
+    hi = min(n - max(0, dx, dy, dx + dy), m1 * ny)
+    if hi > lo:
+        o = dst[lo:hi]
+        a0 = src[lo:hi]
+        a1 = src[lo + dx:hi + dx]
+        a2 = src[lo + dy:hi + dy]
+        a3 = src[lo + dx + dy:hi + dx + dy]
+        for i in range(hi - lo):
+            o[i] = by * (bx * a0[i] + ax * a1[i]) + ay * (bx * a2[i] + ax * a3[i])
+    if m0 == 0:
+        _advect_row_nb(src, dst, 0, nx, ny, ax, bx, px, ay, by, py, row)
+    if m1 == nx:
+        _advect_row_nb(src, dst, nx - 1, nx, ny, ax, bx, px, ay, by, py, row)
+    # the edge columns of the other rows (their x pass has an upwind row: no edge term)
+    if py:
+        for m in range(max(m0, 1), min(m1, nx - 1)):
+            i = m * ny
+            dst[i] = by * (bx * src[i] + ax * src[i + dx])
+            j = i + ny - 1
+            t = bx * src[j] + ax * src[j + dx]
+            dst[j] = (by * t + ay * (bx * src[j - 1] + ax * src[j - 1 + dx])) + ay * t
+    else:
+        for m in range(max(m0, 1), min(m1, nx - 1)):
+            j = m * ny + ny - 1
+            dst[j] = by * (bx * src[j] + ax * src[j + dx])
+            i = m * ny
+            t = bx * src[i] + ax * src[i + dx]
+            dst[i] = (by * t + ay * (bx * src[i + 1] + ax * src[i + 1 + dx])) + ay * t
+
+
+BLOCK_CELLS = 4096  # predict_headings_nb moves the shares in row blocks of about this many cells
+
+
+@njit(cache=True)
+def predict_headings_nb(tpm, layers, out, usum, courant, n_sub, pred):
+    """The compiled :func:`swarmsearch.core.tpm.predict_headings`, the same bits.
+
+    The heading shares ``layers`` [C, K, nx, ny] (C-contiguous) are synced to ``tpm`` where the
+    map changed (:func:`_sync_shares_nb`), then moved ``n_sub`` times by ``courant / n_sub``
+    (:func:`_advect_rows_nb`) into ``out`` (same shape: the caller swaps the two; ``layers`` is
+    scratch after).  The last move runs block of rows by block of rows, every heading of a block
+    before the next block, so a block's shares and its sums stay in cache.  ``pred`` gets the sum
+    over headings (in order) capped at 1, and ``usum`` [C, nx, ny] the uncapped sum (the next
+    call's record of which cells changed; NaN at first)."""
+    ncls, kn, nx, ny = layers.shape
+    n = nx * ny
+    _sync_shares_nb(tpm, layers, usum)
+    row = np.empty(ny)
+    div = float(n_sub)
+    src = layers.reshape(ncls * kn, n)
+    dst = out.reshape(ncls * kn, n)
+    for _ in range(n_sub - 1):
+        for j in range(ncls * kn):
+            k = j % kn
+            _advect_rows_nb(src[j], dst[j], 0, nx, nx, ny, courant[k, 0] / div,
+                            courant[k, 1] / div, row)
+            s_j = src[j]
+            d_j = dst[j]
+            for i in range(n):
+                s_j[i] = d_j[i]
+    rows = max(1, BLOCK_CELLS // ny)
+    for c in range(ncls):
+        acc = usum[c].reshape(n)
+        p_c = pred[c].reshape(n)
+        for m0 in range(0, nx, rows):
+            m1 = min(nx, m0 + rows)
+            i0 = m0 * ny
+            i1 = m1 * ny
+            a_b = acc[i0:i1]  # views, not offset indices: the loops vectorise
+            for k in range(kn):
+                d_k = dst[c * kn + k]
+                _advect_rows_nb(src[c * kn + k], d_k, m0, m1, nx, ny, courant[k, 0] / div,
+                                courant[k, 1] / div, row)
+                d_b = d_k[i0:i1]
+                if k == 0:
+                    for i in range(i1 - i0):
+                        a_b[i] = d_b[i]
+                else:
+                    for i in range(i1 - i0):
+                        a_b[i] += d_b[i]
+            p_b = p_c[i0:i1]
+            for i in range(i1 - i0):
+                v = a_b[i]
+                p_b[i] = 1.0 if v > 1.0 else v  # np.minimum(v, 1.0) of a number
 
 
 @njit(cache=True)
