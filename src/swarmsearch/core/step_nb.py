@@ -27,6 +27,7 @@ import numpy as np
 from numba import njit
 
 from .counter_rng import cell_uniform, step_key
+from .tpm import SHARES_TINY
 from .utility import swath_cells
 
 # float parameters
@@ -171,7 +172,8 @@ def _sync_shares_nb(tpm, layers, usum):
     bit for bit the sum its shares had at the last prediction (``usum``, NaN before the first)
     gets its shares scaled by p / (their sum), or p / K each when it had none.  Elsewhere that
     ratio is exactly 1 and the scaling a no-op, so skipping those cells keeps the reference's
-    bits; the Bayes update, the rules and the cap at 1 all show up as such a mismatch."""
+    bits (but for a sum in (0, ``SHARES_TINY``], which the reference resets to p / K); the Bayes
+    update, the rules and the cap at 1 all show up as such a mismatch."""
     ncls, kn, nx, ny = layers.shape
     n = nx * ny
     flat = layers.reshape(ncls * kn * n)
@@ -185,17 +187,17 @@ def _sync_shares_nb(tpm, layers, usum):
             u_j = u_c[j0:j1]
             same = True
             for i in range(j1 - j0):
-                same &= p_j[i] == u_j[i]
+                same &= (p_j[i] == u_j[i]) & ((p_j[i] > SHARES_TINY) | (p_j[i] == 0.0))
             if same:
                 continue
             for i in range(j0, j1):
                 p = p_c[i]
-                if p == u_c[i]:
+                if p == u_c[i] and (p > SHARES_TINY or p == 0.0):
                     continue
                 s = flat[base + i]
                 for k in range(1, kn):
                     s += flat[base + k * n + i]
-                if s > 0.0:
+                if s > SHARES_TINY:
                     r = p / s
                     for k in range(kn):
                         flat[base + k * n + i] = flat[base + k * n + i] * r

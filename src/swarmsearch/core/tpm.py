@@ -11,6 +11,9 @@ from ..config import CLASSES, Scenario
 from .model import SearchModel
 from .rules import Contact, initial_rule_map, select_rules
 
+SHARES_TINY = 1e-300
+"""A cell whose heading shares sum to no more than this has none (p / sum would overflow)."""
+
 
 def predict_paper(p: np.ndarray, sensed: np.ndarray, tau1: float) -> np.ndarray:
     """Eq 6: every cell not sensed this step decays, p <- tau1·p; sensed cells are kept.
@@ -89,15 +92,16 @@ def predict_headings(p: np.ndarray, layers: np.ndarray, courant: np.ndarray) -> 
     (targets move straight at their formation's speed, in a direction unknown to the searcher):
     first the layers are brought in line with ``p`` (each cell's layers are scaled by p / their
     sum — the Bayes update and the rules change a cell's probability, not which way its target
-    heads — and a cell that had none gets p / K on every heading); then layer k is moved by its
-    Courant numbers ``courant[k]`` (x, then y, in :func:`heading_substeps` substeps); the map is
-    the sum of the layers.  Sums run over k in order, as in the compiled step.
+    heads — and a cell that had none, a sum <= ``SHARES_TINY``, gets p / K on every heading); then
+    layer k is moved by its Courant numbers ``courant[k]`` (x, then y, in
+    :func:`heading_substeps` substeps); the map is the sum of the layers.  Sums run over k in
+    order, as in the compiled step.
     """
     k_n = layers.shape[1]
     s = layers[:, 0].copy()
     for k in range(1, k_n):
         s += layers[:, k]
-    has = s > 0.0
+    has = s > SHARES_TINY
     ratio = np.where(has, p / np.where(has, s, 1.0), 0.0)
     fresh = ~has & (p > 0.0)
     share = p / k_n
