@@ -16,8 +16,9 @@ $(STAMP): pyproject.toml
 run: $(STAMP)
 	$(BIN)/swarmsearch reproduce --quick --out runs/reproduce
 
-## test: set up and run the whole test suite (slow statistical checks included)
+## test: set up, type-check (mypy) and run the whole test suite (slow statistical checks included)
 test: $(STAMP)
+	$(BIN)/python -m mypy src/swarmsearch
 	$(BIN)/python -m pytest -n 2 -q
 
 ## test-fast: the suite without the slow statistical checks

@@ -48,7 +48,7 @@ def _number(name: str, v: Any, lo: float, hi: float, unit: str = "", *, lo_open:
 
 def _array(name: str, v: Any, dtype: type = float) -> np.ndarray:
     try:
-        a = np.asarray(v, dtype=dtype)
+        a: np.ndarray = np.asarray(v, dtype=dtype)
     except (TypeError, ValueError):
         raise ValueError(f"{name} must be numeric array data, got {type(v).__name__}") from None
     if dtype is float and not np.isfinite(a).all():
@@ -182,8 +182,8 @@ def _check_plan_args(
     try:
         util = UtilitySpec(**dict(utility or {}))
     except ValidationError as exc:
-        p, v, m = validation_problems(exc, prefix="utility.")[0]
-        raise ValueError(f"{p}: {m} (got {v!r})") from None
+        p, v, msg = validation_problems(exc, prefix="utility.")[0]
+        raise ValueError(f"{p}: {msg} (got {v!r})") from None
     except TypeError:
         raise ValueError(
             f"utility must be a mapping of UtilitySpec fields, got {utility!r}"
@@ -264,8 +264,8 @@ def build_model(
     max_turn_deg: float = 45.0,
     turn_choices: int = 3,
     margin_km: float = 1.0,
-    pd: Sequence[float] = (0.89,),
-    pf: Sequence[float] = (0.05,),
+    pd: Sequence[float] | np.ndarray = (0.89,),
+    pf: Sequence[float] | np.ndarray = (0.05,),
     carries: np.ndarray | None = None,
     min_separation_km: float = 0.05,
     comm_range_km: float = math.inf,

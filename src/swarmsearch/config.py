@@ -451,7 +451,7 @@ class AssociationSpec(_Frozen):
     tau_hp: Annotated[float, finite(ge=0.0, le=1000.0)] = 1.0
     tau_lp: Prob = 0.5
     tau2: Prob = 0.9
-    rules: tuple[RuleSpec, ...] = Field((), max_length=1000)
+    rules: tuple[RuleSpec, ...] = Field(default=(), max_length=1000)
 
     @field_validator("rules")
     @classmethod
@@ -711,10 +711,14 @@ def cross_problems(data: Mapping[str, Any]) -> list[tuple[str, Any, str]]:
     data, tolerant of sections that are themselves invalid, so that they can be reported
     together with field errors."""
     problems: list[tuple[str, Any, str]] = []
-    area = data.get("area") if isinstance(data.get("area"), Mapping) else {}
+    area = data.get("area")
+    if not isinstance(area, Mapping):
+        area = {}
     w = area.get("width_km", 20.0)
     h = area.get("height_km", 20.0)
-    sensors = data.get("sensors") if isinstance(data.get("sensors"), Mapping) else {}
+    sensors = data.get("sensors")
+    if not isinstance(sensors, Mapping):
+        sensors = {}
     by_class: dict[str, str] = {}
     for name, s in sensors.items():
         cls = s.get("class") if isinstance(s, Mapping) else None
@@ -742,7 +746,9 @@ def cross_problems(data: Mapping[str, Any]) -> list[tuple[str, Any, str]]:
             and not (0.0 <= xy[0] <= w and 0.0 <= xy[1] <= h)
         )
 
-    uavs = data.get("uavs") if isinstance(data.get("uavs"), list | tuple) else []
+    uavs = data.get("uavs")
+    if not isinstance(uavs, list | tuple):
+        uavs = []
     for i, u in enumerate(uavs):
         if not isinstance(u, Mapping):
             continue
@@ -766,7 +772,9 @@ def cross_problems(data: Mapping[str, Any]) -> list[tuple[str, Any, str]]:
                         )
                     )
     problems += _unsafe_starts(data, area, uavs)
-    forms = data.get("formations") if isinstance(data.get("formations"), list | tuple) else []
+    forms = data.get("formations")
+    if not isinstance(forms, list | tuple):
+        forms = []
     for i, f in enumerate(forms):
         if not isinstance(f, Mapping):
             continue
@@ -778,7 +786,9 @@ def cross_problems(data: Mapping[str, Any]) -> list[tuple[str, Any, str]]:
                     f"outside the area [0, {w}] x [0, {h}] km",
                 )
             )
-        members = f.get("members") if isinstance(f.get("members"), list | tuple) else []
+        members = f.get("members")
+        if not isinstance(members, list | tuple):
+            members = []
         for j, m in enumerate(members):
             cls = m.get("class") if isinstance(m, Mapping) else None
             if cls in CLASSES and cls not in by_class:
@@ -833,7 +843,9 @@ def _formation_problems(
         if not (isinstance(start, list | tuple) and len(start) == 2 and all(map(_num, start))):
             continue
         x0, y0 = float(start[0]), float(start[1])
-        members = f.get("members") if isinstance(f.get("members"), list | tuple) else []
+        members = f.get("members")
+        if not isinstance(members, list | tuple):
+            members = []
         lo_xy = np.array([np.inf, np.inf])
         hi_xy = -lo_xy
         for j, m in enumerate(members):
@@ -881,7 +893,9 @@ def _prior_file_problems(
     data: Mapping[str, Any], area: Mapping[str, Any]
 ) -> list[tuple[str, Any, str]]:
     """A ``file`` prior must be a readable .npy array [2, nx, ny] of probabilities."""
-    prior = data.get("prior") if isinstance(data.get("prior"), Mapping) else {}
+    prior = data.get("prior")
+    if not isinstance(prior, Mapping):
+        prior = {}
     path = prior.get("path")
     if prior.get("kind") != "file" or not isinstance(path, str) or not path:
         return []
@@ -918,7 +932,9 @@ def _unsafe_starts(
     must fit, to the left or the right (:func:`~swarmsearch.core.kinematics.recoverable`)."""
     from .core.kinematics import recoverable  # pure geometry; imports nothing of ours
 
-    fleet = data.get("fleet") if isinstance(data.get("fleet"), Mapping) else {}
+    fleet = data.get("fleet")
+    if not isinstance(fleet, Mapping):
+        fleet = {}
     if fleet.get("motion") in ("grid4", "grid8"):
         return []  # on a grid every start inside the airspace can stay there (move back)
     try:

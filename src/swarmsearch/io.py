@@ -55,13 +55,14 @@ def write_json(path: Path, obj: Any) -> None:
     atomic_write_bytes(path, (json.dumps(obj, indent=2, allow_nan=False) + "\n").encode())
 
 
-def trace_arrays(res: EpisodeResult) -> dict[str, np.ndarray]:
-    """The trace's arrays (docs/cli.md lists each with its shape and units)."""
+def trace_arrays(res: EpisodeResult) -> dict[str, Any]:
+    """The trace's arrays (docs/cli.md lists each with its shape and units); the scalars
+    (``cell_km``, ``dt_s``, ...) are NumPy scalars."""
     sim = res.sim
     if not sim.record:
         raise ValueError("the episode was run with record=False: no flight recorder")
     m = sim.model
-    out = {k: sim.rec[k] for k in TRACE_KEYS}
+    out: dict[str, Any] = {k: sim.rec[k] for k in TRACE_KEYS}
     out["target_class"] = sim.targets.cls.copy()
     out["cell_km"] = np.float64(m.cell_km)
     out["dt_s"] = np.float64(m.dt_s)

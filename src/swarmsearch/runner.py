@@ -125,7 +125,9 @@ def episode_summary(res: EpisodeResult) -> dict[str, Any]:
         "first_found_step": first,
         "detected_by_step": sim.detected_series.tolist(),
         "first_detected_step": [int(s) if s >= 0 else None for s in sim.first_detected],
-        "all_found_step": (max(first) if all(s is not None for s in first) else None),
+        "all_found_step": (
+            max(s for s in first if s is not None) if all(s is not None for s in first) else None
+        ),
         "false_contacts": int(sim.false_contacts),
         "duplicate_contacts": int(sim.duplicate_contacts),
         "contacts": [

@@ -128,7 +128,9 @@ def render_frames(trace: dict, every: int = 1, title: str = "") -> list[np.ndarr
     for t in steps:
         _draw(axes, trace, t, f"{title}  step {t}")
         fig.canvas.draw()
-        frames.append(np.asarray(fig.canvas.buffer_rgba())[..., :3].copy())
+        # an Agg canvas (matplotlib.use("Agg") above): the stubs type it as FigureCanvasBase
+        rgba = fig.canvas.buffer_rgba()  # type: ignore[attr-defined]
+        frames.append(np.asarray(rgba)[..., :3].copy())
     plt.close(fig)
     return frames
 

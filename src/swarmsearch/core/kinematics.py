@@ -9,17 +9,22 @@ counter-clockwise from +x (east).
 from __future__ import annotations
 
 import math
+from typing import overload
 
 import numpy as np
 
 
+@overload
+def wrap_angle(a: np.ndarray) -> np.ndarray: ...
+@overload
+def wrap_angle(a: float) -> float: ...
 def wrap_angle(a: np.ndarray | float) -> np.ndarray | float:
     """Wrap angles to (-pi, pi]."""
     return -((-np.asarray(a) + math.pi) % (2.0 * math.pi) - math.pi)
 
 
 def step_pose(
-    xy: np.ndarray, heading: np.ndarray, turn: np.ndarray, step_km: np.ndarray
+    xy: np.ndarray, heading: np.ndarray, turn: np.ndarray, step_km: np.ndarray | float
 ) -> tuple[np.ndarray, np.ndarray]:
     """Apply eq 15 for one step: turn, then fly ``step_km`` along the new heading.
 

@@ -156,7 +156,9 @@ def decode_batch_nb(ctx, i, acts):
 
 
 # --------------------------------------------------------------------------- NumPy reference
-def decode_np(ctx: Context, i: int, acts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def decode_np(
+    ctx: Context, i: int | np.integer, acts: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Decode P plans of UAV i: (repaired actions [P, H], positions [P, H, 2], hid [P, H])."""
     acts = np.asarray(acts, dtype=np.int64)
     p, h_len = acts.shape
@@ -212,7 +214,9 @@ def circle_inside_np(ctx, x, y, c, s, st, r, rc, side):
     return (ctx.x0 <= cx - r) & (cx + r <= ctx.x1) & (ctx.y0 <= cy - r) & (cy + r <= ctx.y1)
 
 
-def later_ok_np(ctx: Context, i: int, x: np.ndarray, y: np.ndarray, nh: np.ndarray) -> np.ndarray:
+def later_ok_np(
+    ctx: Context, i: int | np.integer, x: np.ndarray, y: np.ndarray, nh: np.ndarray
+) -> np.ndarray:
     """Vectorised :func:`later_ok`."""
     st, r, rc, km = ctx.step[i], ctx.loop_r[i], ctx.loop_rc[i], ctx.kmax
     cr, sr = ctx.cos_t[i], ctx.sin_t[i]

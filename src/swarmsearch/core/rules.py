@@ -228,7 +228,7 @@ def initial_rule_map(
     k = 2 * half + 1
     centre = np.array([(half + 0.5) * cell_km, (half + 0.5) * cell_km])
     kern = rule_regions(rule, centre, None, k, k, cell_km)  # [C, k, k] codes around the centre
-    factors = {reg.kind: _factor(reg, spec) for reg in rule.regions}
+    factors: dict[str, float] = {reg.kind: _factor(reg, spec) for reg in rule.regions}
     ones = np.ones((nx, ny))
 
     def conv(a: np.ndarray, mask: np.ndarray) -> np.ndarray:
@@ -250,7 +250,7 @@ def initial_rule_map(
             add = p_c * sum(factors.get(kd, 0.0) * prob[kd] for kd in KIND_CODE)
             out[layer] = q * np.clip(keep, 0.0, 1.0) + add
             continue
-        scale = 1.0
+        scale: float | np.ndarray = 1.0
         if "lp" in factors:
             scale = scale - (1.0 - factors["lp"]) * prob["lp"]
         if "mp" in factors:

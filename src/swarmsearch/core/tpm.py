@@ -68,7 +68,7 @@ def _advect(layer: np.ndarray, c: float, axis: int) -> np.ndarray:
     out = (1.0 - a) * layer
     lo = [slice(None)] * layer.ndim
     hi = [slice(None)] * layer.ndim
-    edge = [slice(None)] * layer.ndim
+    edge: list[slice | int] = [slice(None)] * layer.ndim
     lo[axis], hi[axis] = slice(None, -1), slice(1, None)
     if c > 0.0:
         out[tuple(hi)] += a * layer[tuple(lo)]

@@ -967,7 +967,7 @@ def cells_np(ctx: Context, x: np.ndarray, y: np.ndarray) -> np.ndarray:
 
 
 def footprints_np(
-    ctx: Context, i: int, x: np.ndarray, y: np.ndarray, hid: np.ndarray
+    ctx: Context, i: int | np.integer, x: np.ndarray, y: np.ndarray, hid: np.ndarray
 ) -> np.ndarray:
     """[P, G] cells sensed at P positions (-1 where not sensed), in the kernel's order."""
     if ctx.foot_kind == FOOT_CELL:
@@ -997,7 +997,7 @@ def footprints_np(
 
 def utility_batch_np(
     ctx: Context,
-    i: int,
+    i: int | np.integer,
     pos: np.ndarray,
     hid: np.ndarray,
     acts: np.ndarray,

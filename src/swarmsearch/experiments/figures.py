@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import io as _io
 from collections.abc import Mapping, Sequence
+from typing import Any
 
 import matplotlib
 
@@ -41,6 +42,7 @@ def prior_map(prior: np.ndarray, cell_km: float, reports: np.ndarray, targets_xy
     """Fig. 4 analogue: both prior TPM layers, the intelligence reports and the true targets."""
     c, nx, ny = prior.shape
     ext = (0.0, nx * cell_km, 0.0, ny * cell_km)
+    axes: Any  # one Axes when c == 1, else an array of them
     fig, axes = plt.subplots(1, c, figsize=(5.2 * c, 4.6), constrained_layout=True)
     axes = np.atleast_1d(axes)
     for k, ax in enumerate(axes):

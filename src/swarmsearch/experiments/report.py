@@ -171,7 +171,7 @@ def compute_tables(
                     "paper_on": P.S3_POINTS.get(on, {}).get(s, math.nan)
                     if p == "ri-mac" else math.nan,
                 })
-        fam = []
+        fam: list[dict[str, Any]] = []
         for metric in ("found", "time_to_all"):
             for p in common:
                 ea = episodes[(episodes["scenario"] == off) & (episodes["planner"] == p)]
@@ -540,13 +540,13 @@ def differences(spec: SweepSpec, tables: ReportTables, status: StoreStatus) -> l
                 src = planners[0]
                 r = tables.rules[(tables.rules["on"] == on) & (tables.rules["planner"] == src)]
             pts = []
-            for s in (30, 40):
-                row = r[r["step"] == s]
+            for step in (30, 40):
+                row = r[r["step"] == step]
                 if len(row):
                     pts.append(
-                        f"step {s}: rules on {row['mean_on'].iloc[0]:.2f} (paper "
-                        f"{P.S3_POINTS[on][s]:.3f}), off {row['mean_off'].iloc[0]:.2f} (paper "
-                        f"{P.S3_POINTS[off][s]:.3f})"
+                        f"step {step}: rules on {row['mean_on'].iloc[0]:.2f} (paper "
+                        f"{P.S3_POINTS[on][step]:.3f}), off {row['mean_off'].iloc[0]:.2f} (paper "
+                        f"{P.S3_POINTS[off][step]:.3f})"
                     )
             tta = tables.time_to_all
             med = {sc: tta[(tta["scenario"] == sc) & (tta["planner"] == r["planner"].iloc[0])]
@@ -592,10 +592,10 @@ def differences(spec: SweepSpec, tables: ReportTables, status: StoreStatus) -> l
         "Fig. 7's 'search performance' values (38.6, 36.2, ...) have no stated definition or "
         "unit, so they are not compared; our Fig. 7 analogue shows targets found against step."
     )
-    for name, sc in spec.scenarios.items():
+    for name, scn in spec.scenarios.items():
         if name in builtin_names():
             try:
-                if load_scenario(name).digest() != sc.digest():
+                if load_scenario(name).digest() != scn.digest():
                     out.append(f"Scenario `{name}` in this store differs from the built-in of "
                                "that name (e.g. shorter episodes or --set overrides); its "
                                "comparison with the paper is indicative only.")
@@ -716,14 +716,14 @@ def render_markdown(
     names = list(spec.scenarios)
     rows = []
     for p in order + [q for q in P.PLANNER_LABELS if q not in order]:
-        r = [p]
+        row = [p]
         for s in names:
             g = f[(f["scenario"] == s) & (f["planner"] == p)]
             ours = (f"{_f(g['mean'].iloc[0], 4)} ± {_f(g['std'].iloc[0], 4)}"
                     if len(g) and np.isfinite(g["mean"].iloc[0]) else "—")
             pv = P.TABLE6.get(s, {}).get(p)
-            r.append(ours + (f" (paper {pv[0]:.4f} ± {pv[1]:.4f})" if pv else ""))
-        rows.append(r)
+            row.append(ours + (f" (paper {pv[0]:.4f} ± {pv[1]:.4f})" if pv else ""))
+        rows.append(row)
     L.append(md_table(["planner", *[f"`{s}`" for s in names]], rows))
     L.append("")
     L.append("CSV: `tables/fitness.csv`.")
@@ -984,8 +984,8 @@ def render_markdown(
     groups: dict[tuple[tuple[str, ...], int], list[str]] = {}
     for name in spec.scenarios:
         cells = [c for c in spec.cells if c.scenario == name]
-        key = (tuple(c.planner for c in cells), max(c.runs for c in cells))
-        groups.setdefault(key, []).append(name)
+        group = (tuple(c.planner for c in cells), max(c.runs for c in cells))
+        groups.setdefault(group, []).append(name)
     cmds = [f"`swarmsearch sweep {' '.join(names)} --planners {','.join(ps)} --runs {n} "
             f"--seed {spec.seed} --store DIR`" for (ps, n), names in groups.items()]
     L.append(
@@ -1122,10 +1122,10 @@ def write_report(store: Store, out: str | Path, *, partial: bool = False,
         common = [p for p in spec.planners_of(on) if p in spec.planners_of(off)]
         rel = f"figures/rules_{safe_name(on)}_vs_{safe_name(off)}.png"
         n_t = spec.scenarios[on].n_targets
-        paper_pts = {k: v for k, v in P.S3_POINTS.items() if k in (on, off)}
+        s3_pts = {k: v for k, v in P.S3_POINTS.items() if k in (on, off)}
         _write(out / rel, F.rules_on_off(
             tables.curves, off, on, common, colours, n_t,
-            f"rules on ({on}) vs off ({off}): targets found", paper_pts or None,
+            f"rules on ({on}) vs off ({off}): targets found", s3_pts or None,
             detected=tables.curves_detected))
         figs[f"rules:rules {on} vs {off}"] = rel
     # tables

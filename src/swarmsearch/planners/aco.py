@@ -209,7 +209,7 @@ class AntColonyPlanner(SwarmPlanner):
         super().reset()
         self._tau: np.ndarray | None = None
         self._regions_key: int | None = None
-        self._static_key: tuple[int, int] | None = None
+        self._static_key: tuple[int | None, int] | None = None
         self._static: tuple = ()
 
     def population(self) -> int:

@@ -359,7 +359,7 @@ def distinct_first_np(ctx: Context, order: np.ndarray, pos: np.ndarray, hid: np.
     return np.concatenate([order[first], order[~first]])
 
 
-def greedy_tail_np(ctx: Context, i: int, acts, pos, hid, h_len: int) -> np.ndarray:
+def greedy_tail_np(ctx: Context, i: int | np.integer, acts, pos, hid, h_len: int) -> np.ndarray:
     """NumPy reference of :func:`greedy_tail_nb`: the completed plans [P, H]."""
     n_p, ln = acts.shape
     kk = ctx.n_actions
@@ -400,7 +400,7 @@ def greedy_tail_np(ctx: Context, i: int, acts, pos, hid, h_len: int) -> np.ndarr
     return out
 
 
-def beam_one_np(ctx: Context, i: int, cap: int, budget: int, h_len: int, occ, opos):
+def beam_one_np(ctx: Context, i: int | np.integer, cap: int, budget: int, h_len: int, occ, opos):
     """NumPy reference of :func:`beam_one_nb`."""
     kk = ctx.n_actions
     oon = others_mask_np(ctx, i)

@@ -139,7 +139,7 @@ def score_warm_nb(ctx, warm, final):
 
 # --------------------------------------------------------------------------- NumPy twins
 def occ_update_np(
-    ctx: Context, occ: np.ndarray, pos: np.ndarray, hid: np.ndarray, i: int, sign: int
+    ctx: Context, occ: np.ndarray, pos: np.ndarray, hid: np.ndarray, i: int | np.integer, sign: int
 ) -> None:
     c = cells_np(ctx, pos[i, :, 0], pos[i, :, 1])
     np.add.at(occ, c[c >= 0], sign)
@@ -167,7 +167,7 @@ def init_incumbents_np(ctx: Context, warm: np.ndarray):
     return acts, pos, hid, occ
 
 
-def others_mask_np(ctx: Context, i: int) -> np.ndarray:
+def others_mask_np(ctx: Context, i: int | np.integer) -> np.ndarray:
     oon = ctx.alive.copy()
     oon[i] = False
     return oon

@@ -20,7 +20,7 @@ padded with the straight action, is every UAV's first incumbent.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
+from typing import ClassVar, Literal
 
 import numpy as np
 from pydantic import Field
@@ -65,7 +65,7 @@ class SwarmPlanner(Planner):
     Subclasses define :meth:`population`, :meth:`costs` and :meth:`_search`.
     """
 
-    Params = SwarmParams
+    Params: ClassVar[type[PlannerParams]] = SwarmParams
 
     def reset(self) -> None:
         super().reset()

@@ -10,6 +10,7 @@ files: it imports nothing from the simulator.
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from importlib import resources
 from pathlib import Path
 
@@ -29,7 +30,7 @@ def _escape_script(text: str) -> str:
     return text.replace("</", "<\\/").replace("<!--", "<\\!--")
 
 
-def replay_html(run_dirs: list[str | Path], title: str | None = None) -> str:
+def replay_html(run_dirs: Sequence[str | Path], title: str | None = None) -> str:
     """The replay page for one or two run directories (each with trace.npz and summary.json)."""
     data = pack(list(run_dirs))
     labels = [r["label"] for r in data["runs"]]
@@ -47,7 +48,9 @@ def replay_html(run_dirs: list[str | Path], title: str | None = None) -> str:
     return head + _escape_script(payload) + tail
 
 
-def write_replay(run_dirs: list[str | Path], out: str | Path, title: str | None = None) -> Path:
+def write_replay(
+    run_dirs: Sequence[str | Path], out: str | Path, title: str | None = None
+) -> Path:
     """Write the replay page to ``out`` (atomically) and return its path."""
     out = Path(out)
     atomic_write_bytes(out, replay_html(run_dirs, title).encode("utf-8"))

@@ -310,7 +310,9 @@ def pack_run(trace: dict[str, np.ndarray], summary: dict[str, Any], label: str =
         "target_class": (
             np.asarray(target_class, int).tolist() if target_class is not None else None
         ),
-        "n_targets": int(summary.get("n_targets", 0 if target_xy is None else target_xy.shape[1])),
+        "n_targets": int(
+            summary.get("n_targets", 0 if target_xy is None else int(target_xy.shape[1]))
+        ),
         "planned_paths": _round(plans, 3) if plans is not None else None,
         "readings": readings_of(trace),
         "contacts": contacts,
