@@ -30,6 +30,7 @@ import numpy as np
 
 from swarmsearch import load_scenario, run_episode
 from swarmsearch.cli.common import parse_set
+from swarmsearch.experiments.stats import mean_ci
 from swarmsearch.planners import get_planner_class
 
 
@@ -80,9 +81,8 @@ def main() -> None:
             found = out[:, 0]
             line = f"{o:10s} {h:3d} {b:6.1f}x {found.mean():9.2f} {out[:, 1].mean():9.2f}"
             if o in base:
-                diff = found - base[o]
-                half = 1.96 * diff.std(ddof=1) / np.sqrt(len(diff))
-                line += f"  {diff.mean():+.2f} ± {half:.2f}"
+                _, mean, _, lo, hi = mean_ci(found - base[o])  # the report's t interval
+                line += f"  {mean:+.2f} ± {(hi - lo) / 2:.2f}"
             else:
                 base[o] = found
             print(line, flush=True)

@@ -33,6 +33,7 @@ import numpy as np
 from swarmsearch import load_scenario
 from swarmsearch.cli.common import parse_set
 from swarmsearch.core.sim import Simulator
+from swarmsearch.experiments.stats import mean_ci
 from swarmsearch.runner import build_planner
 
 WORLDS = ("as-is", "freeze", "static", "static-belief")
@@ -80,8 +81,8 @@ def _one(args: tuple) -> tuple[float, float, float]:
 
 
 def _ci(x: np.ndarray) -> str:
-    half = 1.96 * x.std(ddof=1) / np.sqrt(len(x)) if len(x) > 1 else float("nan")
-    return f"{x.mean():+.2f} [{x.mean() - half:+.2f}, {x.mean() + half:+.2f}]"
+    _, mean, _, lo, hi = mean_ci(x)  # the report's Student-t interval
+    return f"{mean:+.2f} [{lo:+.2f}, {hi:+.2f}]"
 
 
 def main() -> None:

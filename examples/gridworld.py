@@ -22,13 +22,13 @@ policy), with a 95% confidence interval of the difference from the world's greed
 from __future__ import annotations
 
 import argparse
-import math
 import time
 from typing import Any
 
 import numpy as np
 
 import swarmsearch
+from swarmsearch.experiments.stats import mean_ci
 
 MOVES = np.array([[1, 0], [1, 1], [0, 1], [-1, 1], [-1, 0], [-1, -1], [0, -1], [1, -1]])
 """The world's moves: 0 east, 1 north-east, ..., 7 south-east (swarmsearch's grid8 order)."""
@@ -177,8 +177,9 @@ def main() -> None:
     base = np.array(res[pols[0]], dtype=float)
     for p in pols[1:]:
         d = np.array(res[p], dtype=float) - base
-        half = 1.96 * d.std(ddof=1) / math.sqrt(len(d)) if len(d) > 1 else float("nan")
-        print(f"{p} - {pols[0]}: {d.mean():+.2f} ± {half:.2f} (95% CI, {len(d)} paired episodes)")
+        _, mean, _, lo, hi = mean_ci(d)  # the report's Student-t interval
+        print(f"{p} - {pols[0]}: {mean:+.2f} ± {(hi - lo) / 2:.2f} (95% CI, {len(d)} paired "
+              "episodes)")
 
 
 if __name__ == "__main__":
