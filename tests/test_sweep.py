@@ -380,3 +380,32 @@ def test_store_of_the_previous_format_is_refused_clearly(tmp_path):
     assert json.loads((store / "run.json").read_text())["format_version"] == 1
     assert invoke(*base, "--new").exit_code == 0
     assert json.loads((store / "run.json").read_text())["format_version"] == 3
+
+
+# ---------------------------------------------------------------------- the library entry point
+def test_execute_sweep_is_the_whole_sweep_from_the_library(reference, tmp_path):
+    """`execute_sweep` (what `sweep`, `reproduce` and `sensitivity` call) builds the same store
+    as the CLI, resumes, reports repairs through `log`, and names an unreachable scheduler."""
+    from swarmsearch.config import load_scenario
+    from swarmsearch.experiments import BackendError, SweepSpec, execute_sweep
+    from swarmsearch.experiments.store import StoreError
+
+    scs = [load_scenario(n).with_updates(steps=40) for n in ("paper-s1", "paper-s2")]
+    spec = SweepSpec.build(7, [(scs, ["greedy", "random", "oracle"], 12)])
+    store = tmp_path / "lib"
+    out = execute_sweep(spec, store, workers=1)
+    assert (out.computed, out.already, out.backend) == (N_EPISODES, 0, "inline")
+    assert_same(reference, store)
+    victim = sorted((store / "steps").glob("*.parquet"))[2]
+    victim.write_bytes(victim.read_bytes()[:-7])  # damaged: its task is recomputed
+    said: list[str] = []
+    out = execute_sweep(spec, store, workers=1, log=said.append)
+    assert out.already + out.computed == N_EPISODES and 0 < out.computed < N_EPISODES
+    assert len(said) == 1 and "repair: 1 damaged task" in said[0] and victim.name in said[0]
+    assert_same(reference, store)
+    other = SweepSpec.build(8, [(scs, ["greedy", "random", "oracle"], 12)])
+    with pytest.raises(StoreError, match="seed: 7 -> 8"):
+        execute_sweep(other, store, workers=1)
+    with pytest.raises(BackendError, match="127.0.0.1:9"):
+        execute_sweep(spec, tmp_path / "never", scheduler="tcp://127.0.0.1:9")
+    assert not (tmp_path / "never").exists()

@@ -26,6 +26,8 @@ def main() -> None:
 
 # Each subcommand lives in its own module of this package.
 from . import bench as _bench  # noqa: E402
+from . import report as _report  # noqa: E402
+from . import reproduce as _reproduce  # noqa: E402
 from . import run as _run  # noqa: E402
 from . import scenarios as _scenarios  # noqa: E402
 from . import sweep as _sweep  # noqa: E402
@@ -38,7 +40,9 @@ main.add_command(_scenarios.planners)
 main.add_command(_run.run)
 main.add_command(_bench.bench)
 main.add_command(_view.view)
-_sweep.register(main)  # sweep, report, reproduce
+main.add_command(_sweep.sweep)
+main.add_command(_report.report)
+main.add_command(_reproduce.reproduce)
 
 
 if __name__ == "__main__":  # pragma: no cover

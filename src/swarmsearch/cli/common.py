@@ -3,15 +3,20 @@
 from __future__ import annotations
 
 import os
+import re
 import sys
 import tomllib
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import click
 
 from ..config import Scenario, ScenarioError, load_scenario
-from ..planners import validate_planner_tables
+from ..planners import get_planner_class, validate_planner_tables
+
+if TYPE_CHECKING:
+    from ..experiments.spec import SweepSpec
+    from ..experiments.sweep import SweepOutcome
 
 EXIT_BAD_INPUT = 2
 MAX_RUNS = 1_000_000
@@ -98,3 +103,71 @@ def refuse_duplicates(option: str, names: list[str]) -> None:
     dup = sorted({n for n in names if names.count(n) > 1})
     if dup:
         raise BadInput(f"{option}: {dup[0]!r} is given twice; name each once")
+
+
+_ADDRESS = re.compile(r"^[a-z][a-z0-9+.-]*://[^\s/:]+(:\d+)?/?$")
+
+
+def parse_planners(text: str) -> list[str]:
+    """``--planners a,b,c`` -> names (each must be registered, and named once)."""
+    names = [p.strip() for p in text.split(",") if p.strip()]
+    if not names:
+        raise BadInput(f"--planners: expected a comma-separated list of planners, got {text!r}")
+    for n in names:
+        get_planner_class(n)  # unknown -> ScenarioError -> exit 2
+    refuse_duplicates("--planners", names)
+    return names
+
+
+def check_scheduler(address: str | None, workers: int | None) -> None:
+    if address is None:
+        return
+    if not _ADDRESS.match(address):
+        raise BadInput(f"--scheduler: expected an address like tcp://host:port, got {address!r}")
+    if workers is not None:
+        raise BadInput(
+            f"--workers: {workers} cannot be used with --scheduler (the cluster's workers run "
+            "the tasks)"
+        )
+
+
+def sweep_into(
+    spec: SweepSpec,
+    store_dir: str | Path,
+    *,
+    workers: int | None,
+    scheduler: str | None,
+    task_size: int | None,
+    new: bool,
+    quiet: bool,
+) -> SweepOutcome:
+    """:func:`~swarmsearch.experiments.sweep.execute_sweep` with the CLI's progress bar, messages
+    and exit codes.
+
+    Raises:
+        BadInput: the store refuses this configuration, or the scheduler cannot be reached.
+        click.ClickException: a task failed (exit 1); finished episodes stay in the store.
+        SystemExit: 130 on Ctrl-C, after saying how to resume.
+    """
+    from ..experiments.store import StoreError
+    from ..experiments.sweep import BackendError, SweepError, SweepInterrupted, execute_sweep
+
+    def log(msg: str) -> None:
+        click.echo(msg, err=True)
+
+    try:
+        return execute_sweep(spec, store_dir, workers=workers, scheduler=scheduler,
+                             task_size=task_size, new=new,
+                             progress=not quiet and sys.stderr.isatty(),
+                             log=None if quiet else log)
+    except BackendError as exc:
+        raise BadInput(f"--scheduler: {exc}") from None
+    except StoreError as exc:
+        raise BadInput(str(exc)) from None
+    except SweepError as exc:
+        raise click.ClickException(f"{exc} (finished episodes are kept; fix and rerun to "
+                                   "resume)") from None
+    except SweepInterrupted as exc:
+        click.echo(f"interrupted: {exc.done} finished episodes are safe in {store_dir}; "
+                   "rerun the same command to resume", err=True)
+        sys.exit(130)

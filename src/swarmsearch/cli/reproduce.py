@@ -10,8 +10,16 @@ import click
 from ..experiments import reproduce as R
 from ..experiments.report import write_report
 from ..experiments.store import StoreError, open_store
-from .common import MAX_RUNS, MAX_SEED, MAX_WORKERS, BadInput, check_output_dir
-from .sweep import check_scheduler, execute_sweep, parse_planners
+from .common import (
+    MAX_RUNS,
+    MAX_SEED,
+    MAX_WORKERS,
+    BadInput,
+    check_output_dir,
+    check_scheduler,
+    parse_planners,
+    sweep_into,
+)
 
 
 @click.command()
@@ -50,7 +58,7 @@ def reproduce(runs: int | None, s3_runs: int | None, quick: bool, out: str, plan
     spec = R.reproduce_spec(runs=n, s3_runs=s3_runs, seed=seed, steps=steps, planners=names)
     store_dir = check_output_dir(Path(out) / "store", "--out")
     t0 = time.perf_counter()
-    outcome = execute_sweep(spec, store_dir, workers=workers, scheduler=scheduler,
+    outcome = sweep_into(spec, store_dir, workers=workers, scheduler=scheduler,
                             task_size=None, new=new, quiet=quiet)
     t1 = time.perf_counter()
     try:

@@ -1,121 +1,25 @@
-"""``swarmsearch sweep``: a resumable Monte Carlo sweep into a store (and the registration of the
-experiment commands: sweep, report, reproduce)."""
+"""``swarmsearch sweep``: a resumable Monte Carlo sweep into a store.
+
+A thin caller of :func:`swarmsearch.experiments.sweep.execute_sweep` (through
+:func:`.common.sweep_into`, which turns its errors into exit codes)."""
 
 from __future__ import annotations
-
-import re
-import sys
-from pathlib import Path
 
 import click
 
 from .. import resources
 from ..experiments.spec import SweepSpec
-from ..experiments.store import StoreError, open_for_sweep
-from ..experiments.sweep import SweepError, SweepOutcome, make_backend, run_sweep
-from ..planners import get_planner_class
 from .common import (
     MAX_RUNS,
     MAX_SEED,
     MAX_WORKERS,
-    BadInput,
     check_output_dir,
+    check_scheduler,
+    parse_planners,
     refuse_duplicates,
     resolve_scenario,
+    sweep_into,
 )
-
-_ADDRESS = re.compile(r"^[a-z][a-z0-9+.-]*://[^\s/:]+(:\d+)?/?$")
-
-
-def parse_planners(text: str) -> list[str]:
-    """``--planners a,b,c`` -> names (each must be registered, and named once)."""
-    names = [p.strip() for p in text.split(",") if p.strip()]
-    if not names:
-        raise BadInput(f"--planners: expected a comma-separated list of planners, got {text!r}")
-    for n in names:
-        get_planner_class(n)  # unknown -> ScenarioError -> exit 2
-    refuse_duplicates("--planners", names)
-    return names
-
-
-def check_scheduler(address: str | None, workers: int | None) -> None:
-    if address is None:
-        return
-    if not _ADDRESS.match(address):
-        raise BadInput(f"--scheduler: expected an address like tcp://host:port, got {address!r}")
-    if workers is not None:
-        raise BadInput(
-            f"--workers: {workers} cannot be used with --scheduler (the cluster's workers run "
-            "the tasks)"
-        )
-
-
-def execute_sweep(
-    spec: SweepSpec,
-    store_dir: str | Path,
-    *,
-    workers: int | None,
-    scheduler: str | None,
-    task_size: int | None,
-    new: bool,
-    quiet: bool,
-) -> SweepOutcome:
-    """Connect the backend, open the store, run the sweep with a progress bar; CLI errors.
-
-    Raises:
-        BadInput: the store refuses this configuration, or the scheduler cannot be reached.
-        click.ClickException: a task failed (exit 1); finished episodes stay in the store.
-    """
-    backend = make_backend(workers, scheduler)
-    bar = None
-    try:
-        try:
-            be = backend.__enter__()
-        except SweepError as exc:
-            raise BadInput(f"--scheduler: {exc}") from None
-        except (OSError, TimeoutError) as exc:
-            raise BadInput(f"--scheduler: cannot reach {scheduler!r}: {exc}") from None
-        try:
-            with open_for_sweep(store_dir, spec, new=new) as store:
-                show = not quiet and sys.stderr.isatty()
-                if store.repaired and not quiet:
-                    stems = sorted({d.stem for d in store.repaired})
-                    click.echo(
-                        f"repair: {len(stems)} damaged task(s) deleted, their episodes are "
-                        "recomputed:\n" + "\n".join(f"  {d.path}: {d.reason}"
-                                                    for d in store.repaired[:10]), err=True)
-
-                def start(todo: int, already: int) -> None:
-                    nonlocal bar
-                    if show and todo:
-                        from tqdm import tqdm
-
-                        bar = tqdm(total=todo, unit="ep", desc="episodes", file=sys.stderr,
-                                   dynamic_ncols=True, smoothing=0.1)
-
-                def task(n: int) -> None:
-                    if bar is not None:
-                        bar.update(n)
-
-                try:
-                    outcome = run_sweep(store, be, task_size, on_start=start, on_task=task)
-                except KeyboardInterrupt:
-                    if bar is not None:
-                        bar.close()
-                    done = store.status().n_done
-                    click.echo(f"interrupted: {done} finished episodes are safe in {store_dir}; "
-                               "rerun the same command to resume", err=True)
-                    sys.exit(130)
-        except StoreError as exc:
-            raise BadInput(str(exc)) from None
-        except SweepError as exc:
-            raise click.ClickException(f"{exc} (finished episodes are kept; fix and rerun to "
-                                       "resume)") from None
-    finally:
-        if bar is not None:
-            bar.close()
-        backend.__exit__(None, None, None)
-    return outcome
 
 
 @click.command()
@@ -162,7 +66,7 @@ def sweep(
         resources.check(sc, record=False)
     check_output_dir(store, "--store")
     spec = SweepSpec.build(seed, [(resolved, names, runs)])
-    out = execute_sweep(spec, store, workers=workers, scheduler=scheduler, task_size=task_size,
+    out = sweep_into(spec, store, workers=workers, scheduler=scheduler, task_size=task_size,
                         new=new, quiet=quiet)
     if not quiet:
         total = out.computed + out.already
@@ -171,12 +75,3 @@ def sweep(
             f"backend ({out.already} were already stored); {total} episodes in {store}"
         )
 
-
-def register(group: click.Group) -> None:
-    """Add the experiment commands (sweep, report, reproduce) to the CLI group."""
-    from .report import report
-    from .reproduce import reproduce
-
-    group.add_command(sweep)
-    group.add_command(report)
-    group.add_command(reproduce)

@@ -1,7 +1,8 @@
 """Experiments at scale: resumable Monte Carlo sweeps, the result store, statistics, the report.
 
 * :mod:`.spec`: what a sweep computes (:class:`SweepSpec`), serialised to ``run.json``;
-* :mod:`.sweep`: tasks and backends (in-process, local process pool, Dask), :func:`run_sweep`;
+* :mod:`.sweep`: tasks and backends (in-process, local process pool, Dask), :func:`run_sweep`,
+  and :func:`execute_sweep` (a whole sweep: backend, store, progress, resume);
 * :mod:`.store`: the crash-safe Parquet store (:func:`open_for_sweep`, :func:`open_store`);
 * :mod:`.rows`: the flat rows of an episode and the tables' schemas;
 * :mod:`.stats`: pure aggregation, confidence intervals and paired tests;
@@ -13,16 +14,28 @@ See docs/experiments.md.
 from .rows import TIMING_COLUMNS
 from .spec import Cell, SweepSpec
 from .store import Store, StoreError, StoreStatus, open_for_sweep, open_store
-from .sweep import SweepError, make_backend, run_sweep
+from .sweep import (
+    BackendError,
+    SweepError,
+    SweepInterrupted,
+    SweepOutcome,
+    execute_sweep,
+    make_backend,
+    run_sweep,
+)
 
 __all__ = [
     "TIMING_COLUMNS",
+    "BackendError",
     "Cell",
     "Store",
     "StoreError",
     "StoreStatus",
     "SweepError",
+    "SweepInterrupted",
+    "SweepOutcome",
     "SweepSpec",
+    "execute_sweep",
     "make_backend",
     "open_for_sweep",
     "open_store",

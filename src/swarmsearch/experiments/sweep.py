@@ -14,6 +14,10 @@ cluster.  Backends:
   pool, which is rebuilt and the tasks not yet received are run again (never twice committed);
 * :class:`DaskBackend`: an existing ``dask.distributed`` cluster (``--scheduler``); the
   scheduler reruns the tasks of a worker that dies.
+
+:func:`execute_sweep` is the whole of a sweep from a :class:`SweepSpec`: it chooses and connects
+the backend, opens (or resumes) the store, shows progress and computes what is missing.  The
+``sweep``, ``reproduce`` and ``sensitivity`` commands are thin callers of it.
 """
 
 from __future__ import annotations
@@ -23,10 +27,12 @@ import math
 import multiprocessing as mp
 import os
 import signal
+import sys
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import pyarrow as pa
@@ -36,7 +42,7 @@ from ..config import scenario_from_dict
 from ..runner import run_episode
 from .rows import SCHEMAS, episode_rows, merge_columns
 from .spec import SweepSpec, safe_name
-from .store import Store
+from .store import Store, open_for_sweep
 
 MAX_TASK_SIZE = 20
 """Most episodes in one task: bounds the work lost to a kill and keeps the progress bar lively."""
@@ -48,6 +54,19 @@ likely kills its worker, e.g. out of memory)."""
 
 class SweepError(RuntimeError):
     """A task failed (a planner raised, or it kept killing its worker)."""
+
+
+class BackendError(SweepError):
+    """The backend cannot be started: the scheduler cannot be reached or has no workers."""
+
+
+class SweepInterrupted(KeyboardInterrupt):
+    """Ctrl-C stopped a sweep; ``done`` finished episodes are safe in the store ``store_dir``."""
+
+    def __init__(self, done: int, store_dir: str | Path):
+        super().__init__(f"interrupted: {done} finished episodes are safe in {store_dir}")
+        self.done = done
+        self.store_dir = store_dir
 
 
 @dataclass(frozen=True)
@@ -416,3 +435,78 @@ def run_sweep(
         if on_task is not None:
             on_task(len(task.episodes))
     return SweepOutcome(done, status.n_done, len(tasks), size, backend.name)
+
+
+def execute_sweep(
+    spec: SweepSpec,
+    store_dir: str | Path,
+    *,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    task_size: int | None = None,
+    new: bool = False,
+    progress: bool = False,
+    log: Callable[[str], None] | None = None,
+) -> SweepOutcome:
+    """Run a sweep end to end: connect the backend, open the store, compute what is missing.
+
+    A store of the same sweep is resumed (only missing episodes are computed); damaged tasks
+    are deleted and recomputed (reported through ``log``).
+
+    Args:
+        spec: what to compute.
+        store_dir: the store directory (created if needed).
+        workers: local worker processes (default: one per core; 1 runs in this process).
+        scheduler: the address of an existing Dask cluster instead of local workers.
+        task_size: episodes per task; default :func:`auto_task_size`.
+        new: discard the results of a different sweep in ``store_dir``.
+        progress: show a progress bar (tqdm) on stderr.
+        log: called with messages for the user (the repair of damaged tasks).
+
+    Raises:
+        BackendError: the scheduler cannot be reached, or no worker joined it.
+        StoreError: the store refuses this configuration (another sweep, in use, foreign).
+        SweepError: a task failed; finished episodes stay in the store.
+        SweepInterrupted: Ctrl-C; finished episodes stay in the store.
+    """
+    backend = make_backend(workers, scheduler)
+    bar: Any = None
+    try:
+        try:
+            be = backend.__enter__()
+        except BackendError:
+            raise
+        except SweepError as exc:
+            raise BackendError(str(exc)) from None
+        except (OSError, TimeoutError) as exc:
+            raise BackendError(f"cannot reach {scheduler!r}: {exc}") from None
+        with open_for_sweep(store_dir, spec, new=new) as store:
+            if store.repaired and log is not None:
+                stems = sorted({d.stem for d in store.repaired})
+                log(f"repair: {len(stems)} damaged task(s) deleted, their episodes are "
+                    "recomputed:\n" + "\n".join(f"  {d.path}: {d.reason}"
+                                                 for d in store.repaired[:10]))
+
+            def start(todo: int, already: int) -> None:
+                nonlocal bar
+                if progress and todo:
+                    from tqdm import tqdm
+
+                    bar = tqdm(total=todo, unit="ep", desc="episodes", file=sys.stderr,
+                               dynamic_ncols=True, smoothing=0.1)
+
+            def task(n: int) -> None:
+                if bar is not None:
+                    bar.update(n)
+
+            try:
+                return run_sweep(store, be, task_size, on_start=start, on_task=task)
+            except KeyboardInterrupt:
+                if bar is not None:
+                    bar.close()
+                    bar = None
+                raise SweepInterrupted(store.status().n_done, store_dir) from None
+    finally:
+        if bar is not None:
+            bar.close()
+        backend.__exit__(None, None, None)
