@@ -617,6 +617,12 @@ class Scenario(_Frozen):
     planning: PlanningSpec = PlanningSpec()
     planners: dict[str, dict[str, Any]] = Field(default_factory=dict)
     """Per-planner parameter tables, validated by each planner's own schema."""
+    world_stream: Annotated[int, Field(ge=0, le=2**32 - 1)] | None = None
+    """Pins :meth:`world_key` (the key of every episode's random streams).  Unset (the default)
+    it is a hash of the world's parts, so a scenario with another prior or other formations draws
+    other worlds.  ``swarmsearch sensitivity`` pins each level to its baseline's key, so every
+    level of a factor sees the same draws (common random numbers) even where the factor is part
+    of the world (the prior's noise, a submarine's stand-off)."""
 
     @model_validator(mode="after")
     def _cross_checks(self) -> Scenario:
@@ -647,7 +653,10 @@ class Scenario(_Frozen):
 
         Scenarios that share these share their episodes' world draws (common random numbers),
         e.g. ``paper-s1`` and ``paper-s2`` see the same targets for the same seed.
+        :attr:`world_stream` pins it.
         """
+        if self.world_stream is not None:
+            return int(self.world_stream)
         d = self.to_dict()
         world = {k: d[k] for k in ("area", "formations", "prior", "sensors")}
         blob = json.dumps(world, sort_keys=True, separators=(",", ":"))

@@ -30,6 +30,7 @@ from . import report as _report  # noqa: E402
 from . import reproduce as _reproduce  # noqa: E402
 from . import run as _run  # noqa: E402
 from . import scenarios as _scenarios  # noqa: E402
+from . import sensitivity as _sensitivity  # noqa: E402
 from . import sweep as _sweep  # noqa: E402
 from . import view as _view  # noqa: E402
 
@@ -43,6 +44,7 @@ main.add_command(_view.view)
 main.add_command(_sweep.sweep)
 main.add_command(_report.report)
 main.add_command(_reproduce.reproduce)
+main.add_command(_sensitivity.sensitivity)
 
 
 if __name__ == "__main__":  # pragma: no cover
