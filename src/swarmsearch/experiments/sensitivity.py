@@ -161,7 +161,11 @@ def parse_factor(text: str) -> Factor:
 
 
 def get_path(data: Mapping[str, Any], key: str) -> Any:
-    """The value at a dotted path of a scenario's data, or None where it is unset."""
+    """The value at a dotted path of a scenario's data, or None where it is unset (a ``*``
+    stands for the first entry it matches, see :func:`expand_key`)."""
+    if "*" in key.split("."):
+        keys = expand_key(data, key)
+        return get_path(data, keys[0]) if keys else None
     node: Any = data
     for p in key.split("."):
         if isinstance(node, list) and p.isdigit() and int(p) < len(node):
@@ -171,6 +175,34 @@ def get_path(data: Mapping[str, Any], key: str) -> Any:
         else:
             return None
     return node
+
+
+def expand_key(data: Mapping[str, Any], key: str) -> list[str]:
+    """``formations.*.members.1.distance_km`` -> one key per list entry the rest of the path
+    exists in (``*`` stands for every index of a list); a key without ``*`` is itself."""
+    if "*" not in key.split("."):
+        return [key]
+    parts = key.split(".")
+    i = parts.index("*")
+    node = get_path(data, ".".join(parts[:i])) if i else data
+    if not isinstance(node, list):
+        return []
+    out: list[str] = []
+    for j in range(len(node)):
+        k = ".".join([*parts[:i], str(j), *parts[i + 1:]])
+        if "*" in parts[i + 1:]:
+            out += expand_key(data, k)
+        elif get_path(data, k) is not None:
+            out.append(k)
+    return out
+
+
+def expand_changes(data: Mapping[str, Any], changes: Mapping[str, Any]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in changes.items():
+        for kk in expand_key(data, k):
+            out[kk] = v
+    return out
 
 
 # ---------------------------------------------------------------------- the design
@@ -205,8 +237,14 @@ class Design:
 
     @property
     def outcome_name(self) -> str:
+        """The primary outcome's scenario: ``A``, or ``A - B``."""
+        return " - ".join(b.name for b in self.bases)
+
+    @property
+    def outcome_labels(self) -> list[str]:
+        """Every outcome scenario of the table: ``A``; or ``A - B``, ``A`` and ``B``."""
         names = [b.name for b in self.bases]
-        return " - ".join(names)
+        return names if len(names) == 1 else [self.outcome_name, *names]
 
     def spec(self) -> SweepSpec:
         scs: dict[str, Scenario] = {}
@@ -242,7 +280,7 @@ def _level_scenario(base: Scenario, label: str, changes: Mapping[str, Any],
     if len(name) > 100:
         raise SensitivityError(f"--factor {factor_text}: scenario name {name!r} is too long")
     try:
-        sc = base.with_updates(**dict(changes))
+        sc = base.with_updates(**expand_changes(base.to_dict(), changes))
         if sc.digest() == base.digest():
             return base  # the scenario's own value: the baseline itself
         sc = sc.with_updates(name=name, world_stream=base.world_key(),
@@ -266,7 +304,10 @@ def _check_keys(bases: Sequence[Scenario], factors: Sequence[Factor]) -> None:
             raise SensitivityError(f"--factor {f.key}: not a factor (it names the scenario or "
                                    "its random streams)")
         for b in bases:
-            own = get_path(b.to_dict(), f.key)
+            keys = expand_key(b.to_dict(), f.key)
+            if not keys:
+                raise SensitivityError(f"--factor {f.key}: '*' matches no entry of {b.name}")
+            own = get_path(b.to_dict(), keys[0])
             if isinstance(own, Mapping):
                 raise SensitivityError(f"--factor {f.key}: is a table of {b.name}; name one of "
                                        f"its values ({', '.join(sorted(own)[:6])})")
@@ -386,51 +427,63 @@ def morris_sample(k: int, trajectories: int, levels: int, seed: int) -> np.ndarr
 
 
 # ---------------------------------------------------------------------- analysis
-Key = tuple[str, str, str, int]
-"""(point label, planner, count, step)."""
+Key = tuple[str, str, str, str, int]
+"""(outcome scenario, point label, planner, count, step)."""
 
 
 def _outcomes(design: Design, steps: pd.DataFrame) -> tuple[dict[Key, pd.Series], dict[Key, str]]:
-    """Per-episode outcomes (A, or A - B; minus the best rival with ``versus``) per key, and
-    the rival chosen for each key."""
+    """Per-episode outcomes per key, and the rival chosen for each key (``versus``).
+
+    The outcome scenarios are A alone, or A - B (first), A and B; with ``versus`` each other
+    planner's outcome is it minus the best (highest mean) rival at that point, and the rivals'
+    own outcomes are dropped."""
     steps = steps[steps["step"].isin(design.at)]
-    by: dict[tuple[str, str], pd.DataFrame] = {
-        k: g for k, g in steps.groupby(["scenario", "planner"], sort=False)}
+    wide: dict[tuple[str, str, str], pd.DataFrame] = {}  # (scenario, planner, column)
+    for (scn, planner), g in steps.groupby(["scenario", "planner"], sort=False):
+        for col in COUNTS.values():
+            wide[(scn, planner, col)] = g.pivot(index="episode", columns="step",
+                                                values=col).astype(float)
     out: dict[Key, pd.Series] = {}
+    labels = design.outcome_labels
     for p in design.points:
         for planner in design.planners:
-            frames = []
-            for b in design.bases:
-                g = by.get((design.scenarios[(b.name, p.label)].name, planner))
-                frames.append(g)
-            if any(g is None for g in frames):
-                continue
-            for count, col in COUNTS.items():
-                for s in design.at:
-                    vals = [g[g["step"] == s].set_index("episode")[col].astype(float)
-                            for g in frames if g is not None]
-                    y = vals[0] if len(vals) == 1 else vals[0] - vals[1]
-                    out[(p.label, planner, count, s)] = y.dropna()
-    if design.versus:
-        rel: dict[Key, pd.Series] = {}
-        rivals: dict[Key, str] = {}
+            names = [design.scenarios[(b.name, p.label)].name for b in design.bases]
+            present = [(names[i], planner, "found") in wide for i in range(len(names))]
+            for b, scn, ok in zip(design.bases, names, present, strict=True):
+                if not ok:
+                    continue
+                for count, col in COUNTS.items():
+                    w = wide[(scn, planner, col)]
+                    for s in design.at:
+                        if s in w.columns:
+                            out[(b.name, p.label, planner, count, s)] = w[s].dropna()
+            frames = present
+            if len(design.bases) == 2 and all(frames):
+                for count in COUNTS:
+                    for s in design.at:
+                        ya = out[(design.bases[0].name, p.label, planner, count, s)]
+                        yb = out[(design.bases[1].name, p.label, planner, count, s)]
+                        out[(labels[0], p.label, planner, count, s)] = (ya - yb).dropna()
+    if not design.versus:
+        return out, {}
+    rel: dict[Key, pd.Series] = {}
+    rivals: dict[Key, str] = {}
+    for sc in labels:
         for p in design.points:
             for count in COUNTS:
                 for s in design.at:
-                    cand = [(float(out[(p.label, v, count, s)].mean()), v) for v in design.versus
-                            if (p.label, v, count, s) in out]
+                    cand = [(float(out[(sc, p.label, v, count, s)].mean()), v)
+                            for v in design.versus if (sc, p.label, v, count, s) in out]
                     if not cand:
                         continue
                     best = max(cand)[1]
                     for planner in design.planners:
-                        if planner in design.versus or (p.label, planner, count, s) not in out:
+                        key = (sc, p.label, planner, count, s)
+                        if planner in design.versus or key not in out:
                             continue
-                        rel[(p.label, planner, count, s)] = (out[(p.label, planner, count, s)]
-                                                             - out[(p.label, best, count, s)]
-                                                             ).dropna()
-                        rivals[(p.label, planner, count, s)] = best
-        return rel, rivals
-    return out, {}
+                        rel[key] = (out[key] - out[(sc, p.label, best, count, s)]).dropna()
+                        rivals[key] = best
+    return rel, rivals
 
 
 def _paired(a: pd.Series, b: pd.Series) -> tuple[int, float, float, float, float]:
@@ -441,52 +494,59 @@ def _paired(a: pd.Series, b: pd.Series) -> tuple[int, float, float, float, float
     return n, m, lo, hi, p
 
 
-def analyse_oat(design: Design, steps: pd.DataFrame) -> pd.DataFrame:
-    """The OAT rows: every level of every factor against the base on paired episodes."""
-    y, rivals = _outcomes(design, steps)
-    rows: list[dict[str, Any]] = []
-    base_data = {b.name: b.to_dict() for b in design.bases}
-    for planner in design.planners:
-        if planner in design.versus:
-            continue
-        for count in COUNTS:
-            for s in design.at:
-                key0 = ("base", planner, count, s)
-                if key0 not in y:
-                    continue
-                y0 = y[key0]
-                fam: list[dict[str, Any]] = []
-                for f in design.factors:
-                    own = get_path(base_data[design.bases[0].name], f.key)
-                    common = dict(design="oat", scenario=design.outcome_name, planner=planner,
-                                  count=count, step=int(s), factor=f.key)
-                    n0, m0 = len(y0), float(y0.mean()) if len(y0) else math.nan
-                    rows.append({**common, "versus": rivals.get(key0, ""),
-                                 "level": f"{_fmt(own)} (own)" if own is not None else "(own)",
-                                 "baseline": True, "n": n0, "mean": m0, "diff": 0.0,
-                                 "ci_lo": 0.0, "ci_hi": 0.0, "p_raw": math.nan, "p": math.nan})
-                    for p in design.points:
-                        if p.factor != f.key:
-                            continue
-                        yl = y.get((p.label, planner, count, s))
-                        if yl is None:
-                            continue
-                        if all(design.scenarios[(b.name, p.label)] is b for b in design.bases):
-                            continue  # the scenario's own value: the baseline row above
-                        n, d, lo, hi, pv = _paired(yl, y0)
-                        r = {**common, "versus": rivals.get((p.label, planner, count, s), ""),
-                             "level": _fmt(p.level), "baseline": False, "n": n,
-                             "mean": float(yl.mean()), "diff": d, "ci_lo": lo, "ci_hi": hi,
-                             "p_raw": pv, "p": math.nan}
-                        fam.append(r)
-                        rows.append(r)
-                for r, q in zip(fam, holm([r["p_raw"] for r in fam]), strict=True):
-                    r["p"] = float(q)
+def _frame(rows: list[dict[str, Any]]) -> pd.DataFrame:
     out = pd.DataFrame(rows)
     for c in CSV_COLUMNS:
         if c not in out:
             out[c] = math.nan
     return out[CSV_COLUMNS]
+
+
+def _contestants(design: Design) -> list[str]:
+    return [p for p in design.planners if p not in design.versus]
+
+
+def analyse_oat(design: Design, steps: pd.DataFrame) -> pd.DataFrame:
+    """The OAT rows: every level of every factor against the base on paired episodes."""
+    y, rivals = _outcomes(design, steps)
+    rows: list[dict[str, Any]] = []
+    base_data = design.bases[0].to_dict()
+    for sc in design.outcome_labels:
+        for planner in _contestants(design):
+            for count in COUNTS:
+                for s in design.at:
+                    key0 = (sc, "base", planner, count, s)
+                    if key0 not in y:
+                        continue
+                    y0 = y[key0]
+                    fam: list[dict[str, Any]] = []
+                    for f in design.factors:
+                        own = get_path(base_data, f.key)
+                        common = dict(design="oat", scenario=sc, planner=planner, count=count,
+                                      step=int(s), factor=f.key)
+                        rows.append({**common, "versus": rivals.get(key0, ""),
+                                     "level": f"{_fmt(own)} (own)" if own is not None else
+                                     "(own)", "baseline": True, "n": len(y0),
+                                     "mean": float(y0.mean()) if len(y0) else math.nan,
+                                     "diff": 0.0, "ci_lo": 0.0, "ci_hi": 0.0, "p_raw": math.nan,
+                                     "p": math.nan})
+                        for p in design.points:
+                            key = (sc, p.label, planner, count, s)
+                            if p.factor != f.key or key not in y:
+                                continue
+                            if all(design.scenarios[(b.name, p.label)] is b
+                                   for b in design.bases):
+                                continue  # the scenario's own value: the baseline row above
+                            n, d, lo, hi, pv = _paired(y[key], y0)
+                            r = {**common, "versus": rivals.get(key, ""),
+                                 "level": _fmt(p.level), "baseline": False, "n": n,
+                                 "mean": float(y[key].mean()), "diff": d, "ci_lo": lo,
+                                 "ci_hi": hi, "p_raw": pv, "p": math.nan}
+                            fam.append(r)
+                            rows.append(r)
+                    for r, q in zip(fam, holm([r["p_raw"] for r in fam]), strict=True):
+                        r["p"] = float(q)
+    return _frame(rows)
 
 
 def elementary_effects(unit: np.ndarray, values: np.ndarray, k: int) -> np.ndarray:
@@ -509,48 +569,44 @@ def analyse_morris(design: Design, steps: pd.DataFrame) -> pd.DataFrame:
     from SALib.analyze import morris as ma
 
     assert design.unit is not None
-    y, _rivals = _outcomes(design, steps)
+    y, rivals = _outcomes(design, steps)
     k = len(design.factors)
     problem = {"num_vars": k, "names": [f.key for f in design.factors],
                "bounds": [[0.0, 1.0]] * k}
     rows: list[dict[str, Any]] = []
-    for planner in design.planners:
-        if planner in design.versus:
-            continue
-        for count in COUNTS:
-            for s in design.at:
-                keys = [(p.label, planner, count, s) for p in design.points]
-                if any(kk not in y for kk in keys):
-                    continue
-                # paired: every point on the episodes that all points have
-                idx = y[keys[0]].index
-                for kk in keys[1:]:
-                    idx = idx.intersection(y[kk].index)
-                vals = np.array([float(y[kk].loc[idx].mean()) for kk in keys])
-                res = ma.analyze(problem, design.unit, vals, num_levels=design.morris_levels,
-                                 conf_level=0.95, print_to_console=False, seed=design.seed)
-                ee = elementary_effects(design.unit, vals, k)
-                fam: list[dict[str, Any]] = []
-                for i, f in enumerate(design.factors):
-                    n, mu, _sd, lo, hi = mean_ci(ee[:, i])
-                    _st, pv = wilcoxon_paired(ee[:, i], np.zeros(len(ee)))
-                    r = {"design": "morris", "scenario": design.outcome_name,
-                         "planner": planner, "versus": ",".join(design.versus),
-                         "factor": f.key, "level": f.describe(), "baseline": False,
-                         "count": count, "step": int(s), "n": int(len(idx)),
-                         "mean": float(vals.mean()), "diff": mu, "ci_lo": lo, "ci_hi": hi,
-                         "p_raw": pv, "p": math.nan,
-                         "mu_star": float(res["mu_star"][i]), "sigma": float(res["sigma"][i]),
-                         "mu_star_conf": float(res["mu_star_conf"][i])}
-                    fam.append(r)
-                for r, q in zip(fam, holm([r["p_raw"] for r in fam]), strict=True):
-                    r["p"] = float(q)
-                rows += fam
-    out = pd.DataFrame(rows)
-    for c in CSV_COLUMNS:
-        if c not in out:
-            out[c] = math.nan
-    return out[CSV_COLUMNS]
+    for sc in design.outcome_labels:
+        for planner in _contestants(design):
+            for count in COUNTS:
+                for s in design.at:
+                    keys = [(sc, p.label, planner, count, s) for p in design.points]
+                    if any(kk not in y for kk in keys):
+                        continue
+                    # paired: every point on the episodes that all points have
+                    idx = y[keys[0]].index
+                    for kk in keys[1:]:
+                        idx = idx.intersection(y[kk].index)
+                    vals = np.array([float(y[kk].loc[idx].mean()) for kk in keys])
+                    res = ma.analyze(problem, design.unit, vals,
+                                     num_levels=design.morris_levels, conf_level=0.95,
+                                     print_to_console=False, seed=design.seed)
+                    ee = elementary_effects(design.unit, vals, k)
+                    chosen = sorted({rivals[kk] for kk in keys if kk in rivals})
+                    fam: list[dict[str, Any]] = []
+                    for i, f in enumerate(design.factors):
+                        _n, mu, _sd, lo, hi = mean_ci(ee[:, i])
+                        _st, pv = wilcoxon_paired(ee[:, i], np.zeros(len(ee)))
+                        fam.append({
+                            "design": "morris", "scenario": sc, "planner": planner,
+                            "versus": ",".join(chosen), "factor": f.key,
+                            "level": f.describe(), "baseline": False, "count": count,
+                            "step": int(s), "n": int(len(idx)), "mean": float(vals.mean()),
+                            "diff": mu, "ci_lo": lo, "ci_hi": hi, "p_raw": pv, "p": math.nan,
+                            "mu_star": float(res["mu_star"][i]), "sigma": float(res["sigma"][i]),
+                            "mu_star_conf": float(res["mu_star_conf"][i])})
+                    for r, q in zip(fam, holm([r["p_raw"] for r in fam]), strict=True):
+                        r["p"] = float(q)
+                    rows += fam
+    return _frame(rows)
 
 
 def analyse(design: Design, steps: pd.DataFrame) -> pd.DataFrame:

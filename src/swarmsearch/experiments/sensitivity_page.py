@@ -45,7 +45,8 @@ def _outcome_label(design: Design, count: str, step: int) -> str:
 def tornado(table: pd.DataFrame, design: Design, count: str, step: int) -> bytes | None:
     """One figure: a panel per planner, a row per factor, the effect of each level (OAT) or the
     elementary effects (Morris) on the outcome (count, step)."""
-    rows = table[(table["count"] == count) & (table["step"] == step)]
+    rows = table[(table["count"] == count) & (table["step"] == step)
+                 & (table["scenario"] == design.outcome_name)]
     if rows.empty:
         return None
     planners = [p for p in design.planners if p in set(rows["planner"])]
@@ -179,37 +180,15 @@ def page(design: Design, table: pd.DataFrame, figures: Sequence[tuple[str, int, 
                 "the paired differences, its Student-t 95% CI, and the Wilcoxon signed-rank p, "
                 "Holm-corrected over every (factor, level) of one planner, count and step.", ""]
     last = max(design.at)
-    for count in ("declared", "detected"):
-        g = table[(table["count"] == count) & (table["step"] == last)]
-        if g.empty:
-            continue
-        out += [f"## {COUNT_WORDS[count].capitalize()} count by step {last}", ""]
-        if morris:
-            out += ["| planner | factor | range | mu* | mu [95% CI] | sigma | p (Holm) |",
-                    "|---|---|---|---|---|---|---|"]
-            g = g.sort_values(["planner", "mu_star"], ascending=[True, False])
-            for _, r in g.iterrows():
-                out.append(f"| {r['planner']} | `{r['factor']}` | {r['level']} | "
-                           f"{float(r['mu_star']):.2f} | {_num(r['diff'])} [{_num(r['ci_lo'])}, "
-                           f"{_num(r['ci_hi'])}] | {float(r['sigma']):.2f} | {_p(r['p'])} |")
-        else:
-            out += ["| planner | factor | level | mean | diff [95% CI] | n | p (Holm) |",
-                    "|---|---|---|---|---|---|---|"]
-            g = g[~g["baseline"].astype(bool)]
-            g = g.assign(_a=g["diff"].abs()).sort_values(["planner", "_a"],
-                                                         ascending=[True, False])
-            base = table[(table["count"] == count) & (table["step"] == last)
-                         & table["baseline"].astype(bool)]
-            for planner in design.planners:
-                b = base[base["planner"] == planner]
-                if not b.empty:
-                    out.append(f"| {planner} | (own values) | | {float(b.iloc[0]['mean']):.2f} | "
-                               f"| {int(b.iloc[0]['n'])} | |")
-                for _, r in g[g["planner"] == planner].iterrows():
-                    out.append(f"| {planner} | `{r['factor']}` | {r['level']} | "
-                               f"{float(r['mean']):.2f} | {_num(r['diff'])} [{_num(r['ci_lo'])}, "
-                               f"{_num(r['ci_hi'])}] | {int(r['n'])} | {_p(r['p'])} |")
-        out.append("")
+    for sc in design.outcome_labels:
+        for count in ("declared", "detected"):
+            g = table[(table["count"] == count) & (table["step"] == last)
+                      & (table["scenario"] == sc)]
+            if g.empty:
+                continue
+            out += [f"## {sc}: {COUNT_WORDS[count]} count by step {last}", ""]
+            out += _table(g, table, design, sc, count, last)
+            out.append("")
     if figures:
         out += ["## Figures", ""]
         for count, s, name in figures:
@@ -218,6 +197,37 @@ def page(design: Design, table: pd.DataFrame, figures: Sequence[tuple[str, int, 
             "the design, with each point's scenario in the store, in `sensitivity.json`. See "
             "docs/experiments.md, *Sensitivity*.", ""]
     return "\n".join(out)
+
+
+def _table(g: pd.DataFrame, table: pd.DataFrame, design: Design, sc: str, count: str,
+           last: int) -> list[str]:
+    out: list[str] = []
+    vs = " (minus the best rival)" if design.versus else ""
+    if design.kind == "morris":
+        out += [f"| planner{vs} | factor | range | mu* | mu [95% CI] | sigma | p (Holm) |",
+                "|---|---|---|---|---|---|---|"]
+        g = g.sort_values(["planner", "mu_star"], ascending=[True, False])
+        for _, r in g.iterrows():
+            out.append(f"| {r['planner']} | `{r['factor']}` | {r['level']} | "
+                       f"{float(r['mu_star']):.2f} | {_num(r['diff'])} [{_num(r['ci_lo'])}, "
+                       f"{_num(r['ci_hi'])}] | {float(r['sigma']):.2f} | {_p(r['p'])} |")
+        return out
+    out += [f"| planner{vs} | factor | level | mean | diff [95% CI] | n | p (Holm) |",
+            "|---|---|---|---|---|---|---|"]
+    lv = g[~g["baseline"].astype(bool)]
+    lv = lv.assign(_a=lv["diff"].abs()).sort_values(["planner", "_a"], ascending=[True, False])
+    base = g[g["baseline"].astype(bool)]
+    for planner in design.planners:
+        b = base[base["planner"] == planner]
+        if not b.empty:
+            rival = f" (vs {b.iloc[0]['versus']})" if b.iloc[0]["versus"] else ""
+            out.append(f"| {planner}{rival} | (own values) | | {float(b.iloc[0]['mean']):+.2f} | "
+                       f"| {int(b.iloc[0]['n'])} | |")
+        for _, r in lv[lv["planner"] == planner].iterrows():
+            out.append(f"| {planner} | `{r['factor']}` | {r['level']} | "
+                       f"{float(r['mean']):+.2f} | {_num(r['diff'])} [{_num(r['ci_lo'])}, "
+                       f"{_num(r['ci_hi'])}] | {int(r['n'])} | {_p(r['p'])} |")
+    return out
 
 
 def _own(sc: Any, key: str) -> str:
