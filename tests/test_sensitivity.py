@@ -289,3 +289,20 @@ def test_sigkill_then_resume_gives_the_uninterrupted_csv(reference, tmp_path):
     r = invoke(*ARGS, "--store", store, "--out", out, "-w", "1")
     assert r.exit_code == 0 and "; 0 computed" in r.output
     pd.testing.assert_frame_equal(_csv(out), _csv(reference))
+
+
+def test_a_combination_sets_every_key_of_a_level():
+    f = S.parse_factor("tpm.confirm_threshold&fleet.max_turn_deg=[0.5,90],[0.7,60]")
+    assert f.keys == ["tpm.confirm_threshold", "fleet.max_turn_deg"]
+    d = S.build_design([load_scenario("paper-s3")], ["greedy"], [f], 2, at=[5])
+    sc = d.scenarios[("paper-s3", "f0l0")]
+    assert (sc.tpm.confirm_threshold, sc.fleet.max_turn_deg) == (0.5, 90.0)
+    sc = d.scenarios[("paper-s3", "f0l1")]
+    assert (sc.tpm.confirm_threshold, sc.fleet.max_turn_deg) == (0.7, 60.0)
+    assert S.own_value(load_scenario("paper-s3").to_dict(), f) == [0.9, 45.0]
+    with pytest.raises(S.SensitivityError, match="lists of 2 values"):
+        S.parse_factor("tpm.confirm_threshold&fleet.max_turn_deg=0.5")
+    with pytest.raises(S.SensitivityError, match="combination is for --design oat"):
+        S.build_design([load_scenario("paper-s3")], ["greedy"],
+                       [S.parse_factor("tpm.tau1&tpm.confirm_threshold=[0.9,0.5],[1,0.6]")],
+                       2, design="morris")

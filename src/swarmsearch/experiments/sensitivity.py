@@ -77,6 +77,18 @@ class Factor:
     def is_range(self) -> bool:
         return self.low is not None
 
+    @property
+    def keys(self) -> list[str]:
+        """The keys a level sets: one, or several joined by ``&`` (a combination)."""
+        return [k.strip() for k in self.key.split("&")]
+
+    def changes(self, value: Any) -> dict[str, Any]:
+        """What a level changes: ``{key: value}``, or each key its entry of the level's list."""
+        ks = self.keys
+        if len(ks) == 1:
+            return {ks[0]: value}
+        return dict(zip(ks, value, strict=True))
+
     def describe(self) -> str:
         if self.is_range:
             return f"{_fmt(self.low)}:{_fmt(self.high)}"
@@ -152,6 +164,16 @@ def parse_factor(text: str) -> Factor:
     if any(not s for s in items):
         raise SensitivityError(f"--factor {key}: empty level in {raw!r}")
     levels = tuple(_toml_value(s) for s in items)
+    n_keys = len(key.split("&"))
+    if n_keys > 1:
+        if any(not k.strip() for k in key.split("&")):
+            raise SensitivityError(f"--factor {key}: empty key in the combination")
+        bad = [v for v in levels if not isinstance(v, list) or len(v) != n_keys]
+        if bad:
+            raise SensitivityError(
+                f"--factor {key}: a combination of {n_keys} keys takes levels that are lists of "
+                f"{n_keys} values, one per key, e.g. [{','.join(['V'] * n_keys)}]; got "
+                f"{_fmt(bad[0])}")
     seen: list[Any] = []
     for v in levels:
         if v in seen:
@@ -175,6 +197,12 @@ def get_path(data: Mapping[str, Any], key: str) -> Any:
         else:
             return None
     return node
+
+
+def own_value(data: Mapping[str, Any], f: Factor) -> Any:
+    """A scenario's own value of a factor (a list of values for a combination; None: unset)."""
+    vals = [get_path(data, k) for k in f.keys]
+    return vals[0] if len(vals) == 1 else vals
 
 
 def expand_key(data: Mapping[str, Any], key: str) -> list[str]:
@@ -300,17 +328,18 @@ def _check_keys(bases: Sequence[Scenario], factors: Sequence[Factor]) -> None:
     if dup:
         raise SensitivityError(f"--factor: {dup[0]!r} is given twice; name each factor once")
     for f in factors:
-        if f.key in ("name", "world_stream"):
-            raise SensitivityError(f"--factor {f.key}: not a factor (it names the scenario or "
-                                   "its random streams)")
-        for b in bases:
-            keys = expand_key(b.to_dict(), f.key)
-            if not keys:
-                raise SensitivityError(f"--factor {f.key}: '*' matches no entry of {b.name}")
-            own = get_path(b.to_dict(), keys[0])
-            if isinstance(own, Mapping):
-                raise SensitivityError(f"--factor {f.key}: is a table of {b.name}; name one of "
-                                       f"its values ({', '.join(sorted(own)[:6])})")
+        for key in f.keys:
+            if key in ("name", "world_stream"):
+                raise SensitivityError(f"--factor {key}: not a factor (it names the scenario or "
+                                       "its random streams)")
+            for b in bases:
+                keys = expand_key(b.to_dict(), key)
+                if not keys:
+                    raise SensitivityError(f"--factor {key}: '*' matches no entry of {b.name}")
+                own = get_path(b.to_dict(), keys[0])
+                if isinstance(own, Mapping):
+                    raise SensitivityError(f"--factor {key}: is a table of {b.name}; name one "
+                                           f"of its values ({', '.join(sorted(own)[:6])})")
 
 
 def build_design(
@@ -380,13 +409,15 @@ def build_design(
                 raise SensitivityError(f"--factor {f.key}={f.describe()}: a range is for "
                                        "--design morris; oat takes a list of levels V1,V2,...")
             for li, v in enumerate(f.levels):
-                points.append(Point(f"f{fi}l{li}", {f.key: v}, f.key, v))
+                points.append(Point(f"f{fi}l{li}", f.changes(v), f.key, v))
     else:
         if trajectories < 2:
             raise SensitivityError(f"--trajectories: {trajectories} is fewer than 2")
         if morris_levels < 2 or morris_levels % 2:
             raise SensitivityError(f"--levels: {morris_levels} must be even and >= 2")
         for f in factors:
+            if len(f.keys) > 1:
+                raise SensitivityError(f"--factor {f.key}: a combination is for --design oat")
             if not f.is_range and len(f.levels) < 2:
                 raise SensitivityError(f"--factor {f.key}: Morris needs a range LO:HI or at "
                                        "least two choices")
@@ -521,7 +552,7 @@ def analyse_oat(design: Design, steps: pd.DataFrame) -> pd.DataFrame:
                     y0 = y[key0]
                     fam: list[dict[str, Any]] = []
                     for f in design.factors:
-                        own = get_path(base_data, f.key)
+                        own = own_value(base_data, f)
                         common = dict(design="oat", scenario=sc, planner=planner, count=count,
                                       step=int(s), factor=f.key)
                         rows.append({**common, "versus": rivals.get(key0, ""),

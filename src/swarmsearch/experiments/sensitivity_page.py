@@ -36,10 +36,7 @@ def _order(rows: pd.DataFrame, score: str) -> list[str]:
 
 
 def _outcome_label(design: Design, count: str, step: int) -> str:
-    what = f"{COUNT_WORDS[count]} count by step {step}"
-    if len(design.bases) == 2:
-        what = f"{design.outcome_name}: {what}"
-    return what
+    return f"{design.outcome_name}: {COUNT_WORDS[count]} count by step {step}"
 
 
 def tornado(table: pd.DataFrame, design: Design, count: str, step: int) -> bytes | None:
@@ -233,5 +230,5 @@ def _table(g: pd.DataFrame, table: pd.DataFrame, design: Design, sc: str, count:
 def _own(sc: Any, key: str) -> str:
     from .sensitivity import _fmt, get_path
 
-    v = get_path(sc.to_dict(), key)
-    return "unset (its default)" if v is None else _fmt(v)
+    vals = [get_path(sc.to_dict(), k.strip()) for k in key.split("&")]
+    return "&".join("unset (its default)" if v is None else _fmt(v) for v in vals)
