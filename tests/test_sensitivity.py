@@ -23,6 +23,8 @@ from swarmsearch.config import load_scenario
 from swarmsearch.core.sim import Simulator
 from swarmsearch.experiments import sensitivity as S
 
+from .test_sweep import committed
+
 BIN = Path(sys.executable).parent
 
 
@@ -255,14 +257,6 @@ def test_library_outputs(reference):
     assert all(p.read_bytes()[:4] == b"\x89PNG" for p in pngs)
 
 
-def _committed(store: Path) -> int:
-    try:
-        text = (store / "manifest.jsonl").read_text()
-    except FileNotFoundError:
-        return 0
-    return sum(1 for line in text.splitlines(keepends=True) if line.endswith("\n"))
-
-
 @pytest.mark.slow
 def test_sigkill_then_resume_gives_the_uninterrupted_csv(reference, tmp_path):
     store, out = tmp_path / "store", tmp_path / "out"
@@ -271,7 +265,7 @@ def test_sigkill_then_resume_gives_the_uninterrupted_csv(reference, tmp_path):
                          stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     try:
         deadline = time.monotonic() + 300
-        while _committed(store) < 2 and p.poll() is None and time.monotonic() < deadline:
+        while committed(store) < 2 and p.poll() is None and time.monotonic() < deadline:
             time.sleep(0.01)
     finally:
         with contextlib.suppress(ProcessLookupError):
