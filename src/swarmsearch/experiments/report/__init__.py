@@ -1,0 +1,135 @@
+"""``swarmsearch report``: the paper's tables and figures, and ours beside them, from a store.
+
+The package is split by what it builds:
+
+* :mod:`.tables`: pure, the store's rows -> every table of the report (:func:`compute_tables`);
+* :mod:`.prose`: pure, tables + figure paths -> ``report.md`` text (:func:`render_markdown`);
+* :mod:`.figures`: which figures a report holds (drawn by :mod:`swarmsearch.experiments.figures`),
+  and the example reruns with the flight recorder (trajectory figures, prior maps);
+* :func:`write_report` (here): the I/O: reads the store, computes the tables, draws the figures,
+  writes ``report.md``, ``figures/*.png`` and ``tables/*.csv`` into the output directory.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pandas as pd
+
+from ..spec import safe_name
+from ..store import Store, StoreError
+from .figures import Examples, draw_figures, run_examples
+from .prose import (
+    bound_statements,
+    differences,
+    effect_statements,
+    match_statement,
+    md_table,
+    render_markdown,
+    rules_md_steps,
+)
+from .tables import (
+    BOUND_STEPS,
+    COUNTS,
+    EFFECT_STEPS,
+    TOTALS,
+    ReportTables,
+    compute_tables,
+    paper_match,
+    paper_match_by_step,
+    table_steps,
+)
+
+__all__ = [
+    "BOUND_STEPS",
+    "COUNTS",
+    "EFFECT_STEPS",
+    "TOTALS",
+    "Examples",
+    "ReportTables",
+    "bound_statements",
+    "compute_tables",
+    "differences",
+    "effect_statements",
+    "match_statement",
+    "md_table",
+    "paper_match",
+    "paper_match_by_step",
+    "render_markdown",
+    "rules_md_steps",
+    "table_steps",
+    "write_report",
+]
+
+
+def _csv(df: pd.DataFrame) -> bytes:
+    return df.to_csv(index=False, float_format="%.10g").encode()
+
+
+def write_tables(tables: ReportTables, out: Path) -> None:
+    """Every table of ``tables`` as CSV into ``out/tables``."""
+    from .figures import _write
+
+    for name, d in tables.discovery.items():
+        _write(out / f"tables/discovery_{safe_name(name)}.csv", _csv(d))
+    for name, d in tables.discovery_detected.items():
+        _write(out / f"tables/discovery_detected_{safe_name(name)}.csv", _csv(d))
+    _write(out / "tables/discovery_curves.csv", _csv(tables.curves))
+    _write(out / "tables/discovery_curves_detected.csv", _csv(tables.curves_detected))
+    _write(out / "tables/rules_effect.csv", _csv(tables.rules_effect))
+    _write(out / "tables/bounds.csv", _csv(tables.bounds))
+    _write(out / "tables/rules_by_class.csv", _csv(tables.rules_by_class))
+    _write(out / "tables/fitness.csv", _csv(tables.fitness))
+    _write(out / "tables/time_to_all.csv", _csv(tables.time_to_all))
+    _write(out / "tables/totals.csv", _csv(tables.totals))
+    _write(out / "tables/paired_tests.csv", _csv(tables.paired))
+    _write(out / "tables/convergence.csv", _csv(tables.convergence))
+    _write(out / "tables/rules.csv", _csv(tables.rules))
+    _write(out / "tables/rules_tests.csv", _csv(tables.rules_tests))
+
+
+def write_report(store: Store, out: str | Path, *, partial: bool = False,
+                 examples: bool = True) -> Path:
+    """Read ``store``, compute every table, draw every figure, write the report into ``out``.
+
+    Args:
+        store: an opened store.
+        out: output directory (created; files of an earlier report are replaced).
+        partial: allow an incomplete store (the report says so at the top).
+        examples: rerun episode 0 of each scenario × planner for the trajectory figures and the
+            prior maps (they need the planners registered).
+
+    Returns:
+        The path of ``report.md``.
+
+    Raises:
+        StoreError: the store is incomplete and ``partial`` is False, or holds no episode.
+    """
+    from .. import figures as F
+    from .figures import _write
+
+    status = store.status()
+    if not status.complete and not partial:
+        raise StoreError(
+            f"{store.root}: incomplete store: {status.n_missing} of {status.n_expected} episodes "
+            f"missing ({status.describe_missing()}); rerun the sweep to finish it, or pass "
+            "--partial to report on the finished episodes"
+        )
+    if status.n_done == 0:
+        raise StoreError(f"{store.root}: the store holds no finished episode yet")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    spec = store.spec
+    steps = store.read_steps()
+    episodes = store.read_episodes()
+    conv = store.read_convergence()
+    tables = compute_tables(spec, steps, episodes, conv)
+    colours = F.colour_map(spec.planners)
+    figs: dict[str, str] = {}
+    ex = run_examples(spec, steps, out, colours, figs) if examples else Examples()
+    draw_figures(spec, tables, out, colours, figs)
+    write_tables(tables, out)
+    text = render_markdown(spec, store.run, str(store.root), status, tables, figs, ex)
+    path = out / "report.md"
+    _write(path, text.encode())
+    return path
