@@ -31,9 +31,50 @@ class EpisodeResult:
     utility: np.ndarray
     convergence: list[np.ndarray] = field(default_factory=list)
     paths: list[np.ndarray | None] = field(default_factory=list)
+    log_score: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    """[T] per step, the mean log score of the true targets' cells under the map after the step
+    (:func:`belief_log_score`)."""
+    log_score_empty: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    """[T] per step, the mean of log(1 - p) over the map's cells that hold no target."""
 
     def summary(self) -> dict[str, Any]:
         return episode_summary(self)
+
+
+LOG_SCORE_FLOOR = 1e-6
+"""The floor of the calibration log score: a probability below it scores log(1e-6) = -13.8."""
+
+
+def belief_log_score(tpm: np.ndarray, cells: np.ndarray, cls: np.ndarray,
+                     floor: float = LOG_SCORE_FLOOR) -> tuple[float, float]:
+    """The belief's calibration against the truth (docs/model.md, "Calibration").
+
+    Args:
+        tpm: [C, nx, ny] the map.  cells: [K, 2] each true target's cell.  cls: [K] its class.
+
+    Returns:
+        (targets, empty): the mean over the K true targets of log max(p[cls_k, cell_k], floor)
+        (0 is perfect; a map sure that a target is elsewhere scores about log(floor)), and the
+        mean over the (class, cell) pairs that hold no target of log max(1 - p, floor) (0 when
+        the map puts nothing where nothing is).  NaN for an empty term.
+    """
+    p = np.asarray(tpm, dtype=float)
+    k = len(cls)
+    if k:
+        hit = p[np.asarray(cls, dtype=np.int64), cells[:, 0], cells[:, 1]]
+        targets = float(np.log(np.maximum(hit, floor)).mean())
+    else:
+        targets = float("nan")
+    occ = np.zeros(p.shape, dtype=bool)
+    if k:
+        occ[np.asarray(cls, dtype=np.int64), cells[:, 0], cells[:, 1]] = True
+    n_empty = int(p.size - occ.sum())
+    if n_empty:
+        miss = np.log(np.maximum(1.0 - p, floor))
+        empty = float((miss.sum() - miss[occ].sum()) / n_empty)
+    else:
+        empty = float("nan")
+    return targets, empty
 
 
 def planner_rng(scenario: Scenario, seed: int, episode: int, planner: str) -> np.random.Generator:
@@ -90,6 +131,8 @@ def run_episode(
     util = np.full(n, np.nan)
     conv: list[np.ndarray] = []
     paths: list[np.ndarray | None] = []
+    score = np.full(n, np.nan)
+    score_empty = np.full(n, np.nan)
     for t in range(n):
         obs = sim.observe(with_truth=pl.needs_truth)
         dec: Decision = pl.plan(obs)
@@ -102,9 +145,11 @@ def run_episode(
         if record:
             paths.append(dec.paths)
         sim.step(dec.actions)
+        score[t], score_empty[t] = belief_log_score(sim.tpm, sim.targets_cells(),
+                                                    sim.targets.cls)
         if on_step is not None:
             on_step(t + 1)
-    return EpisodeResult(sim, pl.name, plan_ms, evals, util, conv, paths)
+    return EpisodeResult(sim, pl.name, plan_ms, evals, util, conv, paths, score, score_empty)
 
 
 def episode_summary(res: EpisodeResult) -> dict[str, Any]:

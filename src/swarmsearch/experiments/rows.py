@@ -5,7 +5,9 @@ docs/experiments.md for every column):
 
 * ``steps``: one row per step t = 1..T: targets found (a declared true contact) and first
   detected (a true detection reading on the target's cell) and false contacts after step t, the
-  utility (fitness) of the decision taken before it, evaluations spent on it;
+  utility (fitness) of the decision taken before it, evaluations spent on it, and the map's
+  calibration log scores after it (``log_score``, ``log_score_empty``; NaN in stores written
+  before they were recorded);
 * ``episodes``: one row per episode with its totals;
 * ``convergence``: one row per optimiser iteration of the episode's mean convergence curve (only
   for planners whose decisions return ``Decision.convergence``).
@@ -42,6 +44,8 @@ STEPS_SCHEMA = pa.schema(
         ("false_contacts", pa.int64()),
         ("fitness", pa.float64()),
         ("evaluations", pa.int64()),
+        ("log_score", pa.float64()),
+        ("log_score_empty", pa.float64()),
     ]
 )
 
@@ -62,6 +66,7 @@ EPISODES_SCHEMA = pa.schema(
         *[(f"detected_{c}", pa.int64()) for c in CLASSES],
         ("first_detected_step", pa.list_(pa.int64())),
         ("all_detected_step", pa.int64()),
+        ("target_class", pa.list_(pa.int64())),
         ("false_contacts", pa.int64()),
         ("duplicate_contacts", pa.int64()),
         ("contacts", pa.int64()),
@@ -132,6 +137,14 @@ def mean_convergence(curves: list[np.ndarray]) -> np.ndarray:
     return padded.mean(axis=0)
 
 
+def _per_step(a: np.ndarray, n: int) -> list[float]:
+    """A per-step array as a list of n floats (NaN where the episode did not record it)."""
+    a = np.asarray(a, dtype=float).reshape(-1)
+    out = np.full(n, np.nan)
+    out[: min(n, a.size)] = a[:n]
+    return out.tolist()
+
+
 def episode_rows(res: EpisodeResult, scenario: str) -> dict[str, dict[str, list[Any]]]:
     """The rows of one finished episode as columns, one mapping per table.
 
@@ -158,6 +171,8 @@ def episode_rows(res: EpisodeResult, scenario: str) -> dict[str, dict[str, list[
         "false_contacts": sim.false_series[1:].astype(np.int64).tolist(),
         "fitness": np.asarray(res.utility, dtype=float).tolist(),
         "evaluations": np.asarray(res.evaluations, dtype=np.int64).tolist(),
+        "log_score": _per_step(res.log_score, n),
+        "log_score_empty": _per_step(res.log_score_empty, n),
     }
     util = np.asarray(res.utility, dtype=float)
     fin = util[np.isfinite(util)]
@@ -184,6 +199,7 @@ def episode_rows(res: EpisodeResult, scenario: str) -> dict[str, dict[str, list[
         **{f"detected_{c}": int((det_mask & (cls == k)).sum()) for k, c in enumerate(CLASSES)},
         "first_detected_step": first_det.tolist(),
         "all_detected_step": int(first_det.max()) if det_mask.all() and len(first_det) else -1,
+        "target_class": cls.astype(np.int64).tolist(),
         "false_contacts": int(sim.false_contacts),
         "duplicate_contacts": int(sim.duplicate_contacts),
         "contacts": int(len(kinds)),

@@ -282,3 +282,84 @@ def rules_pairs(scenarios: dict[str, dict]) -> list[tuple[str, str]]:
                 and core(da) == core(db)):
             out.append((a, b))
     return out
+
+
+# ---------------------------------------------------------------------- time to detection
+def kaplan_meier(times: Sequence[float], observed: Sequence[bool], at: Sequence[int],
+                 level: float = LEVEL) -> pd.DataFrame:
+    """Kaplan-Meier estimate of the survival S(t) = P(time > t) at the steps ``at``.
+
+    scipy's censored ECDF (:func:`scipy.stats.ecdf` on :class:`scipy.stats.CensoredData`):
+    S(t) = prod over event times t_j <= t of (1 - d_j / n_j), d_j the events at t_j and n_j
+    the subjects still at risk just before it (a subject censored at t_j is still at risk at
+    t_j).  The pointwise interval is Greenwood's, on the log(-log) scale (it stays in [0, 1]).
+
+    Args:
+        times: per subject, its event step (``observed``) or the step it was last watched.
+        observed: per subject, whether the event happened at ``times``.
+        at: the steps to evaluate S at.
+
+    Returns:
+        Columns step, at_risk (subjects with time >= step), events (events at step),
+        survival, ci_low, ci_high.  Empty sample -> NaN survival.
+    """
+    t = np.asarray(times, dtype=float)
+    ev = np.asarray(observed, dtype=bool)
+    steps = np.asarray(list(at), dtype=float)
+    cols = ["step", "at_risk", "events", "survival", "ci_low", "ci_high"]
+    at_risk = [(t >= s).sum() for s in steps]
+    events = [((t == s) & ev).sum() for s in steps]
+    if t.size == 0:
+        nan = np.full(steps.size, math.nan)
+        return pd.DataFrame(dict(zip(cols, [steps.astype(int), at_risk, events, nan, nan, nan],
+                                     strict=True)))
+    if not ev.any():  # nothing happened: S = 1 wherever anyone was watched
+        surv = np.ones(steps.size)
+        lo, hi = surv.copy(), surv.copy()
+    else:
+        res = sps.ecdf(sps.CensoredData(uncensored=t[ev], right=t[~ev]))
+        surv = np.asarray(res.sf.evaluate(steps), dtype=float)
+        with np.errstate(all="ignore"):
+            ci = res.sf.confidence_interval(level, method="log-log")
+            lo = np.asarray(ci.low.evaluate(steps), dtype=float)
+            hi = np.asarray(ci.high.evaluate(steps), dtype=float)
+        # Greenwood's interval is degenerate where S is 1 (nothing yet) or 0 (everything)
+        lo = np.where(surv >= 1.0, 1.0, np.where(surv <= 0.0, 0.0, lo))
+        hi = np.where(surv >= 1.0, 1.0, np.where(surv <= 0.0, 0.0, hi))
+    return pd.DataFrame({"step": steps.astype(int), "at_risk": np.asarray(at_risk, dtype=int),
+                         "events": np.asarray(events, dtype=int), "survival": surv,
+                         "ci_low": lo, "ci_high": hi}, columns=cols)
+
+
+def km_area(curve: pd.DataFrame, tau: int) -> float:
+    """The area under a Kaplan-Meier step curve from 0 to ``tau``: the restricted mean time.
+
+    ``curve`` must hold S at every integer step 0..tau (as :func:`kaplan_meier` returns with
+    ``at = range(tau + 1)``); events happen at integer steps, so S is constant on [s, s + 1)
+    and the area is the sum of S(s) over s = 0..tau-1.
+    """
+    s = curve.set_index("step")["survival"]
+    return float(sum(float(s.loc[k]) for k in range(tau)))
+
+
+def restricted_mean_time(times: Sequence[Sequence[int]], horizon: int) -> np.ndarray:
+    """Per episode, the mean over its targets of min(time, horizon).
+
+    Args:
+        times: per episode, its targets' event steps (-1: never within the episode).
+        horizon: T, the episode's length: every target is watched until T, so a target not
+            found by T is censored at T and contributes T.
+
+    Returns:
+        [E] restricted times (NaN for an episode with no target in the selection).  Their mean
+        over episodes equals the area under the pooled Kaplan-Meier curve up to T when every
+        episode holds the same number of targets (censoring happens only at T, so the KM
+        estimate is the empirical survival); its Student-t interval over episodes keeps the
+        targets of one episode together (they share the planner's path).
+    """
+    out = np.full(len(times), math.nan)
+    for i, ts in enumerate(times):
+        a = np.asarray(list(ts), dtype=float)
+        if a.size:
+            out[i] = float(np.where(a < 0, horizon, np.minimum(a, horizon)).mean())
+    return out
