@@ -466,7 +466,8 @@ def plan(
         regions: [C, nx, ny] int rule regions (1 hp, 2 lp) for the rule terms of eq 17.
         search_mask: [C, nx, ny] bool, False on cells whose targets are already accounted for.
         truth: [M, 2] true target positions km ([M, 3] with the layer index), for the
-            ``oracle`` bound only (every target given counts as not yet found).
+            ``oracle`` and ``oracle-detect`` bounds only (every target given counts as not yet
+            found nor detected).
         params: the planner's parameters (its ``[planners.<name>]`` table).
         utility: the utility's parameters (``[planning.utility]``, see UtilitySpec).
         seed: seeds the planner's random generator.
@@ -618,7 +619,8 @@ def _truth(truth: Any) -> Truth:
     if t.ndim == 1:
         t = t[None]
     cls = t[:, 2].astype(np.int64) if t.shape[1] == 3 else np.zeros(len(t), dtype=np.int64)
-    return Truth(target_xy=t[:, :2].copy(), target_class=cls, found=np.zeros(len(t), bool))
+    none = np.zeros(len(t), bool)
+    return Truth(target_xy=t[:, :2].copy(), target_class=cls, found=none, detected=none.copy())
 
 
 _WARNED: set[str] = set()

@@ -299,6 +299,7 @@ class Simulator:
                 readonly(self.targets.xy.copy()),
                 readonly(self.targets.cls.copy()),
                 readonly(self.first_found >= 0),
+                readonly(self.first_detected >= 0),
             )
         return Observation(
             step=self.t,

@@ -17,11 +17,19 @@ def readonly(a: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class Truth:
-    """Ground truth, given only to planners that declare ``needs_truth`` (the oracle bound)."""
+    """Ground truth, given only to planners that declare ``needs_truth`` (the oracle bounds).
+
+    Attributes:
+        target_xy: [M, 2] true positions km.  target_class: [M] class index.
+        found: [M] bool, the target has been declared (the declared count).
+        detected: [M] bool, a detection reading of the target's class has been taken on its
+            cell (the first-detected count); a declared target is always detected.
+    """
 
     target_xy: np.ndarray
     target_class: np.ndarray
     found: np.ndarray
+    detected: np.ndarray
 
 
 @dataclass(frozen=True)

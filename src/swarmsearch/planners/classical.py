@@ -1,4 +1,4 @@
-"""Classical reference planners: lawnmower, greedy, random, and the oracle bound.
+"""Classical reference planners: lawnmower, greedy, myopic, random, and the oracle bounds.
 
 These need no utility optimiser; they are the baselines a reader asks for beside the swarm
 planners, and they work on any scenario.
@@ -16,7 +16,7 @@ from ..core import kinematics as kin
 from ..core.model import SearchModel
 from ..core.paths import decode_batch_nb
 from ..core.sensing import footprints
-from ..core.state import Observation
+from ..core.state import Observation, Truth
 from ..core.utility import build_context, utility_batch_nb
 from .base import Decision, Planner, PlannerParams, register
 from .fleet import init_incumbents_nb, occ_update_nb, others_mask_nb
@@ -349,32 +349,57 @@ class OracleParams(PlannerParams):
 
 @register
 class OraclePlanner(Planner):
-    """Knows where every target is: each UAV flies to the nearest target not yet found (distinct
-    targets where possible) and circles over its cell until it is declared.  A bound for the
-    reports, never a contestant.  With nothing left to find it behaves greedily."""
+    """Knows where every target is: each UAV flies to the nearest target not yet declared
+    (distinct targets where possible, of a class it carries a sensor for) and circles over its
+    cell until it is declared.  It bounds the **declared** count; ``oracle-detect`` bounds the
+    first-detected one.  A bound for the reports, never a contestant.  With nothing left to
+    find it behaves as ``myopic``."""
 
     name = "oracle"
     needs_truth = True
-    description = "knows the true targets (an upper bound, not a contestant)"
+    description = "knows the true targets, stays on each until declared (bounds the declared count)"
     Params = OracleParams
+
+    def _pending(self, truth: Truth) -> np.ndarray:
+        """[M] bool, the targets this bound still goes for: those not yet declared."""
+        return ~np.asarray(truth.found)
 
     def _plan(self, obs: Observation) -> Decision:
         m = self.model
         truth = obs.truth
         if truth is None:
-            raise RuntimeError("the oracle needs ground truth (needs_truth=True)")
-        todo = np.flatnonzero(~np.asarray(truth.found))
+            raise RuntimeError(f"{self.name} needs ground truth (needs_truth=True)")
+        todo = np.flatnonzero(self._pending(truth))
         if todo.size == 0:
             return MyopicPlanner._plan(self, obs)  # type: ignore[arg-type]
         acts = np.full(m.n_uavs, m.straight_action, dtype=np.int64)
         depth = self.params.lookahead  # type: ignore[attr-defined]
+        cls = np.asarray(truth.target_class)
         taken: set[int] = set()
         for i in range(m.n_uavs):
             if not obs.uav_alive[i]:
                 continue
-            pool = [k for k in todo if k not in taken] or list(todo)
+            sensed = [k for k in todo if m.carries[i, cls[k]]] or list(todo)
+            pool = [k for k in sensed if k not in taken] or sensed
             d = [np.hypot(*(truth.target_xy[k] - obs.uav_xy[i])) for k in pool]
             k = int(pool[int(np.argmin(d))])
             taken.add(k)
             acts[i] = manoeuvre_to(m, obs, i, np.asarray(truth.target_xy[k]), depth)
         return Decision(acts)
+
+
+@register
+class OracleDetectPlanner(OraclePlanner):
+    """The oracle of the first-detected count: as ``oracle``, but each UAV goes for the nearest
+    target not yet *detected* and moves on at the target's first true detection (a detection
+    reading of its class on its cell, by any UAV), without waiting for the map to declare it.
+    So it bounds the first-detected count as ``oracle`` bounds the declared count.  A bound,
+    never a contestant."""
+
+    name = "oracle-detect"
+    description = (
+        "knows the true targets, moves on at each one's first detection (bounds the detected count)"
+    )
+
+    def _pending(self, truth: Truth) -> np.ndarray:
+        return ~np.asarray(truth.detected)
