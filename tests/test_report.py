@@ -17,6 +17,8 @@ from swarmsearch.cli import main
 from swarmsearch.config import CLASSES, load_scenario
 from swarmsearch.experiments import open_for_sweep, open_store
 from swarmsearch.experiments.reproduce import (
+    REPORTING_SEED,
+    TUNING_SEED,
     default_s3_planners,
     reproduce_planners,
     s3_planner,
@@ -322,7 +324,7 @@ def test_reproduce_end_to_end_on_tiny_settings(tmp_path):
         **{(s, p): 30 for s in ("paper-s1", "paper-s2") for p in ("greedy", "random", "oracle")},
         **{(s, p): 4 for s in ("paper-s3", "paper-s3-norules") for p in default_s3_planners()},
     }
-    assert default_s3_planners() == [p3, "lookahead", "oracle"]
+    assert default_s3_planners() == [p3, "lookahead", "oracle", "oracle-detect"]
     assert default_s3_planners(["greedy", "oracle"]) == ["greedy", "oracle"]
     steps = st.read_steps()
     episodes = st.read_episodes()
@@ -348,10 +350,11 @@ def test_reproduce_end_to_end_on_tiny_settings(tmp_path):
     assert {"paper-s3", "paper-s3-norules"} <= set(b.scenario)
     e = pd.read_csv(out / "tables" / "rules_effect.csv")
     assert set(e[e.on == "paper-s2"].planner) == {"greedy", "random", "oracle"}
-    assert set(e[e.on == "paper-s3"].planner) == {p3, "lookahead", "oracle"}
+    assert set(e[e.on == "paper-s3"].planner) == {p3, "lookahead", "oracle", "oracle-detect"}
     assert "`paper-s3`: by step" in md
     run = json.loads((out / "store" / "run.json").read_text())
     assert run["scenarios"]["paper-s3"]["steps"] == 30
+    assert run["seed"] == REPORTING_SEED != TUNING_SEED  # reported on episodes never tuned on
     r = CliRunner().invoke(main, [str(a) for a in args[:-1]])
     assert r.exit_code == 0 and "0 episodes computed" in r.output
 

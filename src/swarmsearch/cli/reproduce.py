@@ -29,8 +29,10 @@ from .sweep import check_scheduler, execute_sweep, parse_planners
 @click.option("--workers", "-w", type=click.IntRange(min=1, max=MAX_WORKERS),
               help="local worker processes [default: all cores]")
 @click.option("--scheduler", metavar="ADDRESS", help="run on an existing Dask cluster")
-@click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0, max=MAX_SEED),
-              help="root seed")
+@click.option("--seed", default=R.REPORTING_SEED, show_default=True,
+              type=click.IntRange(min=0, max=MAX_SEED),
+              help=f"root seed: the reporting seed by default; the planners were tuned on "
+                   f"{R.TUNING_SEED}")
 @click.option("--steps", type=click.IntRange(min=1),
               help="shorten every episode (for trials; the paper's are 200 steps)")
 @click.option("--new", is_flag=True,
@@ -40,7 +42,9 @@ def reproduce(runs: int | None, s3_runs: int | None, quick: bool, out: str, plan
               workers: int | None, scheduler: str | None, seed: int, steps: int | None,
               new: bool, quiet: bool) -> None:
     """Sweep paper-s1 and paper-s2 (every registered planner) and paper-s3 with its rules-off
-    twin (RI-MAC if registered, else greedy, and the oracle bound), then write OUT/report.md.
+    twin (RI-MAC if registered, else greedy, lookahead and both bounds, oracle and
+    oracle-detect), then write OUT/report.md.  The episodes come from the reporting root seed
+    (11) unless --seed says otherwise.
 
     Rerunning resumes the store; the report is rewritten from it each time.
     """
