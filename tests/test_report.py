@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import pyarrow as pa
 import pytest
 from click.testing import CliRunner
 from PIL import Image
@@ -41,8 +42,18 @@ FIRST: dict[tuple[str, str], list[list[int]]] = {
                              [3, 18, 33, 40]],
     ("paper-s2", "random"): [[NEVER] * 4, [35] + [NEVER] * 3, [NEVER] * 4, [NEVER] * 4],
     ("paper-s2", "oracle"): [[2, 4, 6, 8]] * 4,
+    ("paper-s2", "oracle-detect"): [[4, 6, 8, 10]] * 4,  # detections [1, 3, 5, 7]
 }
-"""Per (scenario, planner) and episode: the step each of the 4 targets was found (-1 never)."""
+"""Per (scenario, planner) and episode: the step each of the 4 targets was found (-1 never).
+The detected count's bound, oracle-detect, is in paper-s2 only (paper-s1 lacks it)."""
+BOUNDS = ("oracle", "oracle-detect")
+CLS = [0, 1, 0, 1]
+"""Targets in scenario order: surface, subsurface, surface, subsurface."""
+
+
+def log_score_of(e: int, t: int) -> float:
+    """The hand store's map log score after step t of episode e."""
+    return -0.5 * (e + 1) - 0.01 * t
 FITNESS = {"paper-s1": [0.30, 0.32, 0.34, 0.36], "paper-s2": [0.50, 0.55, 0.45, 0.60]}
 """Per-episode constant utility of ri-mac's decisions."""
 
@@ -70,7 +81,9 @@ def episode_columns(s: str, p: str, e: int, first: list[int]) -> dict[str, dict[
              "found": [found_at(first, t) for t in range(1, T + 1)],
              "detected": [found_at(detected_of(first), t) for t in range(1, T + 1)],
              "false_contacts": [t // 10 for t in range(1, T + 1)],
-             "fitness": [fit] * T, "evaluations": [600 if p == "ri-mac" else 0] * T}
+             "fitness": [fit] * T, "evaluations": [600 if p == "ri-mac" else 0] * T,
+             "log_score": [log_score_of(e, t) for t in range(1, T + 1)],
+             "log_score_empty": [-0.001 * (e + 1)] * T}
     f = [x for x in first if x >= 0]
     row = {c: 0 for c in SCHEMAS["episodes"].names}
     row.update({
@@ -85,7 +98,8 @@ def episode_columns(s: str, p: str, e: int, first: list[int]) -> dict[str, dict[
         "all_detected_step": max(detected_of(first)) if len(f) == 4 else -1,
         "false_contacts": 4, "path_km": 80.0, "min_separation_km": 0.1, "budget": 600,
         "horizon": 6, "evaluations_mean": 0.0, "fitness_mean": fit, "fitness_final": fit,
-        "violations": e, "plan_ms_mean": 1.0, "plan_ms_median": 1.0, "plan_ms_max": 2.0,
+        "target_class": CLS, "violations": e, "plan_ms_mean": 1.0, "plan_ms_median": 1.0,
+        "plan_ms_max": 2.0,
     })
     conv = {"scenario": [], "planner": [], "episode": [], "iteration": [], "fitness": [],
             "decisions": []}
@@ -99,11 +113,14 @@ def episode_columns(s: str, p: str, e: int, first: list[int]) -> dict[str, dict[
 
 def hand_spec() -> SweepSpec:
     scs = {n: load_scenario(n).with_updates(steps=T) for n in ("paper-s1", "paper-s2")}
-    cells = tuple(Cell(s, p, 4, {}, p == "oracle") for (s, p) in FIRST)
+    cells = tuple(Cell(s, p, 4, {}, p in BOUNDS) for (s, p) in FIRST)
     return SweepSpec(0, scs, cells)
 
 
-def build_store(root: Path, skip: tuple[str, str, int] | None = None) -> Path:
+def build_store(root: Path, skip: tuple[str, str, int] | None = None,
+                drop: tuple[str, ...] = ()) -> Path:
+    """The hand store; ``drop`` leaves columns out of its files (a store of an older version)."""
+    schemas = {n: pa.schema([f for f in SCHEMAS[n] if f.name not in drop]) for n in SCHEMAS}
     with open_for_sweep(root, hand_spec()) as st:
         for (s, p), eps in FIRST.items():
             for e, first in enumerate(eps):
@@ -111,7 +128,7 @@ def build_store(root: Path, skip: tuple[str, str, int] | None = None) -> Path:
                     continue
                 cols = episode_columns(s, p, e, first)
                 st.commit(f"{s}__{p}__e{e:06d}-{e:06d}",
-                          {n: merge_columns([cols[n]], SCHEMAS[n]) for n in SCHEMAS})
+                          {n: merge_columns([cols[n]], schemas[n]) for n in SCHEMAS})
     return root
 
 
@@ -237,8 +254,13 @@ def test_rules_effect_is_paired(hand_report):
     # surface: on [2, 2, 1, 2], off [2, 2, 0, 2]
     assert c.loc[("ri-mac", "declared", "surface"), "diff"] == pytest.approx(0.25)
     b = pd.read_csv(hand_report / "tables" / "bounds.csv")
-    assert set(b.planner) == {"oracle"} and sorted(b.step.unique()) == [40]  # T = 40
+    assert set(b.planner) == set(BOUNDS) and sorted(b.step.unique()) == [40]  # T = 40
     assert (b["mean"] == 4).all() and (b.all_by_step == 1.0).all()
+    own = b[b.own_bound].set_index(["scenario", "count"])
+    assert own.loc[("paper-s1", "declared"), "planner"] == "oracle"
+    assert own.loc[("paper-s2", "declared"), "planner"] == "oracle"
+    assert own.loc[("paper-s2", "detected"), "planner"] == "oracle-detect"
+    assert ("paper-s1", "detected") not in own.index  # no oracle-detect in paper-s1
 
 
 def test_rules_and_convergence(hand_report):
@@ -273,9 +295,100 @@ def test_report_markdown_and_figures(hand_report):
         assert needle in md, needle
     assert "INCOMPLETE" not in md
     for name in ("discovery_paper-s1", "discovery_paper-s2", "convergence_paper-s1",
-                 "rules_paper-s2_vs_paper-s1"):
+                 "rules_paper-s2_vs_paper-s1", "km_paper-s1", "calibration_paper-s2"):
         with Image.open(hand_report / "figures" / f"{name}.png") as im:
             assert im.format == "PNG" and im.size[0] > 400
+
+
+def test_each_count_beside_its_own_bound(hand_report):
+    # Tables 4-5: the declared table carries oracle's curve, the detected one oracle-detect's
+    d2 = pd.read_csv(hand_report / "tables" / "discovery_detected_paper-s2.csv")
+    row = d2[(d2.planner == "ri-mac") & (d2.step == 20)].iloc[0]
+    assert row.bound_planner == "oracle-detect"
+    assert row.bound_mean == 4  # oracle-detect detects at [1, 3, 5, 7] in every episode
+    d1 = pd.read_csv(hand_report / "tables" / "discovery_detected_paper-s1.csv")
+    assert d1.bound_planner.isna().all() and d1.bound_mean.isna().all()
+    dec = pd.read_csv(hand_report / "tables" / "discovery_paper-s2.csv")
+    row = dec[(dec.planner == "greedy") & (dec.step == 20)].iloc[0]
+    assert row.bound_planner == "oracle" and row.bound_mean == 4  # oracle declares by step 8
+    t = pd.read_csv(hand_report / "tables" / "time_to_all.csv").set_index(
+        ["scenario", "planner"])
+    assert t.loc[("paper-s2", "ri-mac"), "bound_median_steps"] == 8  # oracle, declared
+    assert t.loc[("paper-s2", "ri-mac"), "bound_median_detect_steps"] == 7  # oracle-detect
+    assert np.isnan(t.loc[("paper-s1", "ri-mac"), "bound_median_detect_steps"])
+    md = (hand_report / "report.md").read_text()
+    assert "| **bound, detected**: oracle-detect | 4.00 [4.00, 4.00] | 4.00 [4.00, 4.00] |" in md
+    assert "| **bound, declared**: oracle | 4.00 [4.00, 4.00] | 4.00 [4.00, 4.00] |" in md
+    assert ("No bound for the detected count in `paper-s1`: `oracle-detect` is not in this "
+            "store") in md
+    assert "| `paper-s1` | 40 | oracle | 4.00 [4.00, 4.00] of 4 | 100% | — (no `oracle-detect`)" \
+        in md
+    assert "| `paper-s2` | 40 | oracle | 4.00 [4.00, 4.00] of 4 | 100% | oracle-detect |" in md
+    # the bounds are bands in the figures, not contestants, and never in the paired tests
+    pt = pd.read_csv(hand_report / "tables" / "paired_tests.csv")
+    assert not (set(pt.a) | set(pt.b)) & set(BOUNDS)
+
+
+def test_kaplan_meier_and_restricted_mean_from_the_rows(hand_report):
+    k = pd.read_csv(hand_report / "tables" / "km_summary.csv").set_index(
+        ["scenario", "planner", "count", "class"])
+    # ri-mac, paper-s1, declared: [5, 12, 30, -], [8, 20, 25, 38], [-]*4, [15, 15, 39, -];
+    # a target never declared is censored at T = 40 and adds 40
+    per_ep = [(5 + 12 + 30 + 40) / 4, (8 + 20 + 25 + 38) / 4, 40.0, (15 + 15 + 39 + 40) / 4]
+    r = k.loc[("paper-s1", "ri-mac", "declared", "all")]
+    assert r.rmst == pytest.approx(np.mean(per_ep)) == pytest.approx(27.9375)
+    half = sps.t.ppf(0.975, 3) * np.std(per_ep, ddof=1) / 2
+    assert r.rmst_ci_low == pytest.approx(27.9375 - half)
+    assert r.km_area == pytest.approx(27.9375)  # no censoring before T: KM area = the mean
+    # 10 of 16 declared; S <= 0.5 once 8 are: the 8th smallest is 30
+    assert r["median"] == 30 and r.never == pytest.approx(6 / 16)
+    # surface targets are 0 and 2: [5, 30], [8, 25], [-, -], [15, 39]
+    s = k.loc[("paper-s1", "ri-mac", "declared", "surface")]
+    assert s.rmst == pytest.approx(np.mean([17.5, 16.5, 40.0, 27.0]))
+    sub = k.loc[("paper-s1", "ri-mac", "declared", "subsurface")]  # [12, -], [20, 38], -, [15, -]
+    assert sub.rmst == pytest.approx(np.mean([26.0, 29.0, 40.0, 27.5]))
+    # detections come LEAD steps earlier
+    det = k.loc[("paper-s1", "ri-mac", "detected", "all")]
+    assert det.rmst == pytest.approx(np.mean([(2 + 9 + 27 + 40) / 4, (5 + 17 + 22 + 35) / 4,
+                                              40.0, (12 + 12 + 36 + 40) / 4]))
+    c = pd.read_csv(hand_report / "tables" / "km.csv")
+    g = c[(c.scenario == "paper-s1") & (c.planner == "ri-mac") & (c["count"] == "declared")
+          & (c["class"] == "all")].set_index("step")
+    assert list(g.index) == list(range(T + 1))
+    assert g.loc[4, "survival"] == 1.0 and g.loc[5, "survival"] == pytest.approx(15 / 16)
+    assert g.loc[15, "survival"] == pytest.approx(11 / 16) and g.loc[15, "events"] == 2
+    assert g.loc[15, "at_risk"] == 13
+    assert g.loc[40, "survival"] == pytest.approx(6 / 16)
+    md = (hand_report / "report.md").read_text()
+    assert "## Time to each count as a distribution (Kaplan-Meier)" in md
+    assert "| ri-mac | declared | 27.9 [" in md and "median 30; never 38%" in md
+    assert "figures/km_paper-s1.png" in md
+
+
+def test_calibration_table_from_the_rows(hand_report):
+    c = pd.read_csv(hand_report / "tables" / "calibration.csv").set_index(
+        ["scenario", "planner", "step"])
+    vals = [log_score_of(e, 10) for e in range(4)]  # -0.6, -1.1, -1.6, -2.1
+    r = c.loc[("paper-s1", "ri-mac", 10)]
+    assert r.n == 4 and r["mean"] == pytest.approx(-1.35)
+    half = sps.t.ppf(0.975, 3) * np.std(vals, ddof=1) / 2
+    assert r.ci_low == pytest.approx(-1.35 - half) and r.ci_high == pytest.approx(-1.35 + half)
+    assert r.empty_mean == pytest.approx(-0.0025)
+    md = (hand_report / "report.md").read_text()
+    assert "## The belief's calibration: log score of the true targets' cells" in md
+    assert "| ri-mac | -1.26 [" in md  # step 1: mean of -0.5 (e + 1) - 0.01
+    assert "figures/calibration_paper-s1.png" in md
+
+
+def test_old_store_without_the_new_columns(tmp_path, hand_report):
+    """A store written before log_score and target_class: the report says so, no crash."""
+    store = build_store(tmp_path / "store", drop=("log_score", "log_score_empty", "target_class"))
+    r = invoke("report", store, "--out", tmp_path / "out", "--no-examples")
+    assert r.exit_code == 0, r.output
+    md = (tmp_path / "out" / "report.md").read_text()
+    assert "does not record the map's log score" in md
+    k = pd.read_csv(tmp_path / "out" / "tables" / "km_summary.csv")
+    assert set(k["class"]) == {"all"}  # no per-class curves without target_class
 
 
 def test_examples_rerun_is_checked_against_the_store(tmp_path):
@@ -296,7 +409,7 @@ def test_examples_rerun_is_checked_against_the_store(tmp_path):
 def test_incomplete_store_refused_unless_partial(tmp_path):
     store = build_store(tmp_path / "store", skip=("paper-s2", "greedy", 2))
     r = invoke("report", store, "--out", tmp_path / "out", "--no-examples")
-    assert r.exit_code == 2 and "1 of 32 episodes missing" in r.output
+    assert r.exit_code == 2 and "1 of 36 episodes missing" in r.output
     assert not (tmp_path / "out").exists()
     r = invoke("report", store, "--out", tmp_path / "out", "--no-examples", "--partial")
     assert r.exit_code == 0, r.output

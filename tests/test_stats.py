@@ -7,6 +7,8 @@ import math
 import numpy as np
 import pandas as pd
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy import stats as sps
 
 from swarmsearch.config import load_scenario
@@ -159,3 +161,97 @@ def test_plan_tasks_contiguous_balanced_round_robin():
     assert len({t.stem for t in tasks}) == len(tasks)
     assert auto_task_size(8000, 2) == 20 and auto_task_size(10, 2) == 1
     assert auto_task_size(0, 4) == 1
+
+
+# ---------------------------------------------------------------------- Kaplan-Meier
+KM_T = [2, 3, 3, 5, 6]
+KM_OBS = [True, False, True, True, False]
+"""A tiny censored sample: events at 2, 3 and 5; censored at 3 (with an event at 3) and 6."""
+
+
+def test_kaplan_meier_by_hand():
+    km = stats.kaplan_meier(KM_T, KM_OBS, range(8)).set_index("step")
+    # S(2) = 1 - 1/5; at 3 four are at risk (the one censored at 3 still is), one event:
+    # S(3) = 0.8 * 3/4; at 5 two at risk, one event: S(5) = 0.6 * 1/2
+    assert km["survival"].tolist() == pytest.approx([1, 1, 0.8, 0.6, 0.6, 0.3, 0.3, 0.3])
+    assert km.loc[3, "at_risk"] == 4 and km.loc[3, "events"] == 1
+    assert km.loc[6, "at_risk"] == 1 and km.loc[6, "events"] == 0
+    # Greenwood on the log(-log) scale at t = 3: v = sum d/(n(n-d)) / log(S)^2
+    g = 1 / (5 * 4) + 1 / (4 * 3)
+    v = g / math.log(0.6) ** 2
+    z = sps.norm.ppf(0.975)
+    lo, hi = 0.6 ** math.exp(z * math.sqrt(v)), 0.6 ** math.exp(-z * math.sqrt(v))
+    assert (lo, hi) == pytest.approx((0.12572, 0.88176), abs=1e-4)
+    assert km.loc[3, "ci_low"] == pytest.approx(lo) and km.loc[3, "ci_high"] == pytest.approx(hi)
+    assert km.loc[0, "ci_low"] == km.loc[0, "ci_high"] == 1.0  # nothing yet: S = 1 exactly
+
+
+def test_restricted_mean_by_hand():
+    km = stats.kaplan_meier(KM_T, KM_OBS, range(7))
+    # S is 1, 1, 0.8, 0.6, 0.6, 0.3 on [0,1), ..., [5,6)
+    assert stats.km_area(km, 6) == pytest.approx(4.3)
+    assert stats.km_area(km, 2) == pytest.approx(2.0)
+    # per episode, min(t, T) averaged over its targets; -1 (never) counts T
+    r = stats.restricted_mean_time([[2, -1], [3, 5], []], 6)
+    assert r[:2].tolist() == [4.0, 4.0] and np.isnan(r[2])
+    assert stats.restricted_mean_time([[9]], 6).tolist() == [6.0]  # beyond T counts T
+
+
+def test_kaplan_meier_without_events_and_empty():
+    km = stats.kaplan_meier([10, 10], [False, False], [0, 5, 10])
+    assert km["survival"].tolist() == [1.0, 1.0, 1.0]
+    assert stats.kaplan_meier([], [], [0, 1])["survival"].isna().all()
+
+
+@given(st.lists(st.tuples(st.integers(1, 30), st.booleans()), min_size=1, max_size=40))
+@settings(max_examples=40, deadline=None)
+def test_km_with_censoring_only_at_the_end_is_the_empirical_survival(rows):
+    """Every subject watched to T: KM = the share with time > t, its area = mean of min(t, T)."""
+    T = 30
+    times = [t if ev else T for t, ev in rows]
+    obs = [ev for _, ev in rows]
+    km = stats.kaplan_meier(times, obs, range(T + 1))
+    a = np.array([t if o else T + 1 for t, o in zip(times, obs, strict=True)])
+    for s in (0, 7, 15, 29, 30):
+        assert km.set_index("step").loc[s, "survival"] == pytest.approx((a > s).mean())
+    ep = [[t if o else -1] for t, o in zip(times, obs, strict=True)]
+    assert stats.km_area(km, T) == pytest.approx(np.nanmean(stats.restricted_mean_time(ep, T)))
+
+
+# ---------------------------------------------------------------------- calibration log score
+def test_belief_log_score_by_hand():
+    from swarmsearch.runner import LOG_SCORE_FLOOR, belief_log_score
+
+    tpm = np.zeros((2, 2, 2))
+    tpm[0] = [[0.1, 0.5], [0.2, 0.0]]
+    tpm[1] = [[0.0, 0.3], [0.4, 0.0]]
+    cells = np.array([[0, 1], [1, 1]])
+    cls = np.array([0, 1])  # a surface target on (0, 1) at p = 0.5; a submarine on (1, 1) at 0
+    targets, empty = belief_log_score(tpm, cells, cls)
+    assert LOG_SCORE_FLOOR == 1e-6
+    assert targets == pytest.approx((math.log(0.5) + math.log(1e-6)) / 2)  # sure and wrong
+    # the six other (class, cell) pairs: log(1 - p)
+    rest = [0.1, 0.2, 0.0, 0.0, 0.3, 0.4]
+    assert empty == pytest.approx(np.mean([math.log(1 - p) for p in rest]))
+    # a map sure of the truth scores 0 on both
+    perfect = np.zeros((2, 2, 2))
+    perfect[0, 0, 1] = perfect[1, 1, 1] = 1.0
+    assert belief_log_score(perfect, cells, cls) == pytest.approx((0.0, 0.0))
+    # two targets of one class on one cell: each counts; the cell is not an empty one
+    t2, e2 = belief_log_score(perfect, np.array([[0, 1], [0, 1]]), np.array([0, 0]))
+    assert t2 == 0.0 and e2 == pytest.approx(math.log(1e-6) / 7)
+
+
+def test_episode_rows_record_the_log_score_and_classes():
+    from swarmsearch.config import load_scenario
+    from swarmsearch.experiments.rows import episode_rows
+    from swarmsearch.runner import run_episode
+
+    res = run_episode(load_scenario("paper-s2"), "greedy", seed=3, episode=1, steps=12,
+                      record=False)
+    rows = episode_rows(res, "paper-s2")
+    ls = np.array(rows["steps"]["log_score"])
+    assert ls.shape == (12,) and np.all(np.isfinite(ls)) and np.all(ls <= 0)
+    assert np.all(ls >= math.log(1e-6))
+    assert rows["episodes"]["target_class"] == [res.sim.targets.cls.tolist()]
+    assert sorted(set(rows["episodes"]["target_class"][0])) == [0, 1]

@@ -17,11 +17,13 @@ from __future__ import annotations
 
 import itertools
 import math
+import warnings
 from collections.abc import Iterable, Sequence
 from typing import Any
 
 import numpy as np
 import pandas as pd
+from numpy.typing import ArrayLike
 from scipy import stats as sps
 
 LEVEL = 0.95
@@ -48,7 +50,8 @@ def mean_ci(
     return n, mean, std, mean - half, mean + half
 
 
-def _summary_frame(groups: Any, column: str, keys: list[str]) -> pd.DataFrame:
+def summary_frame(groups: Any, column: str, keys: list[str]) -> pd.DataFrame:
+    """n, mean, std and the 95 % t CI of ``column`` per group of a pandas groupby."""
     rows = []
     for key, g in groups:
         key = key if isinstance(key, tuple) else (key,)
@@ -76,7 +79,7 @@ def discovery(steps: pd.DataFrame, at_steps: Sequence[int] | None = None,
     if at_steps is not None:
         df = df[df["step"].isin(list(at_steps))]
     keys = ["scenario", "planner", "step"]
-    out = _summary_frame(df.groupby(keys, sort=True), column, keys)
+    out = summary_frame(df.groupby(keys, sort=True), column, keys)
     out["ci_low"] = out["ci_low"].clip(lower=0.0)  # a count is never negative
     return out
 
@@ -114,7 +117,7 @@ def paired_difference(steps: pd.DataFrame, a: str, b: str, planner: str, at: Seq
 def per_episode(episodes: pd.DataFrame, column: str) -> pd.DataFrame:
     """Mean, std and CI of an episodes-table column per scenario and planner."""
     keys = ["scenario", "planner"]
-    return _summary_frame(episodes.groupby(keys, sort=True), column, keys)
+    return summary_frame(episodes.groupby(keys, sort=True), column, keys)
 
 
 def time_to_all(episodes: pd.DataFrame) -> pd.DataFrame:
@@ -256,7 +259,7 @@ def convergence(conv: pd.DataFrame) -> pd.DataFrame:
     keys = ["scenario", "planner", "iteration"]
     if conv.empty:
         return pd.DataFrame(columns=[*keys, "n", "mean", "std", "ci_low", "ci_high"])
-    return _summary_frame(conv.groupby(keys, sort=True), "fitness", keys)
+    return summary_frame(conv.groupby(keys, sort=True), "fitness", keys)
 
 
 def rules_pairs(scenarios: dict[str, dict]) -> list[tuple[str, str]]:
@@ -285,7 +288,7 @@ def rules_pairs(scenarios: dict[str, dict]) -> list[tuple[str, str]]:
 
 
 # ---------------------------------------------------------------------- time to detection
-def kaplan_meier(times: Sequence[float], observed: Sequence[bool], at: Sequence[int],
+def kaplan_meier(times: ArrayLike, observed: ArrayLike, at: Iterable[int],
                  level: float = LEVEL) -> pd.DataFrame:
     """Kaplan-Meier estimate of the survival S(t) = P(time > t) at the steps ``at``.
 
@@ -319,7 +322,8 @@ def kaplan_meier(times: Sequence[float], observed: Sequence[bool], at: Sequence[
     else:
         res = sps.ecdf(sps.CensoredData(uncensored=t[ev], right=t[~ev]))
         surv = np.asarray(res.sf.evaluate(steps), dtype=float)
-        with np.errstate(all="ignore"):
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # undefined where S is 0 or 1
             ci = res.sf.confidence_interval(level, method="log-log")
             lo = np.asarray(ci.low.evaluate(steps), dtype=float)
             hi = np.asarray(ci.high.evaluate(steps), dtype=float)
@@ -342,7 +346,7 @@ def km_area(curve: pd.DataFrame, tau: int) -> float:
     return float(sum(float(s.loc[k]) for k in range(tau)))
 
 
-def restricted_mean_time(times: Sequence[Sequence[int]], horizon: int) -> np.ndarray:
+def restricted_mean_time(times: Sequence[ArrayLike], horizon: int) -> np.ndarray:
     """Per episode, the mean over its targets of min(time, horizon).
 
     Args:
@@ -359,7 +363,7 @@ def restricted_mean_time(times: Sequence[Sequence[int]], horizon: int) -> np.nda
     """
     out = np.full(len(times), math.nan)
     for i, ts in enumerate(times):
-        a = np.asarray(list(ts), dtype=float)
+        a = np.asarray(ts, dtype=float).reshape(-1)
         if a.size:
             out[i] = float(np.where(a < 0, horizon, np.minimum(a, horizon)).mean())
     return out

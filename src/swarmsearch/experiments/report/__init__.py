@@ -12,6 +12,7 @@ The package is split by what it builds:
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import pandas as pd
@@ -86,10 +87,13 @@ def write_tables(tables: ReportTables, out: Path) -> None:
     _write(out / "tables/convergence.csv", _csv(tables.convergence))
     _write(out / "tables/rules.csv", _csv(tables.rules))
     _write(out / "tables/rules_tests.csv", _csv(tables.rules_tests))
+    _write(out / "tables/km.csv", _csv(tables.km))
+    _write(out / "tables/km_summary.csv", _csv(tables.km_summary))
+    _write(out / "tables/calibration.csv", _csv(tables.calibration))
 
 
 def write_report(store: Store, out: str | Path, *, partial: bool = False,
-                 examples: bool = True) -> Path:
+                 examples: bool = True, extra_sections: Sequence[str] = ()) -> Path:
     """Read ``store``, compute every table, draw every figure, write the report into ``out``.
 
     Args:
@@ -98,6 +102,8 @@ def write_report(store: Store, out: str | Path, *, partial: bool = False,
         partial: allow an incomplete store (the report says so at the top).
         examples: rerun episode 0 of each scenario × planner for the trajectory figures and the
             prior maps (they need the planners registered).
+        extra_sections: Markdown sections added by other commands (see
+            :func:`~.prose.render_markdown`).
 
     Returns:
         The path of ``report.md``.
@@ -129,7 +135,8 @@ def write_report(store: Store, out: str | Path, *, partial: bool = False,
     ex = run_examples(spec, steps, out, colours, figs) if examples else Examples()
     draw_figures(spec, tables, out, colours, figs)
     write_tables(tables, out)
-    text = render_markdown(spec, store.run, str(store.root), status, tables, figs, ex)
+    text = render_markdown(spec, store.run, str(store.root), status, tables, figs, ex,
+                           extra_sections)
     path = out / "report.md"
     _write(path, text.encode())
     return path

@@ -18,7 +18,7 @@ import pandas as pd
 from ...io import atomic_write_bytes
 from .. import paper as P
 from ..spec import SweepSpec, safe_name
-from .tables import ReportTables
+from .tables import COUNT_BOUND, ReportTables, own_bound
 
 
 def _write(path: Path, data: bytes) -> None:
@@ -91,36 +91,81 @@ def run_examples(spec: SweepSpec, steps: pd.DataFrame, out: Path, colours: Mappi
     return ex
 
 
+def _bound_curves(spec: SweepSpec, frames: Mapping[str, pd.DataFrame], scenario: str
+                  ) -> dict[str, tuple[str, pd.DataFrame | None]]:
+    """count -> (its own bound's name, the bound's rows of ``frames[count]`` in ``scenario``,
+    or None when that bound is not in the scenario's planners)."""
+    out: dict[str, tuple[str, pd.DataFrame | None]] = {}
+    for count, fr in frames.items():
+        b = own_bound(spec, scenario, count)
+        rows = fr[(fr["scenario"] == scenario) & (fr["planner"] == b)] if b else None
+        out[count] = (COUNT_BOUND[count], rows)
+    return out
+
+
 def draw_figures(spec: SweepSpec, tables: ReportTables, out: Path, colours: Mapping[str, str],
                  figs: dict[str, str]) -> None:
-    """Draw the discovery, convergence and rules figures into ``out/figures`` (keys into
-    ``figs``: ``"disc:..."``, ``"conv:..."``, ``"rules:..."`` -> relative path)."""
+    """Draw the discovery, convergence, rules, Kaplan-Meier and calibration figures into
+    ``out/figures`` (keys into ``figs``: ``"disc:..."``, ``"conv:..."``, ``"rules:..."``,
+    ``"km:<scenario>"``, ``"cal:<scenario>"`` -> relative path).
+
+    The discovery, rules and Kaplan-Meier figures are small multiples: a panel per contestant
+    and count, the bounds drawn as grey bands in every panel of their count."""
     from .. import figures as F
 
+    bounds = set(COUNT_BOUND.values()) | {c.planner for c in spec.cells if c.bound}
+    frames = {"declared": tables.curves, "detected": tables.curves_detected}
     for name, sc in spec.scenarios.items():
-        c = tables.curves[tables.curves["scenario"] == name]
+        contestants = [p for p in spec.planners_of(name) if p not in bounds]
         ptab = P.DISCOVERY_TABLES.get(name, (None, {}))[1]
         paper_pts = {p: [(s, v) for s, v in zip(P.TABLE_STEPS, vals, strict=True)
                          if s <= sc.steps] for p, vals in ptab.items()}
-        rel = f"figures/discovery_{safe_name(name)}.png"
-        cd = tables.curves_detected[tables.curves_detected["scenario"] == name]
-        _write(out / rel, F.discovery_curves(
-            c, spec.planners_of(name), colours, f"{name}: targets found ({sc.n_targets} targets)",
-            sc.n_targets, paper_pts, detected=cd))
-        figs[f"disc:discovery {name}"] = rel
+        if contestants:
+            rel = f"figures/discovery_{safe_name(name)}.png"
+            here = {c: f[f["scenario"] == name] for c, f in frames.items()}
+            _write(out / rel, F.discovery_panels(
+                here, contestants, sc.n_targets,
+                f"{name}: targets declared and first detected ({sc.n_targets} targets)",
+                _bound_curves(spec, frames, name), paper_pts))
+            figs[f"disc:discovery {name}"] = rel
         cv = tables.convergence[tables.convergence["scenario"] == name]
         if len(cv):
             rel = f"figures/convergence_{safe_name(name)}.png"
             _write(out / rel, F.convergence_curves(
                 cv, spec.planners_of(name), colours, f"{name}: fitness convergence"))
             figs[f"conv:convergence {name}"] = rel
+        km = tables.km[tables.km["scenario"] == name] if len(tables.km) else tables.km
+        if len(km) and contestants:
+            kb = {c: (COUNT_BOUND[c],
+                      km[(km["planner"] == b) & (km["count"] == c) & (km["class"] == "all")]
+                      if (b := own_bound(spec, name, c)) else None)
+                  for c in ("declared", "detected")}
+            rel = f"figures/km_{safe_name(name)}.png"
+            _write(out / rel, F.km_panels(
+                km, contestants, f"{name}: time to each count (Kaplan-Meier, 95% band)", kb))
+            figs[f"km:{name}"] = rel
+        cal = tables.calibration
+        cal = cal[(cal["scenario"] == name) & (cal["n"] > 0)] if len(cal) else cal
+        with_cal = [p for p in spec.planners_of(name) if (cal["planner"] == p).any()] \
+            if len(cal) else []
+        if with_cal:
+            rel = f"figures/calibration_{safe_name(name)}.png"
+            _write(out / rel, F.calibration_panels(
+                cal, with_cal, f"{name}: mean log score of the true targets' cells"))
+            figs[f"cal:{name}"] = rel
     for off, on in tables.rules_pairs:
-        common = [p for p in spec.planners_of(on) if p in spec.planners_of(off)]
+        common = [p for p in spec.planners_of(on) if p in spec.planners_of(off)
+                  and p not in bounds]
+        if not common:
+            continue
         rel = f"figures/rules_{safe_name(on)}_vs_{safe_name(off)}.png"
         n_t = spec.scenarios[on].n_targets
         s3_pts = {k: v for k, v in P.S3_POINTS.items() if k in (on, off)}
-        _write(out / rel, F.rules_on_off(
-            tables.curves, off, on, common, colours, n_t,
-            f"rules on ({on}) vs off ({off}): targets found", s3_pts or None,
-            detected=tables.curves_detected))
+        eff = tables.rules_effect
+        eff = eff[(eff["on"] == on) & (eff["off"] == off)]
+        here = {c: f[f["scenario"].isin([on, off])] for c, f in frames.items()}
+        _write(out / rel, F.rules_panels(
+            here, eff, off, on, common, n_t,
+            f"rules on ({on}) against off ({off}), per planner",
+            _bound_curves(spec, frames, on), s3_pts or None))
         figs[f"rules:rules {on} vs {off}"] = rel

@@ -15,10 +15,13 @@ from ..spec import SweepSpec, safe_name
 from ..store import StoreStatus
 from .figures import Examples
 from .tables import (
+    CALIBRATION_STEPS,
+    COUNT_BOUND,
     COUNTS,
     EFFECT_STEPS,
     TOTALS,
     ReportTables,
+    own_bound,
     paper_match,
     paper_match_by_step,
     table_steps,
@@ -125,11 +128,24 @@ def effect_statements(tables: ReportTables) -> list[str]:
     return out
 
 
+def missing_bounds(spec: SweepSpec, scenario: str) -> list[str]:
+    """A plain line per count whose own bound is not in ``scenario``'s planners."""
+    out: list[str] = []
+    for count, b in COUNT_BOUND.items():
+        if own_bound(spec, scenario, count) is None:
+            out.append(f"No bound for the {count} count in `{scenario}`: `{b}` is not in this "
+                       f"store (sweep it with `--planners ...,{b}` to add it).")
+    return out
+
+
 def bound_statements(spec: SweepSpec, tables: ReportTables) -> list[str]:
     """What the bound's curve means, in particular for the paper's 'all 20 by step 120'."""
-    out = []
+    out: list[str] = []
     b = tables.bounds
-    for (name, p), g in b.groupby(["scenario", "planner"], sort=False):
+    if not len(b):
+        return out
+    b = b[b["own_bound"].astype(bool)]
+    for name, g in b.groupby("scenario", sort=False):
         n_t = int(g["n_targets"].iloc[0])
         complete = P.S3_COMPLETE.get(name)
         step = complete if (g["step"] == complete).any() else int(g["step"].max())
@@ -140,24 +156,28 @@ def bound_statements(spec: SweepSpec, tables: ReportTables) -> list[str]:
                 vals[count] = (float(r["mean"].iloc[0]), float(r["all_by_step"].iloc[0]))
         if not vals:
             continue
-        txt = "; ".join(f"{c} {m:.1f} of {n_t} (all {n_t} in {100 * a:.0f}% of episodes)"
-                        for c, (m, a) in vals.items())
-        line = f"`{name}`: by step {step} the bound (`{p}`) reaches {txt}."
+        txt = "; ".join(f"{c} {m:.1f} of {n_t} by `{COUNT_BOUND[c]}` (all {n_t} in "
+                        f"{100 * a:.0f}% of episodes)" for c, (m, a) in vals.items())
+        line = f"`{name}`: by step {step} each count's own bound reaches {txt}."
+        gone = [c for c in COUNTS if c not in vals]
+        if gone:
+            line += " " + " ".join(f"The {c} count has no bound here (`{COUNT_BOUND[c]}` is "
+                                   "not in this store)." for c in gone)
         complete = P.S3_COMPLETE.get(name)
         if complete is not None and step == complete:
             reach = {c: m >= 0.95 * n_t for c, (m, _) in vals.items()}
-            if not any(reach.values()):
-                line += (f" The paper reports all {n_t} found by step {complete} "
-                         f"({'with' if spec.scenarios[name].association.enabled else 'without'} "
-                         "the rules); in this world even a searcher that knows where the "
-                         "targets are averages only "
-                         + " / ".join(f"{m:.1f} ({c})" for c, (m, _) in vals.items())
-                         + f" of {n_t} by then, so that figure is out of reach for any planner "
-                         "here.")
-            else:
-                ok = [c for c, r in reach.items() if r]
-                line += (f" The paper's all {n_t} by step {complete} is within the bound's reach "
-                         f"under the {' and '.join(ok)} count.")
+            rules = "with" if spec.scenarios[name].association.enabled else "without"
+            ok = [c for c, r in reach.items() if r]
+            no = [c for c, r in reach.items() if not r]
+            if ok:
+                line += (f" The paper's all {n_t} by step {complete} ({rules} the rules) is "
+                         f"within its bound's reach under the {' and '.join(ok)} count.")
+            if no:
+                line += (f" Under the {' and '.join(no)} count even a searcher that knows where "
+                         "the targets are averages only "
+                         + " / ".join(f"{vals[c][0]:.1f} ({c})" for c in no)
+                         + f" of {n_t} by step {complete}, so the paper's figure is out of reach "
+                         "for any planner here under that count.")
         out.append(line)
     return out
 
@@ -318,8 +338,15 @@ def render_markdown(
     tables: ReportTables,
     figures: Mapping[str, str],
     examples: Examples,
+    extra_sections: Sequence[str] = (),
 ) -> str:
-    """The whole ``report.md``."""
+    """The whole ``report.md``.
+
+    Args:
+        extra_sections: Markdown sections (each starting with its ``## `` heading) placed after
+            the report's own tables and before "Where we differ from the paper": the place for
+            what other commands add (a sensitivity analysis, a claims audit).
+    """
     L: list[str] = []
     order = spec.planners
     bound = list(dict.fromkeys(c.planner for c in spec.cells if c.bound))
@@ -374,7 +401,10 @@ def render_markdown(
              "intervals, counted two ways: *declared* (a declared true contact: the cell's "
              "posterior crossed the confirmation threshold) and *detected* (the target's first "
              "true detection: a detection reading of its class on the cell it occupies). The "
-             "paper's value (500 runs) is on the line below where it has one.")
+             "paper's value (500 runs) is on the line below where it has one. The last rows "
+             "give each count its own bound: `oracle` (it stays on a target until it is "
+             "declared) for the declared count, `oracle-detect` (it moves on at a target's "
+             "first true detection) for the detected count.")
     L.append("")
     for name, d in tables.discovery.items():
         label = P.DISCOVERY_TABLES.get(name, (None, None))[0]
@@ -386,7 +416,8 @@ def render_markdown(
         L.append("")
         rows = []
         ptab = P.DISCOVERY_TABLES.get(name, (None, {}))[1]
-        for p in [q for q in order if q in set(d["planner"])] + [
+        bounds_here = set(COUNT_BOUND.values())
+        for p in [q for q in order if q in set(d["planner"]) and q not in bounds_here] + [
                 q for q in ptab if q not in set(d["planner"])]:
             for count, frame in (("declared", d), ("detected", dd)):
                 g = frame[frame["planner"] == p].set_index("step")
@@ -398,8 +429,18 @@ def render_markdown(
                 rows.append([f"{P.PLANNER_LABELS[p]} (paper)",
                              *[f"{ptab[p][P.TABLE_STEPS.index(s)]:.4f}" if s in P.TABLE_STEPS
                                else "—" for s in at]])
+        for count, frame in (("declared", d), ("detected", dd)):
+            b = own_bound(spec, name, count)
+            g = frame[frame["planner"] == b].set_index("step") if b else frame.iloc[0:0]
+            if len(g):
+                rows.append([f"**bound, {count}**: {b}",
+                             *[_ci(g.at[s, "mean"], g.at[s, "ci_low"], g.at[s, "ci_high"], 2)
+                               if s in g.index else "—" for s in at]])
         L.append(md_table(["planner (count)", *[f"step {s}" for s in at]], rows))
         L.append("")
+        for line in missing_bounds(spec, name):
+            L.append(line)
+            L.append("")
         L.append(f"CSV: `tables/discovery_{safe_name(name)}.csv` (declared), "
                  f"`tables/discovery_detected_{safe_name(name)}.csv` (detected).")
         L.append("")
@@ -554,26 +595,31 @@ def render_markdown(
     if len(tables.bounds):
         L.append("## Bounds: what a searcher that knows the targets achieves")
         L.append("")
-        L.append("The bound planner flies to the true targets (it still has to see them: the "
+        L.append("The bound planners fly to the true targets (they still have to see them: the "
                  "sensor's pd = 0.89 and the confirmation threshold apply). Mean targets after "
                  "each step with 95% CIs, and the share of episodes with every target counted by "
                  "then.")
         L.append("")
         rows = []
-        for (sc_name, p, step), g in tables.bounds.groupby(["scenario", "planner", "step"],
-                                                           sort=False):
-            row = [f"`{sc_name}`", p, str(step), str(int(g["n"].iloc[0]))]
+        own = tables.bounds[tables.bounds["own_bound"].astype(bool)]
+        for (sc_name, step), g in own.groupby(["scenario", "step"], sort=False):
+            row = [f"`{sc_name}`", str(step)]
             for count in COUNTS:
                 r = g[g["count"] == count]
                 if not len(r):
-                    row += ["—", "—"]
+                    row += [f"— (no `{COUNT_BOUND[count]}`)", "—", "—"]
                     continue
                 r = r.iloc[0]
-                row += [f"{_ci(r['mean'], r.ci_low, r.ci_high, 2)} of {int(r.n_targets)}",
-                        f"{100 * r.all_by_step:.0f}%"]
+                row += [r.planner, f"{_ci(r['mean'], r.ci_low, r.ci_high, 2)} of "
+                        f"{int(r.n_targets)}", f"{100 * r.all_by_step:.0f}%"]
             rows.append(row)
-        L.append(md_table(["scenario", "planner", "step", "n", "declared [95% CI]",
-                           "all declared", "detected [95% CI]", "all detected"], rows))
+        L.append("Each count beside its own bound (`oracle` for the declared count, "
+                 "`oracle-detect` for the detected count; the other count of each bound planner "
+                 "is in `tables/bounds.csv`):")
+        L.append("")
+        L.append(md_table(["scenario", "step", "declared bound", "declared [95% CI]",
+                           "all declared", "detected bound", "detected [95% CI]",
+                           "all detected"], rows))
         L.append("")
         for line in bound_statements(spec, tables):
             L.append(f"- {line}")
@@ -622,9 +668,10 @@ def render_markdown(
     # ---- time to all
     L.append("## Time to find all targets")
     L.append("")
-    L.append("Steps until every target of the episode was found. The median counts an episode "
-             "that never found them all as never (> T); the mean is over the episodes that did."
-             + (f" The bound (`{bound[0]}`) knows where the targets are." if bound else ""))
+    L.append("Steps until every target of the episode was declared (and first detected). The "
+             "median counts an episode that never got them all as never (> T); the mean is over "
+             "the episodes that did. Each count's bound median is its own bound's: `oracle` for "
+             "declared, `oracle-detect` for detected (— when that bound is not in the store).")
     L.append("")
     rows = []
     for r in tables.time_to_all.itertuples():
@@ -632,13 +679,19 @@ def render_markdown(
         rows.append([f"`{r.scenario}`", r.planner, str(r.n), f"{100 * r.all_found:.0f}%",
                      _steps_text(r.median_steps, T), _f(r.mean_steps_found, 1),
                      _steps_text(r.first_target_median, T),
-                     _steps_text(r.bound_median_steps, T) if bound else "—"])
-    L.append(md_table(["scenario", "planner", "n", "all found", "median steps",
-                       "mean steps (when all found)", "first target (median)",
-                       "bound median"], rows))
+                     _steps_text(r.bound_median_steps, T),
+                     f"{100 * r.all_detected:.0f}%" if np.isfinite(r.all_detected) else "—",
+                     _steps_text(r.median_detect_steps, T),
+                     _steps_text(r.bound_median_detect_steps, T)])
+    L.append(md_table(["scenario", "planner", "n", "all declared", "median steps",
+                       "mean steps (when all declared)", "first target (median)",
+                       "bound (oracle) median", "all detected", "median steps to detect all",
+                       "bound (oracle-detect) median"], rows))
     L.append("")
     L.append("CSV: `tables/time_to_all.csv`.")
     L.append("")
+    L += time_to_count_section(spec, tables, figures)
+    L += calibration_section(spec, tables, figures)
 
     # ---- totals
     L.append("## False contacts, violations, threat exposure and planning time")
@@ -656,6 +709,11 @@ def render_markdown(
     L.append("")
     L.append("CSV (with every violation kind and duplicate contacts): `tables/totals.csv`.")
     L.append("")
+
+    # ---- sections other commands add (e.g. a sensitivity analysis), before the comparison
+    for section in extra_sections:
+        L.append(section.rstrip("\n"))
+        L.append("")
 
     # ---- differences
     L.append("## Where we differ from the paper")
@@ -700,3 +758,100 @@ def render_markdown(
     )
     L.append("")
     return "\n".join(L)
+
+
+def _steps_or_never(x: float, T: int) -> str:
+    return _steps_text(x, T) if np.isfinite(x) else f"> {T}"
+
+
+def time_to_count_section(spec: SweepSpec, tables: ReportTables,
+                          figures: Mapping[str, str]) -> list[str]:
+    """Kaplan-Meier curves of the time to declaration and to first detection, and the
+    restricted mean time to each count with its CI (docs/model.md, "Time to detection")."""
+    ks = tables.km_summary
+    if not len(ks):
+        return []
+    L = ["## Time to each count as a distribution (Kaplan-Meier)", ""]
+    L.append("Every target of every episode is one subject: its time is the step it was first "
+             "declared (or first detected), censored at the episode's end T when it never was. "
+             "The Kaplan-Meier curve S(t) is the share of targets not yet counted after step t "
+             "(scipy's censored ECDF, Greenwood's pointwise 95% band on the log-log scale). The "
+             "restricted mean time is the area under S up to T: a target never counted adds T, "
+             "so it is the mean time to count a target *within the episode*; its 95% CI is "
+             "Student's t over the episodes (the targets of one episode stay together: they "
+             "share the planner's path). Median: the first step with S <= 0.5; never: S(T).")
+    L.append("")
+    classes = list(dict.fromkeys(ks["class"]))
+    for name, g in ks.groupby("scenario", sort=False):
+        T = int(g["horizon"].max())
+        L.append(f"`{name}` (T = {T}):")
+        L.append("")
+        rows = []
+        for p, gp in g.groupby("planner", sort=False):
+            for count in COUNTS:
+                row = [p, count]
+                for c in classes:
+                    r = gp[(gp["count"] == count) & (gp["class"] == c)]
+                    if not len(r):
+                        row.append("—")
+                        continue
+                    r = r.iloc[0]
+                    row.append(f"{_ci(r.rmst, r.rmst_ci_low, r.rmst_ci_high, 1)}; median "
+                               f"{_steps_or_never(r['median'], T)}; never "
+                               f"{100 * r.never:.0f}%")
+                rows.append(row)
+        L.append(md_table(["planner", "count", *[f"{c}: restricted mean [95% CI]"
+                                                  for c in classes]], rows))
+        L.append("")
+        for k, v in figures.items():
+            if k == f"km:{name}":
+                L.append(f"![time to each count, {name}]({v})")
+                L.append("")
+    L.append("CSV: `tables/km.csv` (S(t) at every step), `tables/km_summary.csv`.")
+    L.append("")
+    return L
+
+
+def calibration_section(spec: SweepSpec, tables: ReportTables,
+                        figures: Mapping[str, str]) -> list[str]:
+    """The map's calibration: the mean log score of the true targets' cells, step by step."""
+    cal = tables.calibration
+    if not len(cal):
+        return []
+    L = ["## The belief's calibration: log score of the true targets' cells", ""]
+    if not (cal["n"] > 0).any():
+        L.append("This store does not record the map's log score (it was swept before the "
+                 "`log_score` column existed); sweep it again with `--new` to get it.")
+        L.append("")
+        return L
+    L.append("After each step, the mean over the true targets of log max(p, 10⁻⁶), p the map's "
+             "probability of the target's class on the cell it occupies (0 is a map sure of "
+             "every target; a map sure and wrong scores about −13.8), averaged over episodes "
+             "with its 95% t CI. Declared targets stay in the score: the map keeps their mass "
+             "and spreads it as they move unwatched. Beside it, the mean of log max(1 − p, "
+             "10⁻⁶) over the cells that hold no target (0 when the map puts nothing where "
+             "nothing is). Definitions in docs/model.md.")
+    L.append("")
+    for name, g in cal.groupby("scenario", sort=False):
+        T = int(g["step"].max())
+        at = sorted({s for s in CALIBRATION_STEPS if s <= T} | {T})
+        rows = []
+        for p, gp in g.groupby("planner", sort=False):
+            gp = gp.set_index("step")
+            if not (gp["n"] > 0).any():
+                continue
+            rows.append([p, *[_ci(gp.at[s, "mean"], gp.at[s, "ci_low"], gp.at[s, "ci_high"], 2)
+                              if s in gp.index else "—" for s in at],
+                         _f(float(gp.at[T, "empty_mean"]) * 1e3, 2) if T in gp.index else "—"])
+        L.append(f"`{name}`, mean log score of the true targets' cells [95% CI]:")
+        L.append("")
+        L.append(md_table(["planner", *[f"step {s}" for s in at],
+                           f"empty cells at step {T} (×10⁻³)"], rows))
+        L.append("")
+        for k, v in figures.items():
+            if k == f"cal:{name}":
+                L.append(f"![calibration, {name}]({v})")
+                L.append("")
+    L.append("CSV: `tables/calibration.csv` (every step).")
+    L.append("")
+    return L

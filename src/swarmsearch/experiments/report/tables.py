@@ -46,6 +46,23 @@ EFFECT_STEPS: tuple[int, ...] = (40, 80, 120, 180)
 BOUND_STEPS: tuple[int, ...] = (40, 80, 120, 160, 200)
 """Steps of the bounds table (the oracle's curve)."""
 
+COUNT_BOUND: dict[str, str] = {"declared": "oracle", "detected": "oracle-detect"}
+"""Each count's own bound: ``oracle`` stays on a target until it is declared, so it bounds the
+declared count; ``oracle-detect`` moves on at a target's first true detection, so it bounds the
+first-detected count."""
+
+CALIBRATION_STEPS: tuple[int, ...] = (1, 20, 40, 80, 120, 160, 200)
+"""Steps of the calibration table in report.md (every step in ``tables/calibration.csv``)."""
+
+KM_CLASSES: tuple[str, ...] = ("all", *CLASSES)
+"""The target classes of the Kaplan-Meier tables: every target, then each class alone."""
+
+
+def own_bound(spec: SweepSpec, scenario: str, count: str) -> str | None:
+    """The bound planner of ``count`` in ``scenario`` (:data:`COUNT_BOUND`), None if absent."""
+    b = COUNT_BOUND[count]
+    return b if b in spec.planners_of(scenario) else None
+
 
 def table_steps(steps: int) -> list[int]:
     """The steps of the discovery tables: the paper's 20..180 that fit, and the last step."""
@@ -75,9 +92,18 @@ class ReportTables:
     rules_effect: pd.DataFrame = field(default_factory=pd.DataFrame)
     """Rules on minus off, paired per episode, with 95 % CIs, per pair, planner, count, step."""
     bounds: pd.DataFrame = field(default_factory=pd.DataFrame)
-    """The bound planners' (oracle's) curves at :data:`BOUND_STEPS`, both counts."""
+    """The bound planners' curves at :data:`BOUND_STEPS`, both counts; ``own_bound`` marks the
+    rows where the planner is that count's own bound (:data:`COUNT_BOUND`)."""
     rules_by_class: pd.DataFrame = field(default_factory=pd.DataFrame)
     """Rules on minus off at the last step per target class, paired, both counts."""
+    km: pd.DataFrame = field(default_factory=pd.DataFrame)
+    """Kaplan-Meier survival of the time to each count, per scenario, planner, count, class and
+    step 0..T."""
+    km_summary: pd.DataFrame = field(default_factory=pd.DataFrame)
+    """Per scenario, planner, count and class: the restricted mean time (to T) with its 95 % CI,
+    the KM median and the share never counted by T."""
+    calibration: pd.DataFrame = field(default_factory=pd.DataFrame)
+    """The map's mean log score of the true targets' cells per scenario, planner and step."""
 
 
 def _ordered(df: pd.DataFrame, order: Sequence[str], key: str = "planner") -> pd.DataFrame:
@@ -99,10 +125,12 @@ def compute_tables(
     order = spec.planners
     bound = {c.planner for c in spec.cells if c.bound}
 
-    discovery = {name: _ordered(_discovery_table(steps, name, sc.steps, "found"), order)
+    discovery = {name: _ordered(_discovery_table(steps, name, sc.steps, "found",
+                                                 own_bound(spec, name, "declared")), order)
                  for name, sc in spec.scenarios.items()}
     discovery_detected = {
-        name: _ordered(_discovery_table(steps, name, sc.steps, "detected"), order)
+        name: _ordered(_discovery_table(steps, name, sc.steps, "detected",
+                                        own_bound(spec, name, "detected")), order)
         for name, sc in spec.scenarios.items()}
 
     curves = _ordered(stats.discovery(steps), order)
@@ -116,11 +144,13 @@ def compute_tables(
     fitness = _ordered(fit, order)
 
     tta = stats.time_to_all(episodes)
-    bound_median = {}
-    for s, g in tta.groupby("scenario"):
-        b = g[g["planner"].isin(bound)]
-        bound_median[s] = float(b["median_steps"].iloc[0]) if len(b) else math.nan
-    tta["bound_median_steps"] = tta["scenario"].map(bound_median)
+    for count, col, out_col in (("declared", "median_steps", "bound_median_steps"),
+                                ("detected", "median_detect_steps", "bound_median_detect_steps")):
+        med = {}
+        for s, g in tta.groupby("scenario"):
+            b = g[g["planner"] == COUNT_BOUND[count]]
+            med[s] = float(b[col].iloc[0]) if len(b) else math.nan
+        tta[out_col] = tta["scenario"].map(med)
     time_to_all = _ordered(tta, order)
 
     parts = []
@@ -243,17 +273,94 @@ def compute_tables(
                         "n": int(r.n), "mean": r.mean, "ci_low": r.ci_low,
                         "ci_high": r.ci_high, "n_targets": sc.n_targets,
                         "all_by_step": float((at_s >= sc.n_targets).mean())
-                        if len(at_s) else math.nan})
+                        if len(at_s) else math.nan,
+                        "own_bound": COUNT_BOUND[count] == p})
     bounds = pd.DataFrame(bound_rows, columns=[
         "scenario", "planner", "count", "step", "n", "mean", "ci_low", "ci_high", "n_targets",
-        "all_by_step"])
+        "all_by_step", "own_bound"])
+    km, km_summary = _km_tables(spec, episodes)
+    calibration = _calibration(steps)
     return ReportTables(discovery, curves, fitness, time_to_all, totals, paired, convergence,
                         rules, rules_tests, pairs, discovery_detected, curves_detected,
-                        rules_effect, bounds, rules_by_class)
+                        rules_effect, bounds, rules_by_class, _ordered(km, order),
+                        _ordered(km_summary, order), _ordered(calibration, order))
 
 
-def _discovery_table(steps: pd.DataFrame, name: str, n_steps: int, column: str) -> pd.DataFrame:
-    """One scenario's discovery table (mean, CI at the table steps) with the paper's values."""
+KM_COLUMNS: dict[str, str] = {"declared": "first_found_step", "detected": "first_detected_step"}
+"""The episodes-table column holding each target's step for each count (-1: never)."""
+
+
+def _km_tables(spec: SweepSpec, episodes: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Kaplan-Meier curves and restricted mean times per scenario, planner, count and class.
+
+    Each target of each episode is one subject: its time is the step of its first declaration
+    (or detection), censored at the episode's end T when it never was.  Per class only when the
+    store records ``target_class`` (stores written before it get the "all" rows only).
+    """
+    curve_cols = ["scenario", "planner", "count", "class", "step", "at_risk", "events",
+                  "survival", "ci_low", "ci_high"]
+    sum_cols = ["scenario", "planner", "count", "class", "horizon", "n_episodes", "n_targets",
+                "rmst", "rmst_ci_low", "rmst_ci_high", "km_area", "median", "never"]
+    curves, summary = [], []
+    has_cls = ("target_class" in episodes
+               and episodes["target_class"].map(lambda v: v is not None).all())
+    for (s, p), g in episodes.groupby(["scenario", "planner"], sort=False):
+        if s not in spec.scenarios:
+            continue
+        T = int(g["steps"].max())
+        cls_lists = [np.asarray(v, dtype=np.int64) for v in g["target_class"]] if has_cls \
+            else [None] * len(g)
+        for count, col in KM_COLUMNS.items():
+            firsts = [np.asarray(v, dtype=np.int64) for v in g[col]]
+            for c in KM_CLASSES if has_cls else ("all",):
+                sel = []
+                for f, k in zip(firsts, cls_lists, strict=True):
+                    sel.append(f if c == "all" or k is None else f[k == CLASSES.index(c)])
+                times = np.concatenate(sel) if sel else np.zeros(0, dtype=np.int64)
+                if not times.size:
+                    continue
+                observed = times >= 0
+                t = np.where(observed, times, T)
+                km = stats.kaplan_meier(t, observed, range(T + 1))
+                km.insert(0, "class", c)
+                km.insert(0, "count", count)
+                km.insert(0, "planner", p)
+                km.insert(0, "scenario", s)
+                curves.append(km)
+                per_ep = stats.restricted_mean_time(sel, T)
+                n, mean, _, lo, hi = stats.mean_ci(per_ep)
+                surv = km.set_index("step")["survival"]
+                below = surv[surv <= 0.5]
+                summary.append({
+                    "scenario": s, "planner": p, "count": count, "class": c, "horizon": T,
+                    "n_episodes": n, "n_targets": int(times.size), "rmst": mean,
+                    "rmst_ci_low": lo, "rmst_ci_high": hi, "km_area": stats.km_area(km, T),
+                    "median": float(below.index[0]) if len(below) else math.inf,
+                    "never": float(surv.loc[T])})
+    km_all = pd.concat(curves, ignore_index=True) if curves else pd.DataFrame(columns=curve_cols)
+    return km_all[curve_cols], pd.DataFrame(summary, columns=sum_cols)
+
+
+def _calibration(steps: pd.DataFrame) -> pd.DataFrame:
+    """Mean log score (targets' cells, and cells without a target) per scenario, planner, step.
+
+    Columns scenario, planner, step, n, mean, std, ci_low, ci_high (of ``log_score``) and
+    empty_mean (of ``log_score_empty``); n = 0 where the store did not record the scores.
+    """
+    keys = ["scenario", "planner", "step"]
+    if "log_score" not in steps:
+        return pd.DataFrame(columns=[*keys, "n", "mean", "std", "ci_low", "ci_high",
+                                     "empty_mean"])
+    groups = steps.groupby(keys, sort=True)
+    out = stats.summary_frame(groups, "log_score", keys)  # no clipping: a log score is <= 0
+    out["empty_mean"] = groups["log_score_empty"].mean().to_numpy()
+    return out
+
+
+def _discovery_table(steps: pd.DataFrame, name: str, n_steps: int, column: str,
+                     bound: str | None = None) -> pd.DataFrame:
+    """One scenario's discovery table (mean, CI at the table steps) with the paper's values and,
+    with ``bound``, that bound planner's mean and CI at the same step (its own count's bound)."""
     at = table_steps(n_steps)
     d = stats.discovery(steps[steps["scenario"] == name], at, column=column)
     ptab = P.DISCOVERY_TABLES.get(name, (None, {}))[1]
@@ -265,6 +372,10 @@ def _discovery_table(steps: pd.DataFrame, name: str, n_steps: int, column: str) 
     d["diff"] = d["mean"] - d["paper"]
     inside = (d["paper"] >= d["ci_low"]) & (d["paper"] <= d["ci_high"])
     d["paper_in_ci"] = inside.astype(object).where(d["paper"].notna(), None)
+    b = d[d["planner"] == bound].set_index("step") if bound else d.iloc[0:0].set_index("step")
+    d["bound_planner"] = bound if bound else None
+    for k in ("mean", "ci_low", "ci_high"):
+        d[f"bound_{k}"] = [float(b.at[s, k]) if s in b.index else math.nan for s in d["step"]]
     return d
 
 
