@@ -209,9 +209,18 @@ def tornado(ax: Any, labels: Sequence[str], diff: Sequence[float], lo: Sequence[
     ax.set_xlabel(xlabel, fontsize=8)
 
 
-def _missing(ax: Any, text: str) -> None:
-    ax.text(0.98, 0.04, text, transform=ax.transAxes, ha="right", va="bottom", fontsize=6,
-            color="0.4")
+OWN_BOUND_LABEL = "own bound: oracle (declared), oracle-detect (detected)"
+
+
+def _own_bound(ax: Any, bounds: Mapping[str, tuple[str, pd.DataFrame | None]], count: str,
+               label: str, y: str = "mean") -> None:
+    """The count's own bound as a grey band, or a note in the corner when it is missing."""
+    name, b = bounds.get(count, ("", None))
+    if b is not None and len(b):
+        bound_band(ax, b, label, y=y)
+    elif name:
+        ax.text(0.98, 0.04, f"no bound: {name} not in store", transform=ax.transAxes,
+                ha="right", va="bottom", fontsize=6, color="0.4")
 
 
 def discovery_panels(curves: Mapping[str, pd.DataFrame], planners: Sequence[str],
@@ -233,11 +242,7 @@ def discovery_panels(curves: Mapping[str, pd.DataFrame], planners: Sequence[str]
     for i, p in enumerate(planners):
         for j, count in enumerate(counts):
             ax = axes[i * len(counts) + j]
-            name, b = bounds.get(count, ("", None))
-            if b is not None and len(b):
-                bound_band(ax, b, "own bound: oracle (declared), oracle-detect (detected)")
-            elif name:
-                _missing(ax, f"no bound: {name} not in store")
+            _own_bound(ax, bounds, count, OWN_BOUND_LABEL)
             g = curves[count][curves[count]["planner"] == p].sort_values("step")
             _band(ax, g["step"], g["mean"], g["ci_low"], g["ci_high"], COUNT_COLOURS[count],
                   count)
@@ -278,11 +283,7 @@ def rules_panels(curves: Mapping[str, pd.DataFrame], effect: pd.DataFrame, off: 
     for i, p in enumerate(planners):
         for j, count in enumerate(counts):
             ax = axes[i * cols + j]
-            name, b = bounds.get(count, ("", None))
-            if b is not None and len(b):
-                bound_band(ax, b, "own bound: oracle (declared), oracle-detect (detected)")
-            elif name:
-                _missing(ax, f"no bound: {name} not in store")
+            _own_bound(ax, bounds, count, OWN_BOUND_LABEL)
             fr = curves[count]
             for sc, ls, tag in ((on, "-", "rules on"), (off, "--", "rules off")):
                 g = fr[(fr["scenario"] == sc) & (fr["planner"] == p)].sort_values("step")
@@ -328,12 +329,8 @@ def km_panels(km: pd.DataFrame, planners: Sequence[str], title: str,
     for i, p in enumerate(planners):
         for j, count in enumerate(counts):
             ax = axes[i * len(counts) + j]
-            name, b = bounds.get(count, ("", None))
-            if b is not None and len(b):
-                bound_band(ax, b, "own bound, every target: oracle (declaration), "
-                           "oracle-detect (detection)", y="survival")
-            elif name:
-                _missing(ax, f"no bound: {name} not in store")
+            _own_bound(ax, bounds, count, "own bound, every target: oracle (declaration), "
+                       "oracle-detect (detection)", y="survival")
             for c in classes:
                 g = km[(km["planner"] == p) & (km["count"] == count) & (km["class"] == c)]
                 g = g.sort_values("step")

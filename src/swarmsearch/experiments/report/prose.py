@@ -760,6 +760,11 @@ def render_markdown(
     return "\n".join(L)
 
 
+def _figure(figures: Mapping[str, str], key: str, alt: str) -> list[str]:
+    """The Markdown lines of figure ``key`` when the report drew it."""
+    return [f"![{alt}]({figures[key]})", ""] if key in figures else []
+
+
 def _steps_or_never(x: float, T: int) -> str:
     return _steps_text(x, T) if np.isfinite(x) else f"> {T}"
 
@@ -803,10 +808,7 @@ def time_to_count_section(spec: SweepSpec, tables: ReportTables,
         L.append(md_table(["planner", "count", *[f"{c}: restricted mean [95% CI]"
                                                   for c in classes]], rows))
         L.append("")
-        for k, v in figures.items():
-            if k == f"km:{name}":
-                L.append(f"![time to each count, {name}]({v})")
-                L.append("")
+        L += _figure(figures, f"km:{name}", f"time to each count, {name}")
     L.append("CSV: `tables/km.csv` (S(t) at every step), `tables/km_summary.csv`.")
     L.append("")
     return L
@@ -848,10 +850,7 @@ def calibration_section(spec: SweepSpec, tables: ReportTables,
         L.append(md_table(["planner", *[f"step {s}" for s in at],
                            f"empty cells at step {T} (×10⁻³)"], rows))
         L.append("")
-        for k, v in figures.items():
-            if k == f"cal:{name}":
-                L.append(f"![calibration, {name}]({v})")
-                L.append("")
+        L += _figure(figures, f"cal:{name}", f"calibration, {name}")
     L.append("CSV: `tables/calibration.csv` (every step).")
     L.append("")
     return L
