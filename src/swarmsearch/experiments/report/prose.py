@@ -1,316 +1,33 @@
-"""``swarmsearch report``: the paper's tables and figures, and ours beside them, from a store.
-
-Three layers:
-
-* :func:`compute_tables`: pure, the store's rows -> every table of the report (DataFrames);
-* :func:`render_markdown`: pure, tables + figure paths -> ``report.md`` text;
-* :func:`write_report`: the I/O: reads the store, reruns one example episode per
-  scenario × planner with the flight recorder (trajectory figures), draws the figures, writes
-  ``report.md``, ``figures/*.png`` and ``tables/*.csv`` into the output directory.
-"""
+"""The report's words: tables + figure paths -> the text of ``report.md`` (pure, no I/O)."""
 
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pandas as pd
 
-from ..config import CLASSES, ScenarioError, builtin_names, load_scenario
-from ..io import atomic_write_bytes
-from . import paper as P
-from . import stats
-from .spec import SweepSpec, safe_name
-from .store import Store, StoreError, StoreStatus
-
-TOTALS: dict[str, str] = {
-    "false_contacts": "false contacts",
-    "duplicate_contacts": "duplicate contacts",
-    "violations": "constraint violations (all)",
-    "separation_violations": "separation violations",
-    "comm_violations": "comm-range violations",
-    "airspace_violations": "airspace violations",
-    "uavs_lost": "UAVs lost",
-    "steps_in_threat": "UAV-steps inside a threat",
-    "path_km": "path length, all UAVs (km)",
-    "evaluations_mean": "utility evaluations per decision",
-    "plan_ms_mean": "planning time per decision (ms)",
-    "plan_ms_max": "slowest decision (ms)",
-}
-"""Episode totals summarised per planner (mean ± std over episodes)."""
+from ...config import CLASSES, ScenarioError, builtin_names, load_scenario
+from .. import paper as P
+from .. import stats
+from ..spec import SweepSpec, safe_name
+from ..store import StoreStatus
+from .figures import Examples
+from .tables import (
+    CALIBRATION_STEPS,
+    COUNT_BOUND,
+    COUNTS,
+    EFFECT_STEPS,
+    TOTALS,
+    ReportTables,
+    own_bound,
+    paper_match,
+    paper_match_by_step,
+    table_steps,
+)
 
 
-COUNTS: dict[str, str] = {"declared": "found", "detected": "detected"}
-"""The two ways of counting a target as found, and their steps-table columns: at its first
-declared true contact (``found``), or at its first true detection reading (``detected``)."""
-
-EFFECT_STEPS: tuple[int, ...] = (40, 80, 120, 180)
-"""Steps of the rules-effect table in report.md (every 20 steps in ``tables/rules_effect.csv``)."""
-
-BOUND_STEPS: tuple[int, ...] = (40, 80, 120, 160, 200)
-"""Steps of the bounds table (the oracle's curve)."""
-
-
-# ---------------------------------------------------------------------- pure: tables
-def table_steps(steps: int) -> list[int]:
-    """The steps of the discovery tables: the paper's 20..180 that fit, and the last step."""
-    out = [s for s in P.TABLE_STEPS if s <= steps]
-    if not out or out[-1] < steps:
-        out.append(steps)
-    return out
-
-
-@dataclass
-class ReportTables:
-    """Every table of the report (all DataFrames are plain data, written as CSV)."""
-
-    discovery: dict[str, pd.DataFrame]
-    curves: pd.DataFrame
-    fitness: pd.DataFrame
-    time_to_all: pd.DataFrame
-    totals: pd.DataFrame
-    paired: pd.DataFrame
-    convergence: pd.DataFrame
-    rules: pd.DataFrame
-    rules_tests: pd.DataFrame
-    rules_pairs: list[tuple[str, str]] = field(default_factory=list)
-    discovery_detected: dict[str, pd.DataFrame] = field(default_factory=dict)
-    """Tables 4-5 analogues counting first true detections (``discovery`` counts declarations)."""
-    curves_detected: pd.DataFrame = field(default_factory=pd.DataFrame)
-    rules_effect: pd.DataFrame = field(default_factory=pd.DataFrame)
-    """Rules on minus off, paired per episode, with 95 % CIs, per pair, planner, count, step."""
-    bounds: pd.DataFrame = field(default_factory=pd.DataFrame)
-    """The bound planners' (oracle's) curves at :data:`BOUND_STEPS`, both counts."""
-    rules_by_class: pd.DataFrame = field(default_factory=pd.DataFrame)
-    """Rules on minus off at the last step per target class, paired, both counts."""
-
-
-def _ordered(df: pd.DataFrame, order: Sequence[str], key: str = "planner") -> pd.DataFrame:
-    rank = {p: i for i, p in enumerate(order)}
-    if df.empty:
-        return df
-    return df.assign(_r=df[key].map(lambda p: rank.get(p, len(rank)))).sort_values(
-        ["scenario", "_r"] + [c for c in ("step", "iteration") if c in df.columns],
-        kind="mergesort").drop(columns="_r").reset_index(drop=True)
-
-
-def compute_tables(
-    spec: SweepSpec,
-    steps: pd.DataFrame,
-    episodes: pd.DataFrame,
-    conv: pd.DataFrame,
-) -> ReportTables:
-    """All the report's numbers from the store's rows (no I/O)."""
-    order = spec.planners
-    bound = {c.planner for c in spec.cells if c.bound}
-
-    discovery = {name: _ordered(_discovery_table(steps, name, sc.steps, "found"), order)
-                 for name, sc in spec.scenarios.items()}
-    discovery_detected = {
-        name: _ordered(_discovery_table(steps, name, sc.steps, "detected"), order)
-        for name, sc in spec.scenarios.items()}
-
-    curves = _ordered(stats.discovery(steps), order)
-    curves_detected = _ordered(stats.discovery(steps, column="detected"), order)
-
-    fit = stats.per_episode(episodes, "fitness_mean")
-    fit["paper_mean"] = [P.TABLE6.get(s, {}).get(p, (math.nan, math.nan))[0]
-                         for s, p in zip(fit["scenario"], fit["planner"], strict=True)]
-    fit["paper_std"] = [P.TABLE6.get(s, {}).get(p, (math.nan, math.nan))[1]
-                        for s, p in zip(fit["scenario"], fit["planner"], strict=True)]
-    fitness = _ordered(fit, order)
-
-    tta = stats.time_to_all(episodes)
-    bound_median = {}
-    for s, g in tta.groupby("scenario"):
-        b = g[g["planner"].isin(bound)]
-        bound_median[s] = float(b["median_steps"].iloc[0]) if len(b) else math.nan
-    tta["bound_median_steps"] = tta["scenario"].map(bound_median)
-    time_to_all = _ordered(tta, order)
-
-    parts = []
-    for col in TOTALS:
-        t = stats.per_episode(episodes, col)[["scenario", "planner", "n", "mean", "std"]]
-        parts.append(t.rename(columns={"mean": f"{col}_mean", "std": f"{col}_std"})
-                     .set_index(["scenario", "planner", "n"]))
-    totals = _ordered(pd.concat(parts, axis=1).reset_index(), order) if parts else pd.DataFrame()
-
-    paired_parts = []
-    for name in spec.scenarios:
-        contestants = [p for p in spec.planners_of(name) if p not in bound]
-        paired_parts.append(stats.paired_tests(episodes[episodes["scenario"] == name], contestants))
-    paired = pd.concat(paired_parts, ignore_index=True) if paired_parts else pd.DataFrame()
-
-    convergence = _ordered(stats.convergence(conv), order)
-
-    pairs = stats.rules_pairs({n: sc.to_dict() for n, sc in spec.scenarios.items()})
-    rules_rows, test_rows = [], []
-    for off, on in pairs:
-        common = [p for p in spec.planners_of(on) if p in spec.planners_of(off)]
-        T = min(spec.scenarios[off].steps, spec.scenarios[on].steps)
-        at = sorted({*range(20, T + 1, 20), *[s for s in (30, 40) if s <= T], T})
-        for p in common:
-            a = curves[(curves["scenario"] == off) & (curves["planner"] == p)].set_index("step")
-            b = curves[(curves["scenario"] == on) & (curves["planner"] == p)].set_index("step")
-            for s in at:
-                if s not in a.index or s not in b.index:
-                    continue
-                rules_rows.append({
-                    "off": off, "on": on, "planner": p, "step": s,
-                    "mean_off": a.at[s, "mean"], "ci_off_low": a.at[s, "ci_low"],
-                    "ci_off_high": a.at[s, "ci_high"],
-                    "mean_on": b.at[s, "mean"], "ci_on_low": b.at[s, "ci_low"],
-                    "ci_on_high": b.at[s, "ci_high"],
-                    "diff": b.at[s, "mean"] - a.at[s, "mean"],
-                    "paper_off": P.S3_POINTS.get(off, {}).get(s, math.nan)
-                    if p == "ri-mac" else math.nan,
-                    "paper_on": P.S3_POINTS.get(on, {}).get(s, math.nan)
-                    if p == "ri-mac" else math.nan,
-                })
-        fam: list[dict[str, Any]] = []
-        for metric in ("found", "time_to_all"):
-            for p in common:
-                ea = episodes[(episodes["scenario"] == off) & (episodes["planner"] == p)]
-                eb = episodes[(episodes["scenario"] == on) & (episodes["planner"] == p)]
-                va, vb = stats.metric_values(ea, metric), stats.metric_values(eb, metric)
-                idx = va.index.intersection(vb.index)
-                stat, pv = stats.wilcoxon_paired(vb.loc[idx].to_numpy(), va.loc[idx].to_numpy())
-                fam.append({"off": off, "on": on, "planner": p, "metric": metric,
-                            "n": int(len(idx)),
-                            "mean_off": float(va.loc[idx].mean()) if len(idx) else math.nan,
-                            "mean_on": float(vb.loc[idx].mean()) if len(idx) else math.nan,
-                            "statistic": stat, "p": pv})
-        adj = stats.holm([r["p"] for r in fam])
-        for r, q in zip(fam, adj, strict=True):
-            r["p_holm"] = float(q)
-            r["significant"] = bool(np.isfinite(q) and q < 0.05)
-        test_rows += fam
-    rules = pd.DataFrame(rules_rows, columns=[
-        "off", "on", "planner", "step", "mean_off", "ci_off_low", "ci_off_high", "mean_on",
-        "ci_on_low", "ci_on_high", "diff", "paper_off", "paper_on"])
-    rules_tests = pd.DataFrame(test_rows, columns=[
-        "off", "on", "planner", "metric", "n", "mean_off", "mean_on", "statistic", "p",
-        "p_holm", "significant"])
-    effect_rows = []
-    for off, on in pairs:
-        T = min(spec.scenarios[off].steps, spec.scenarios[on].steps)
-        at = sorted({*range(20, T + 1, 20), *[s for s in EFFECT_STEPS if s <= T], T})
-        for p in [q for q in spec.planners_of(on) if q in spec.planners_of(off)]:
-            for count, col in COUNTS.items():
-                d = stats.paired_difference(steps, on, off, p, at, col)
-                for r in d.itertuples():
-                    effect_rows.append({
-                        "off": off, "on": on, "planner": p, "count": count, "step": r.step,
-                        "n": r.n, "mean_off": r.mean_b, "mean_on": r.mean_a, "diff": r.diff,
-                        "ci_low": r.ci_low, "ci_high": r.ci_high})
-    rules_effect = pd.DataFrame(effect_rows, columns=[
-        "off", "on", "planner", "count", "step", "n", "mean_off", "mean_on", "diff", "ci_low",
-        "ci_high"])
-
-    class_rows = []
-    for off, on in pairs:
-        for p in [q for q in spec.planners_of(on) if q in spec.planners_of(off)]:
-            ea = episodes[(episodes["scenario"] == on) & (episodes["planner"] == p)]
-            eb = episodes[(episodes["scenario"] == off) & (episodes["planner"] == p)]
-            ea, eb = ea.set_index("episode"), eb.set_index("episode")
-            idx = ea.index.intersection(eb.index)
-            for count, prefix in COUNTS.items():
-                for c in CLASSES:
-                    col = f"{prefix}_{c}"
-                    if col not in ea or not len(idx):
-                        continue
-                    a = ea.loc[idx, col].to_numpy(dtype=float)
-                    b = eb.loc[idx, col].to_numpy(dtype=float)
-                    n, mean, _, lo, hi = stats.mean_ci(a - b)
-                    class_rows.append({"off": off, "on": on, "planner": p, "count": count,
-                                       "class": c, "n": n, "mean_on": float(a.mean()),
-                                       "mean_off": float(b.mean()), "diff": mean,
-                                       "ci_low": lo, "ci_high": hi})
-    rules_by_class = pd.DataFrame(class_rows, columns=[
-        "off", "on", "planner", "count", "class", "n", "mean_on", "mean_off", "diff", "ci_low",
-        "ci_high"])
-
-    bound_rows = []
-    for name, sc in spec.scenarios.items():
-        complete = P.S3_COMPLETE.get(name)
-        extra = {complete} if complete is not None and complete <= sc.steps else set()
-        at = sorted({s for s in BOUND_STEPS if s <= sc.steps} | {sc.steps} | extra)
-        for p in [q for q in spec.planners_of(name) if q in bound]:
-            for count, frame in (("declared", curves), ("detected", curves_detected)):
-                g = frame[(frame["scenario"] == name) & (frame["planner"] == p)]
-                g = g[g["step"].isin(at)]
-                col = COUNTS[count]
-                sel = steps[(steps["scenario"] == name) & (steps["planner"] == p)]
-                for r in g.itertuples():
-                    at_s = sel[sel["step"] == r.step][col].to_numpy()
-                    bound_rows.append({
-                        "scenario": name, "planner": p, "count": count, "step": int(r.step),
-                        "n": int(r.n), "mean": r.mean, "ci_low": r.ci_low,
-                        "ci_high": r.ci_high, "n_targets": sc.n_targets,
-                        "all_by_step": float((at_s >= sc.n_targets).mean())
-                        if len(at_s) else math.nan})
-    bounds = pd.DataFrame(bound_rows, columns=[
-        "scenario", "planner", "count", "step", "n", "mean", "ci_low", "ci_high", "n_targets",
-        "all_by_step"])
-    return ReportTables(discovery, curves, fitness, time_to_all, totals, paired, convergence,
-                        rules, rules_tests, pairs, discovery_detected, curves_detected,
-                        rules_effect, bounds, rules_by_class)
-
-
-def _discovery_table(steps: pd.DataFrame, name: str, n_steps: int, column: str) -> pd.DataFrame:
-    """One scenario's discovery table (mean, CI at the table steps) with the paper's values."""
-    at = table_steps(n_steps)
-    d = stats.discovery(steps[steps["scenario"] == name], at, column=column)
-    ptab = P.DISCOVERY_TABLES.get(name, (None, {}))[1]
-    pv = []
-    for p, s in zip(d["planner"], d["step"], strict=True):
-        vals = ptab.get(p)
-        pv.append(vals[P.TABLE_STEPS.index(s)] if vals and s in P.TABLE_STEPS else math.nan)
-    d["paper"] = pv
-    d["diff"] = d["mean"] - d["paper"]
-    inside = (d["paper"] >= d["ci_low"]) & (d["paper"] <= d["ci_high"])
-    d["paper_in_ci"] = inside.astype(object).where(d["paper"].notna(), None)
-    return d
-
-
-def paper_match(tables: ReportTables) -> dict[str, tuple[float, int, int]]:
-    """How close each count comes to the paper's Tables 4-5.
-
-    Returns:
-        count -> (mean |ours - paper| over the (scenario, planner, step) cells where the paper
-        has a value, the number of those cells, how many hold the paper's value in our 95 % CI).
-    """
-    out = {}
-    for count, d in _paper_cells(tables).items():
-        out[count] = (float(np.abs(d["diff"]).mean()), int(len(d)),
-                      int(d["paper_in_ci"].astype(bool).sum()))
-    return out
-
-
-def paper_match_by_step(tables: ReportTables) -> dict[int, dict[str, float]]:
-    """Per step of Tables 4-5: count -> mean |ours - paper| over the planners and scenarios."""
-    out: dict[int, dict[str, float]] = {}
-    for count, d in _paper_cells(tables).items():
-        for s, g in d.groupby("step"):
-            out.setdefault(int(s), {})[count] = float(np.abs(g["diff"]).mean())
-    return dict(sorted(out.items()))
-
-
-def _paper_cells(tables: ReportTables) -> dict[str, pd.DataFrame]:
-    out = {}
-    for count, disc in (("declared", tables.discovery), ("detected", tables.discovery_detected)):
-        parts = [d[np.isfinite(d["paper"])] for d in disc.values() if len(d)]
-        parts = [d for d in parts if len(d)]
-        if parts:
-            out[count] = pd.concat(parts, ignore_index=True)
-    return out
-
-
-# ---------------------------------------------------------------------- pure: markdown
 def _f(x: Any, nd: int = 3) -> str:
     if x is None or (isinstance(x, float) and math.isnan(x)):
         return "—"
@@ -411,11 +128,24 @@ def effect_statements(tables: ReportTables) -> list[str]:
     return out
 
 
+def missing_bounds(spec: SweepSpec, scenario: str) -> list[str]:
+    """A plain line per count whose own bound is not in ``scenario``'s planners."""
+    out: list[str] = []
+    for count, b in COUNT_BOUND.items():
+        if own_bound(spec, scenario, count) is None:
+            out.append(f"No bound for the {count} count in `{scenario}`: `{b}` is not in this "
+                       f"store (sweep it with `--planners ...,{b}` to add it).")
+    return out
+
+
 def bound_statements(spec: SweepSpec, tables: ReportTables) -> list[str]:
     """What the bound's curve means, in particular for the paper's 'all 20 by step 120'."""
-    out = []
+    out: list[str] = []
     b = tables.bounds
-    for (name, p), g in b.groupby(["scenario", "planner"], sort=False):
+    if not len(b):
+        return out
+    b = b[b["own_bound"].astype(bool)]
+    for name, g in b.groupby("scenario", sort=False):
         n_t = int(g["n_targets"].iloc[0])
         complete = P.S3_COMPLETE.get(name)
         step = complete if (g["step"] == complete).any() else int(g["step"].max())
@@ -426,37 +156,30 @@ def bound_statements(spec: SweepSpec, tables: ReportTables) -> list[str]:
                 vals[count] = (float(r["mean"].iloc[0]), float(r["all_by_step"].iloc[0]))
         if not vals:
             continue
-        txt = "; ".join(f"{c} {m:.1f} of {n_t} (all {n_t} in {100 * a:.0f}% of episodes)"
-                        for c, (m, a) in vals.items())
-        line = f"`{name}`: by step {step} the bound (`{p}`) reaches {txt}."
+        txt = "; ".join(f"{c} {m:.1f} of {n_t} by `{COUNT_BOUND[c]}` (all {n_t} in "
+                        f"{100 * a:.0f}% of episodes)" for c, (m, a) in vals.items())
+        line = f"`{name}`: by step {step} each count's own bound reaches {txt}."
+        gone = [c for c in COUNTS if c not in vals]
+        if gone:
+            line += " " + " ".join(f"The {c} count has no bound here (`{COUNT_BOUND[c]}` is "
+                                   "not in this store)." for c in gone)
         complete = P.S3_COMPLETE.get(name)
         if complete is not None and step == complete:
             reach = {c: m >= 0.95 * n_t for c, (m, _) in vals.items()}
-            if not any(reach.values()):
-                line += (f" The paper reports all {n_t} found by step {complete} "
-                         f"({'with' if spec.scenarios[name].association.enabled else 'without'} "
-                         "the rules); in this world even a searcher that knows where the "
-                         "targets are averages only "
-                         + " / ".join(f"{m:.1f} ({c})" for c, (m, _) in vals.items())
-                         + f" of {n_t} by then, so that figure is out of reach for any planner "
-                         "here.")
-            else:
-                ok = [c for c, r in reach.items() if r]
-                line += (f" The paper's all {n_t} by step {complete} is within the bound's reach "
-                         f"under the {' and '.join(ok)} count.")
+            rules = "with" if spec.scenarios[name].association.enabled else "without"
+            ok = [c for c, r in reach.items() if r]
+            no = [c for c, r in reach.items() if not r]
+            if ok:
+                line += (f" The paper's all {n_t} by step {complete} ({rules} the rules) is "
+                         f"within its bound's reach under the {' and '.join(ok)} count.")
+            if no:
+                line += (f" Under the {' and '.join(no)} count even a searcher that knows where "
+                         "the targets are averages only "
+                         + " / ".join(f"{vals[c][0]:.1f} ({c})" for c in no)
+                         + f" of {n_t} by step {complete}, so the paper's figure is out of reach "
+                         "for any planner here under that count.")
         out.append(line)
     return out
-
-
-@dataclass
-class Examples:
-    """What the example reruns produced (for the report's text)."""
-
-    figures: dict[str, str] = field(default_factory=dict)
-    """figure key -> relative path."""
-    checked: list[tuple[str, str, bool]] = field(default_factory=list)
-    """(scenario, planner, rerun matches the stored episode 0)."""
-    skipped: list[str] = field(default_factory=list)
 
 
 def _paper_rank(tab: Mapping[str, Sequence[float]], idx: int) -> list[str]:
@@ -615,8 +338,15 @@ def render_markdown(
     tables: ReportTables,
     figures: Mapping[str, str],
     examples: Examples,
+    extra_sections: Sequence[str] = (),
 ) -> str:
-    """The whole ``report.md``."""
+    """The whole ``report.md``.
+
+    Args:
+        extra_sections: Markdown sections (each starting with its ``## `` heading) placed after
+            the report's own tables and before "Where we differ from the paper": the place for
+            what other commands add (a sensitivity analysis, a claims audit).
+    """
     L: list[str] = []
     order = spec.planners
     bound = list(dict.fromkeys(c.planner for c in spec.cells if c.bound))
@@ -671,7 +401,10 @@ def render_markdown(
              "intervals, counted two ways: *declared* (a declared true contact: the cell's "
              "posterior crossed the confirmation threshold) and *detected* (the target's first "
              "true detection: a detection reading of its class on the cell it occupies). The "
-             "paper's value (500 runs) is on the line below where it has one.")
+             "paper's value (500 runs) is on the line below where it has one. The last rows "
+             "give each count its own bound: `oracle` (it stays on a target until it is "
+             "declared) for the declared count, `oracle-detect` (it moves on at a target's "
+             "first true detection) for the detected count.")
     L.append("")
     for name, d in tables.discovery.items():
         label = P.DISCOVERY_TABLES.get(name, (None, None))[0]
@@ -683,7 +416,8 @@ def render_markdown(
         L.append("")
         rows = []
         ptab = P.DISCOVERY_TABLES.get(name, (None, {}))[1]
-        for p in [q for q in order if q in set(d["planner"])] + [
+        bounds_here = set(COUNT_BOUND.values())
+        for p in [q for q in order if q in set(d["planner"]) and q not in bounds_here] + [
                 q for q in ptab if q not in set(d["planner"])]:
             for count, frame in (("declared", d), ("detected", dd)):
                 g = frame[frame["planner"] == p].set_index("step")
@@ -695,8 +429,18 @@ def render_markdown(
                 rows.append([f"{P.PLANNER_LABELS[p]} (paper)",
                              *[f"{ptab[p][P.TABLE_STEPS.index(s)]:.4f}" if s in P.TABLE_STEPS
                                else "—" for s in at]])
+        for count, frame in (("declared", d), ("detected", dd)):
+            b = own_bound(spec, name, count)
+            g = frame[frame["planner"] == b].set_index("step") if b else frame.iloc[0:0]
+            if len(g):
+                rows.append([f"**bound, {count}**: {b}",
+                             *[_ci(g.at[s, "mean"], g.at[s, "ci_low"], g.at[s, "ci_high"], 2)
+                               if s in g.index else "—" for s in at]])
         L.append(md_table(["planner (count)", *[f"step {s}" for s in at]], rows))
         L.append("")
+        for line in missing_bounds(spec, name):
+            L.append(line)
+            L.append("")
         L.append(f"CSV: `tables/discovery_{safe_name(name)}.csv` (declared), "
                  f"`tables/discovery_detected_{safe_name(name)}.csv` (detected).")
         L.append("")
@@ -851,26 +595,31 @@ def render_markdown(
     if len(tables.bounds):
         L.append("## Bounds: what a searcher that knows the targets achieves")
         L.append("")
-        L.append("The bound planner flies to the true targets (it still has to see them: the "
+        L.append("The bound planners fly to the true targets (they still have to see them: the "
                  "sensor's pd = 0.89 and the confirmation threshold apply). Mean targets after "
                  "each step with 95% CIs, and the share of episodes with every target counted by "
                  "then.")
         L.append("")
         rows = []
-        for (sc_name, p, step), g in tables.bounds.groupby(["scenario", "planner", "step"],
-                                                           sort=False):
-            row = [f"`{sc_name}`", p, str(step), str(int(g["n"].iloc[0]))]
+        own = tables.bounds[tables.bounds["own_bound"].astype(bool)]
+        for (sc_name, step), g in own.groupby(["scenario", "step"], sort=False):
+            row = [f"`{sc_name}`", str(step)]
             for count in COUNTS:
                 r = g[g["count"] == count]
                 if not len(r):
-                    row += ["—", "—"]
+                    row += [f"— (no `{COUNT_BOUND[count]}`)", "—", "—"]
                     continue
                 r = r.iloc[0]
-                row += [f"{_ci(r['mean'], r.ci_low, r.ci_high, 2)} of {int(r.n_targets)}",
-                        f"{100 * r.all_by_step:.0f}%"]
+                row += [r.planner, f"{_ci(r['mean'], r.ci_low, r.ci_high, 2)} of "
+                        f"{int(r.n_targets)}", f"{100 * r.all_by_step:.0f}%"]
             rows.append(row)
-        L.append(md_table(["scenario", "planner", "step", "n", "declared [95% CI]",
-                           "all declared", "detected [95% CI]", "all detected"], rows))
+        L.append("Each count beside its own bound (`oracle` for the declared count, "
+                 "`oracle-detect` for the detected count; the other count of each bound planner "
+                 "is in `tables/bounds.csv`):")
+        L.append("")
+        L.append(md_table(["scenario", "step", "declared bound", "declared [95% CI]",
+                           "all declared", "detected bound", "detected [95% CI]",
+                           "all detected"], rows))
         L.append("")
         for line in bound_statements(spec, tables):
             L.append(f"- {line}")
@@ -919,9 +668,10 @@ def render_markdown(
     # ---- time to all
     L.append("## Time to find all targets")
     L.append("")
-    L.append("Steps until every target of the episode was found. The median counts an episode "
-             "that never found them all as never (> T); the mean is over the episodes that did."
-             + (f" The bound (`{bound[0]}`) knows where the targets are." if bound else ""))
+    L.append("Steps until every target of the episode was declared (and first detected). The "
+             "median counts an episode that never got them all as never (> T); the mean is over "
+             "the episodes that did. Each count's bound median is its own bound's: `oracle` for "
+             "declared, `oracle-detect` for detected (— when that bound is not in the store).")
     L.append("")
     rows = []
     for r in tables.time_to_all.itertuples():
@@ -929,13 +679,19 @@ def render_markdown(
         rows.append([f"`{r.scenario}`", r.planner, str(r.n), f"{100 * r.all_found:.0f}%",
                      _steps_text(r.median_steps, T), _f(r.mean_steps_found, 1),
                      _steps_text(r.first_target_median, T),
-                     _steps_text(r.bound_median_steps, T) if bound else "—"])
-    L.append(md_table(["scenario", "planner", "n", "all found", "median steps",
-                       "mean steps (when all found)", "first target (median)",
-                       "bound median"], rows))
+                     _steps_text(r.bound_median_steps, T),
+                     f"{100 * r.all_detected:.0f}%" if np.isfinite(r.all_detected) else "—",
+                     _steps_text(r.median_detect_steps, T),
+                     _steps_text(r.bound_median_detect_steps, T)])
+    L.append(md_table(["scenario", "planner", "n", "all declared", "median steps",
+                       "mean steps (when all declared)", "first target (median)",
+                       "bound (oracle) median", "all detected", "median steps to detect all",
+                       "bound (oracle-detect) median"], rows))
     L.append("")
     L.append("CSV: `tables/time_to_all.csv`.")
     L.append("")
+    L += time_to_count_section(spec, tables, figures)
+    L += calibration_section(spec, tables, figures)
 
     # ---- totals
     L.append("## False contacts, violations, threat exposure and planning time")
@@ -953,6 +709,11 @@ def render_markdown(
     L.append("")
     L.append("CSV (with every violation kind and duplicate contacts): `tables/totals.csv`.")
     L.append("")
+
+    # ---- sections other commands add (e.g. a sensitivity analysis), before the comparison
+    for section in extra_sections:
+        L.append(section.rstrip("\n"))
+        L.append("")
 
     # ---- differences
     L.append("## Where we differ from the paper")
@@ -999,153 +760,97 @@ def render_markdown(
     return "\n".join(L)
 
 
-# ---------------------------------------------------------------------- I/O
-def _write(path: Path, data: bytes) -> None:
-    atomic_write_bytes(path, data)
+def _figure(figures: Mapping[str, str], key: str, alt: str) -> list[str]:
+    """The Markdown lines of figure ``key`` when the report drew it."""
+    return [f"![{alt}]({figures[key]})", ""] if key in figures else []
 
 
-def _csv(df: pd.DataFrame) -> bytes:
-    return df.to_csv(index=False, float_format="%.10g").encode()
+def _steps_or_never(x: float, T: int) -> str:
+    return _steps_text(x, T) if np.isfinite(x) else f"> {T}"
 
 
-def _examples(spec: SweepSpec, steps: pd.DataFrame, out: Path, colours: Mapping[str, str],
-              figs: dict[str, str]) -> Examples:
-    from ..core.sim import Simulator
-    from ..io import trace_arrays
-    from ..planners import planner_names
-    from ..runner import run_episode
-    from . import figures as F
+def time_to_count_section(spec: SweepSpec, tables: ReportTables,
+                          figures: Mapping[str, str]) -> list[str]:
+    """Kaplan-Meier curves of the time to declaration and to first detection, and the
+    restricted mean time to each count with its CI (docs/model.md, "Time to detection")."""
+    ks = tables.km_summary
+    if not len(ks):
+        return []
+    L = ["## Time to each count as a distribution (Kaplan-Meier)", ""]
+    L.append("Every target of every episode is one subject: its time is the step it was first "
+             "declared (or first detected), censored at the episode's end T when it never was. "
+             "The Kaplan-Meier curve S(t) is the share of targets not yet counted after step t "
+             "(scipy's censored ECDF, Greenwood's pointwise 95% band on the log-log scale). The "
+             "restricted mean time is the area under S up to T: a target never counted adds T, "
+             "so it is the mean time to count a target *within the episode*; its 95% CI is "
+             "Student's t over the episodes (the targets of one episode stay together: they "
+             "share the planner's path). Median: the first step with S <= 0.5; never: S(T).")
+    L.append("")
+    classes = list(dict.fromkeys(ks["class"]))
+    for name, g in ks.groupby("scenario", sort=False):
+        T = int(g["horizon"].max())
+        L.append(f"`{name}` (T = {T}):")
+        L.append("")
+        rows = []
+        for p, gp in g.groupby("planner", sort=False):
+            for count in COUNTS:
+                row = [p, count]
+                for c in classes:
+                    r = gp[(gp["count"] == count) & (gp["class"] == c)]
+                    if not len(r):
+                        row.append("—")
+                        continue
+                    r = r.iloc[0]
+                    row.append(f"{_ci(r.rmst, r.rmst_ci_low, r.rmst_ci_high, 1)}; median "
+                               f"{_steps_or_never(r['median'], T)}; never "
+                               f"{100 * r.never:.0f}%")
+                rows.append(row)
+        L.append(md_table(["planner", "count", *[f"{c}: restricted mean [95% CI]"
+                                                  for c in classes]], rows))
+        L.append("")
+        L += _figure(figures, f"km:{name}", f"time to each count, {name}")
+    L.append("CSV: `tables/km.csv` (S(t) at every step), `tables/km_summary.csv`.")
+    L.append("")
+    return L
 
-    ex = Examples()
-    # one prior figure per distinct prior map (rules on and off share a world but, with
-    # prior.subsurface_source = "rules", not the submarine layer)
-    priors: dict[bytes, tuple[Any, list[str]]] = {}
-    for name, sc in spec.scenarios.items():
-        try:
-            sim = Simulator(sc, spec.seed, 0, record=False)
-        except (ValueError, OSError) as exc:
-            ex.skipped.append(f"prior of {name} ({exc})")
-            continue
-        key = sc.world_key().to_bytes(4, "little") + sim.prior.tobytes()
-        priors.setdefault(key, (sim, []))[1].append(name)
-    for sim, names in priors.values():
-        rel = f"figures/prior_{safe_name(names[0])}.png"
-        _write(out / rel, F.prior_map(sim.prior, sim.model.cell_km, sim.reports,
-                                      sim.targets.xy, sim.targets.cls,
-                                      f"prior TPM, episode 0 — {', '.join(names)}"))
-        figs[f"prior:prior {', '.join(names)}"] = rel
-    registered = set(planner_names())
-    for name, sc in spec.scenarios.items():
-        traces = {}
-        for p in spec.planners_of(name):
-            if p not in registered:
-                ex.skipped.append(f"{name} × {p} (planner not registered)")
+
+def calibration_section(spec: SweepSpec, tables: ReportTables,
+                        figures: Mapping[str, str]) -> list[str]:
+    """The map's calibration: the mean log score of the true targets' cells, step by step."""
+    cal = tables.calibration
+    if not len(cal):
+        return []
+    L = ["## The belief's calibration: log score of the true targets' cells", ""]
+    if not (cal["n"] > 0).any():
+        L.append("This store does not record the map's log score (it was swept before the "
+                 "`log_score` column existed); sweep it again with `--new` to get it.")
+        L.append("")
+        return L
+    L.append("After each step, the mean over the true targets of log max(p, 10⁻⁶), p the map's "
+             "probability of the target's class on the cell it occupies (0 is a map sure of "
+             "every target; a map sure and wrong scores about −13.8), averaged over episodes "
+             "with its 95% t CI. Declared targets stay in the score: the map keeps their mass "
+             "and spreads it as they move unwatched. Beside it, the mean of log max(1 − p, "
+             "10⁻⁶) over the cells that hold no target (0 when the map puts nothing where "
+             "nothing is). Definitions in docs/model.md.")
+    L.append("")
+    for name, g in cal.groupby("scenario", sort=False):
+        T = int(g["step"].max())
+        at = sorted({s for s in CALIBRATION_STEPS if s <= T} | {T})
+        rows = []
+        for p, gp in g.groupby("planner", sort=False):
+            gp = gp.set_index("step")
+            if not (gp["n"] > 0).any():
                 continue
-            try:
-                res = run_episode(sc, p, seed=spec.seed, episode=0, record=True)
-            except Exception as exc:  # a broken planner must not cost the whole report
-                ex.skipped.append(f"{name} × {p} ({type(exc).__name__}: {exc})")
-                continue
-            traces[p] = trace_arrays(res)
-            stored = steps[(steps["scenario"] == name) & (steps["planner"] == p)
-                           & (steps["episode"] == 0)].sort_values("step")
-            if len(stored):
-                ok = (np.array_equal(stored["found"].to_numpy(), res.sim.found_series[1:])
-                      and np.array_equal(stored["detected"].to_numpy(),
-                                         res.sim.detected_series[1:])
-                      and np.array_equal(stored["false_contacts"].to_numpy(),
-                                         res.sim.false_series[1:]))
-                ex.checked.append((name, p, bool(ok)))
-        if traces:
-            rel = f"figures/trajectories_{safe_name(name)}.png"
-            _write(out / rel, F.trajectories(traces, f"{name}: episode 0, seed {spec.seed}"))
-            figs[f"traj:trajectories {name}"] = rel
-    return ex
-
-
-def write_report(store: Store, out: str | Path, *, partial: bool = False,
-                 examples: bool = True) -> Path:
-    """Read ``store``, compute every table, draw every figure, write the report into ``out``.
-
-    Args:
-        store: an opened store.
-        out: output directory (created; files of an earlier report are replaced).
-        partial: allow an incomplete store (the report says so at the top).
-        examples: rerun episode 0 of each scenario × planner for the trajectory figures and the
-            prior maps (they need the planners registered).
-
-    Returns:
-        The path of ``report.md``.
-
-    Raises:
-        StoreError: the store is incomplete and ``partial`` is False, or holds no episode.
-    """
-    from . import figures as F
-
-    status = store.status()
-    if not status.complete and not partial:
-        raise StoreError(
-            f"{store.root}: incomplete store: {status.n_missing} of {status.n_expected} episodes "
-            f"missing ({status.describe_missing()}); rerun the sweep to finish it, or pass "
-            "--partial to report on the finished episodes"
-        )
-    if status.n_done == 0:
-        raise StoreError(f"{store.root}: the store holds no finished episode yet")
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    spec = store.spec
-    steps = store.read_steps()
-    episodes = store.read_episodes()
-    conv = store.read_convergence()
-    tables = compute_tables(spec, steps, episodes, conv)
-    colours = F.colour_map(spec.planners)
-    figs: dict[str, str] = {}
-    ex = _examples(spec, steps, out, colours, figs) if examples else Examples()
-    for name, sc in spec.scenarios.items():
-        c = tables.curves[tables.curves["scenario"] == name]
-        ptab = P.DISCOVERY_TABLES.get(name, (None, {}))[1]
-        paper_pts = {p: [(s, v) for s, v in zip(P.TABLE_STEPS, vals, strict=True)
-                         if s <= sc.steps] for p, vals in ptab.items()}
-        rel = f"figures/discovery_{safe_name(name)}.png"
-        cd = tables.curves_detected[tables.curves_detected["scenario"] == name]
-        _write(out / rel, F.discovery_curves(
-            c, spec.planners_of(name), colours, f"{name}: targets found ({sc.n_targets} targets)",
-            sc.n_targets, paper_pts, detected=cd))
-        figs[f"disc:discovery {name}"] = rel
-        cv = tables.convergence[tables.convergence["scenario"] == name]
-        if len(cv):
-            rel = f"figures/convergence_{safe_name(name)}.png"
-            _write(out / rel, F.convergence_curves(
-                cv, spec.planners_of(name), colours, f"{name}: fitness convergence"))
-            figs[f"conv:convergence {name}"] = rel
-    for off, on in tables.rules_pairs:
-        common = [p for p in spec.planners_of(on) if p in spec.planners_of(off)]
-        rel = f"figures/rules_{safe_name(on)}_vs_{safe_name(off)}.png"
-        n_t = spec.scenarios[on].n_targets
-        s3_pts = {k: v for k, v in P.S3_POINTS.items() if k in (on, off)}
-        _write(out / rel, F.rules_on_off(
-            tables.curves, off, on, common, colours, n_t,
-            f"rules on ({on}) vs off ({off}): targets found", s3_pts or None,
-            detected=tables.curves_detected))
-        figs[f"rules:rules {on} vs {off}"] = rel
-    # tables
-    for name, d in tables.discovery.items():
-        _write(out / f"tables/discovery_{safe_name(name)}.csv", _csv(d))
-    for name, d in tables.discovery_detected.items():
-        _write(out / f"tables/discovery_detected_{safe_name(name)}.csv", _csv(d))
-    _write(out / "tables/discovery_curves.csv", _csv(tables.curves))
-    _write(out / "tables/discovery_curves_detected.csv", _csv(tables.curves_detected))
-    _write(out / "tables/rules_effect.csv", _csv(tables.rules_effect))
-    _write(out / "tables/bounds.csv", _csv(tables.bounds))
-    _write(out / "tables/rules_by_class.csv", _csv(tables.rules_by_class))
-    _write(out / "tables/fitness.csv", _csv(tables.fitness))
-    _write(out / "tables/time_to_all.csv", _csv(tables.time_to_all))
-    _write(out / "tables/totals.csv", _csv(tables.totals))
-    _write(out / "tables/paired_tests.csv", _csv(tables.paired))
-    _write(out / "tables/convergence.csv", _csv(tables.convergence))
-    _write(out / "tables/rules.csv", _csv(tables.rules))
-    _write(out / "tables/rules_tests.csv", _csv(tables.rules_tests))
-    text = render_markdown(spec, store.run, str(store.root), status, tables, figs, ex)
-    path = out / "report.md"
-    _write(path, text.encode())
-    return path
+            rows.append([p, *[_ci(gp.at[s, "mean"], gp.at[s, "ci_low"], gp.at[s, "ci_high"], 2)
+                              if s in gp.index else "—" for s in at],
+                         _f(float(gp.at[T, "empty_mean"]) * 1e3, 2) if T in gp.index else "—"])
+        L.append(f"`{name}`, mean log score of the true targets' cells [95% CI]:")
+        L.append("")
+        L.append(md_table(["planner", *[f"step {s}" for s in at],
+                           f"empty cells at step {T} (×10⁻³)"], rows))
+        L.append("")
+        L += _figure(figures, f"cal:{name}", f"calibration, {name}")
+    L.append("CSV: `tables/calibration.csv` (every step).")
+    L.append("")
+    return L
