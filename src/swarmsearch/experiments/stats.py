@@ -111,6 +111,66 @@ def paired_difference(steps: pd.DataFrame, a: str, b: str, planner: str, at: Seq
     return pd.DataFrame(rows, columns=cols)
 
 
+def area_under_curve(steps: pd.DataFrame, column: str = "found",
+                     upto: int | None = None) -> pd.DataFrame:
+    """Area under each episode's discovery curve: the count summed over steps 1..``upto``.
+
+    In target-steps; divided by ``upto`` it is the mean count over those steps, and it equals
+    sum over targets of (upto + 1 - the step it was counted), 0 for one never counted, so it
+    rewards finding sooner as well as finding more (the whole curve in one number).
+
+    Args:
+        steps: the steps table (every step of each episode).
+        column: ``found`` (declared) or ``detected`` (first detected).
+        upto: the last step; default each episode's last.
+
+    Returns:
+        Columns scenario, planner, episode, steps (the number summed), area.
+
+    Raises:
+        ValueError: an episode lacks one of the steps 1..upto.
+    """
+    df = steps if upto is None else steps[steps["step"] <= upto]
+    keys = ["scenario", "planner", "episode"]
+    g = df[df["step"] >= 1].groupby(keys, sort=True)
+    out = g.agg(steps=("step", "size"), last=("step", "max"), area=(column, "sum")).reset_index()
+    want = out["last"] if upto is None else upto
+    bad = (out["steps"] != want) | (out["last"] != want)
+    if bad.any():
+        r = out[bad].iloc[0]
+        raise ValueError(f"area_under_curve: episode {int(r.episode)} of {r.planner} on "
+                         f"{r.scenario} has {int(r.steps)} of the steps 1..{int(r['last'])}"
+                         + (f" (wanted 1..{upto})" if upto is not None else ""))
+    out["area"] = out["area"].astype(float)
+    return out[[*keys, "steps", "area"]]
+
+
+def planner_difference(table: pd.DataFrame, scenario: str, a: str, b: str,
+                       value: str) -> dict[str, float]:
+    """Paired difference a - b of two planners' per-episode ``value`` on one scenario.
+
+    The planners fly the same episodes (common random numbers), so the difference is taken
+    episode by episode on the episodes both have, with a Student-t 95 % interval (mean_ci).
+
+    Args:
+        table: one row per (scenario, planner, episode), e.g. the steps table at one step or
+            :func:`area_under_curve`'s output.
+
+    Returns:
+        {n, mean_a, mean_b, diff, std, ci_low, ci_high}.
+    """
+    t = table[table["scenario"] == scenario]
+    va = t[t["planner"] == a].set_index("episode")[value]
+    vb = t[t["planner"] == b].set_index("episode")[value]
+    idx = va.index.intersection(vb.index)
+    xa = va.loc[idx].to_numpy(dtype=float)
+    xb = vb.loc[idx].to_numpy(dtype=float)
+    n, mean, std, lo, hi = mean_ci(xa - xb)
+    return {"n": n, "mean_a": float(xa.mean()) if n else math.nan,
+            "mean_b": float(xb.mean()) if n else math.nan, "diff": mean, "std": std,
+            "ci_low": lo, "ci_high": hi}
+
+
 def per_episode(episodes: pd.DataFrame, column: str) -> pd.DataFrame:
     """Mean, std and CI of an episodes-table column per scenario and planner."""
     keys = ["scenario", "planner"]

@@ -364,16 +364,18 @@ class OraclePlanner(Planner):
         """[M] bool, the targets this bound still goes for: those not yet declared."""
         return ~np.asarray(truth.found)
 
-    def _plan(self, obs: Observation) -> Decision:
+    def assign(self, obs: Observation) -> np.ndarray:
+        """[N] the target each UAV goes for (-1: a lost UAV, or nothing left to go for): the
+        nearest pending one of a class it senses, distinct targets where possible, UAVs in
+        index order."""
         m = self.model
         truth = obs.truth
         if truth is None:
             raise RuntimeError(f"{self.name} needs ground truth (needs_truth=True)")
+        out = np.full(m.n_uavs, -1, dtype=np.int64)
         todo = np.flatnonzero(self._pending(truth))
         if todo.size == 0:
-            return MyopicPlanner._plan(self, obs)  # type: ignore[arg-type]
-        acts = np.full(m.n_uavs, m.straight_action, dtype=np.int64)
-        depth = self.params.lookahead  # type: ignore[attr-defined]
+            return out
         cls = np.asarray(truth.target_class)
         taken: set[int] = set()
         for i in range(m.n_uavs):
@@ -382,9 +384,21 @@ class OraclePlanner(Planner):
             sensed = [k for k in todo if m.carries[i, cls[k]]] or list(todo)
             pool = [k for k in sensed if k not in taken] or sensed
             d = [np.hypot(*(truth.target_xy[k] - obs.uav_xy[i])) for k in pool]
-            k = int(pool[int(np.argmin(d))])
+            out[i] = k = int(pool[int(np.argmin(d))])
             taken.add(k)
-            acts[i] = manoeuvre_to(m, obs, i, np.asarray(truth.target_xy[k]), depth)
+        return out
+
+    def _plan(self, obs: Observation) -> Decision:
+        m = self.model
+        goal = self.assign(obs)
+        if (goal < 0).all():
+            return MyopicPlanner._plan(self, obs)  # type: ignore[arg-type]
+        assert obs.truth is not None
+        acts = np.full(m.n_uavs, m.straight_action, dtype=np.int64)
+        depth = self.params.lookahead  # type: ignore[attr-defined]
+        for i in np.flatnonzero(goal >= 0):
+            xy = np.asarray(obs.truth.target_xy[goal[i]])
+            acts[i] = manoeuvre_to(m, obs, int(i), xy, depth)
         return Decision(acts)
 
 
