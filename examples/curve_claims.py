@@ -57,10 +57,18 @@ def main() -> None:
     bounds = [p for p in names if get_planner_class(p).needs_truth]
     rivals = [p for p in names if p != a.planner and p not in bounds]
     at = [int(s) for s in a.steps.split(",")]
-    df = claims(steps, a.scenario, a.planner, rivals, at, a.auc_to)
+    if a.planner not in names:
+        raise SystemExit(f"--planner {a.planner!r}: not in the store's {a.scenario} cells "
+                         f"({', '.join(names) or 'none'})")
+    try:
+        df = claims(steps, a.scenario, a.planner, rivals, at, a.auc_to)
+    except ValueError as exc:
+        raise SystemExit(f"--auc-to {a.auc_to}: {exc}") from None
     seed = st.run.get("seed", "?")
     print(f"{a.scenario}, root seed {seed}: {a.planner} minus each rival (paired, 95 % CI)")
-    for count, g in df.groupby("count", sort=False):
+    if not rivals:
+        print("  (no rivals in the store: only bounds)")
+    for count, g in (df.groupby("count", sort=False) if rivals else ()):
         print(f"\n{count}")
         for r in rivals:
             h = g[g.rival == r]
