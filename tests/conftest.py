@@ -2,10 +2,18 @@
 
 from __future__ import annotations
 
+import contextlib
 import copy
+import json
 import os
+import signal
+import subprocess
+import sys
+import time
 import tomllib
+from collections.abc import Iterator, Mapping
 from importlib import resources
+from pathlib import Path
 
 import pytest
 from hypothesis import settings
@@ -47,3 +55,56 @@ def small_dict(nx: int = 12, steps: int = 30, rules: bool = True) -> dict:
 @pytest.fixture
 def small() -> Scenario:
     return scenario_from_dict(small_dict())
+
+
+# ---------------------------------------------------------------------- Dask on loopback
+def stop_process_group(proc: subprocess.Popen) -> None:
+    """SIGTERM the process group of ``proc`` (started with ``start_new_session``), then KILL."""
+    if proc.poll() is not None:
+        return
+    with contextlib.suppress(ProcessLookupError):
+        os.killpg(proc.pid, signal.SIGTERM)
+    try:
+        proc.wait(timeout=20)
+    except subprocess.TimeoutExpired:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=20)
+
+
+@contextlib.contextmanager
+def loopback_dask(d: Path, env: Mapping[str, str] | None = None, workers: int = 2) -> Iterator[str]:
+    """`dask scheduler` and `dask worker --nworkers N --nthreads 1` on 127.0.0.1, in directory
+    ``d`` with environment ``env`` (default: this one); yields the scheduler's address."""
+    dask = Path(sys.executable).parent / "dask"
+    if not dask.exists():
+        pytest.skip("the dask command line is not installed")
+    pytest.importorskip("distributed")
+    sched_file = d / "scheduler.json"
+    log = open(d / "dask.log", "wb")  # noqa: SIM115 - closed below
+    procs = []
+    try:
+        procs.append(subprocess.Popen(
+            [str(dask), "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+             "--scheduler-file", str(sched_file)],
+            cwd=d, start_new_session=True, stdout=log, stderr=subprocess.STDOUT, env=env))
+        deadline = time.monotonic() + 60
+        while not sched_file.exists() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert sched_file.exists(), (d / "dask.log").read_text()
+        address = json.loads(sched_file.read_text())["address"]
+        assert address.startswith("tcp://127.0.0.1:")
+        procs.append(subprocess.Popen(
+            [str(dask), "worker", address, "--nworkers", str(workers), "--nthreads", "1",
+             "--host", "127.0.0.1", "--no-dashboard", "--memory-limit", "0",
+             "--local-directory", str(d / "work")],
+            cwd=d, start_new_session=True, stdout=log, stderr=subprocess.STDOUT, env=env))
+        from distributed import Client
+
+        with Client(address, timeout=30) as c:
+            c.wait_for_workers(workers, timeout=120)
+        yield address
+    finally:
+        for proc in reversed(procs):
+            stop_process_group(proc)
+        log.close()

@@ -21,6 +21,8 @@ from swarmsearch.cli import main
 from swarmsearch.experiments import open_store
 from swarmsearch.experiments.rows import TIMING_COLUMNS
 
+from .conftest import loopback_dask
+
 BIN = Path(sys.executable).parent
 SWEEP = ["paper-s1", "paper-s2", "--planners", "greedy,random,oracle", "--runs", "12",
          "--steps", "40", "--seed", "7"]
@@ -163,55 +165,11 @@ def test_a_dead_local_worker_is_replaced_and_its_episodes_rerun(reference, tmp_p
 
 
 # ---------------------------------------------------------------------- Dask on loopback
-def _stop(proc: subprocess.Popen) -> None:
-    if proc.poll() is not None:
-        return
-    with contextlib.suppress(ProcessLookupError):
-        os.killpg(proc.pid, signal.SIGTERM)
-    try:
-        proc.wait(timeout=20)
-    except subprocess.TimeoutExpired:
-        with contextlib.suppress(ProcessLookupError):
-            os.killpg(proc.pid, signal.SIGKILL)
-        proc.wait(timeout=20)
-
-
 @pytest.fixture(scope="module")
 def dask_cluster(tmp_path_factory):
     """`dask scheduler` and `dask worker --nworkers 2 --nthreads 1` on 127.0.0.1."""
-    dask = BIN / "dask"
-    if not dask.exists():
-        pytest.skip("the dask command line is not installed")
-    pytest.importorskip("distributed")
-    d = tmp_path_factory.mktemp("dask")
-    sched_file = d / "scheduler.json"
-    log = open(d / "dask.log", "wb")  # noqa: SIM115 - closed in the teardown below
-    procs = []
-    try:
-        procs.append(subprocess.Popen(
-            [str(dask), "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
-             "--scheduler-file", str(sched_file)],
-            cwd=d, start_new_session=True, stdout=log, stderr=subprocess.STDOUT))
-        deadline = time.monotonic() + 60
-        while not sched_file.exists() and time.monotonic() < deadline:
-            time.sleep(0.1)
-        assert sched_file.exists(), (d / "dask.log").read_text()
-        address = json.loads(sched_file.read_text())["address"]
-        assert address.startswith("tcp://127.0.0.1:")
-        procs.append(subprocess.Popen(
-            [str(dask), "worker", address, "--nworkers", "2", "--nthreads", "1",
-             "--host", "127.0.0.1", "--no-dashboard", "--memory-limit", "0",
-             "--local-directory", str(d / "work")],
-            cwd=d, start_new_session=True, stdout=log, stderr=subprocess.STDOUT))
-        from distributed import Client
-
-        with Client(address, timeout=30) as c:
-            c.wait_for_workers(2, timeout=120)
+    with loopback_dask(tmp_path_factory.mktemp("dask")) as address:
         yield address
-    finally:
-        for proc in reversed(procs):
-            _stop(proc)
-        log.close()
 
 
 def test_dask_cluster_gives_the_same_store(reference, dask_cluster, tmp_path):

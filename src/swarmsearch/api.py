@@ -449,7 +449,8 @@ def plan(
             axis 1 is y (north).  A [row, col] image is ``prob_map.T`` here.
         uav_xy: [N, 2] positions km.  uav_heading_deg: [N] headings, degrees counter-clockwise
             from +x (east); optional with a grid motion (the direction of the last move).
-        planner: a registered planner name (``ri-mac``, ``mac``, ``abc``, ``pso``, ``greedy``...).
+        planner: a registered planner name (``ri-mac``, ``mac``, ``abc``, ``pso``, ``greedy``...),
+            or a ``module:Class`` / ``path/to/file.py:Class`` spec (docs/plugins.md).
         motion: ``turns`` (turn by one of ``turn_choices`` evenly spaced angles in
             [-max_turn_deg, max_turn_deg], then fly one cell at the top speed), ``grid4`` (one
             cell east, north, west or south) or ``grid8`` (king moves, diagonals √2 cells long).

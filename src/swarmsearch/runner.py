@@ -17,7 +17,7 @@ from . import rng as rngmod
 from .config import CLASSES, Scenario
 from .core.model import SearchModel
 from .core.sim import Simulator
-from .planners import Decision, Planner, make_planner
+from .planners import Decision, Planner, make_planner, resolve
 
 
 @dataclass
@@ -48,10 +48,12 @@ def build_planner(
     overrides: Mapping[str, Any] | None = None,
     sim: Simulator | None = None,
 ) -> Planner:
+    """Build a planner for one episode; ``planner`` is a name or a ``module:Class`` spec, and
+    its random stream is keyed by the registered name, so a spec and the same class installed
+    as a plugin fly the same episode."""
+    name = resolve(planner)
     model = sim.model if sim is not None else SearchModel.from_scenario(scenario)
-    p = make_planner(
-        planner, scenario, model, planner_rng(scenario, seed, episode, planner), overrides
-    )
+    p = make_planner(name, scenario, model, planner_rng(scenario, seed, episode, name), overrides)
     p.reset()
     return p
 
@@ -71,7 +73,8 @@ def run_episode(
     """Fly one episode: at each step the planner plans from the observation, the simulator steps.
 
     Args:
-        scenario: validated scenario.  planner: registered name or a built planner.
+        scenario: validated scenario.  planner: registered name, ``module:Class`` /
+            ``path.py:Class`` spec, or a built planner.
         seed, episode: identify every random stream (common random numbers across planners).
         steps: override the episode length.  record: keep the full flight recorder.
         overrides: planner parameters over the scenario's ``[planners.<name>]`` table.

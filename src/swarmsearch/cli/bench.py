@@ -8,7 +8,7 @@ import click
 
 from ..bench import BENCH_DEFAULT, format_report, run_bench
 from ..optimality import CONTESTANTS, format_optimality, run_optimality
-from ..planners import get_planner_class
+from ..planners import resolve
 
 
 @click.command()
@@ -18,7 +18,8 @@ from ..planners import get_planner_class
     "-p",
     "planners",
     multiple=True,
-    help=f"planner to time (repeatable; default: {', '.join(BENCH_DEFAULT)})",
+    help=f"planner to time: a name or module:Class (repeatable; default: "
+    f"{', '.join(BENCH_DEFAULT)})",
 )
 @click.option(
     "--decisions",
@@ -114,8 +115,7 @@ def bench(
     with the machine.  With --optimality: how close each optimiser gets to the best plan
     instead."""
     names = () if no_planners else (planners or (CONTESTANTS if optimality else BENCH_DEFAULT))
-    for n in names:
-        get_planner_class(n)  # unknown names: exit 2 with the registered list
+    names = tuple(resolve(n) for n in names)  # unknown names or bad specs: exit 2
     if optimality:
         rep = run_optimality(
             names, budget=budget, ref_budget=ref_budget, horizon=horizon, seeds=seeds

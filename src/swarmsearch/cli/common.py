@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, Any
 import click
 
 from ..config import Scenario, ScenarioError, load_scenario
-from ..planners import get_planner_class, validate_planner_tables
+from ..planners import PlanningError, resolve, validate_planner_tables
 
 if TYPE_CHECKING:
     from ..experiments.spec import SweepSpec
@@ -38,6 +38,9 @@ class SwarmGroup(click.Group):
             sys.exit(EXIT_BAD_INPUT)
         except BadInput as exc:
             click.echo(f"error: {exc}", err=True)
+            sys.exit(EXIT_BAD_INPUT)
+        except PlanningError as exc:  # a planner (a plugin) broke the contract of docs/plugins.md
+            click.echo(f"error: {exc} (the planner contract: docs/plugins.md)", err=True)
             sys.exit(EXIT_BAD_INPUT)
 
 
@@ -109,12 +112,13 @@ _ADDRESS = re.compile(r"^[a-z][a-z0-9+.-]*://[^\s/:]+(:\d+)?/?$")
 
 
 def parse_planners(text: str) -> list[str]:
-    """``--planners a,b,c`` -> names (each must be registered, and named once)."""
-    names = [p.strip() for p in text.split(",") if p.strip()]
-    if not names:
+    """``--planners a,b,c`` -> registered names, each given once.  An item is a registered
+    name (a built-in or an installed plugin) or a spec, ``module:Class`` or
+    ``path/to/file.py:Class``, loaded here (docs/plugins.md)."""
+    refs = [p.strip() for p in text.split(",") if p.strip()]
+    if not refs:
         raise BadInput(f"--planners: expected a comma-separated list of planners, got {text!r}")
-    for n in names:
-        get_planner_class(n)  # unknown -> ScenarioError -> exit 2
+    names = [resolve(r) for r in refs]  # unknown or broken -> ScenarioError -> exit 2
     refuse_duplicates("--planners", names)
     return names
 
@@ -164,6 +168,9 @@ def sweep_into(
         raise BadInput(f"--scheduler: {exc}") from None
     except StoreError as exc:
         raise BadInput(str(exc)) from None
+    except PlanningError as exc:  # a planner broke the contract: the planner is bad input
+        raise BadInput(f"{exc} (the planner contract: docs/plugins.md; finished episodes are "
+                       "kept)") from None
     except SweepError as exc:
         raise click.ClickException(f"{exc} (finished episodes are kept; fix and rerun to "
                                    "resume)") from None

@@ -33,7 +33,8 @@ from .common import (
 @click.option("--out", "out", type=click.Path(file_okay=False), default="runs/reproduce",
               show_default=True, help="directory for the store (OUT/store) and the report")
 @click.option("--planners", "-p", metavar="P1,P2,...",
-              help="planners for paper-s1/s2 [default: every registered planner]")
+              help="planners for paper-s1/s2: names, module:Class or file.py:Class [default: "
+                   "every built-in planner]")
 @click.option("--workers", "-w", type=click.IntRange(min=1, max=MAX_WORKERS),
               help="local worker processes [default: all cores]")
 @click.option("--scheduler", metavar="ADDRESS", help="run on an existing Dask cluster")
@@ -47,8 +48,9 @@ from .common import (
 def reproduce(runs: int | None, s3_runs: int | None, quick: bool, out: str, planners: str | None,
               workers: int | None, scheduler: str | None, seed: int, steps: int | None,
               new: bool, quiet: bool) -> None:
-    """Sweep paper-s1 and paper-s2 (every registered planner) and paper-s3 with its rules-off
-    twin (RI-MAC if registered, else greedy, and the oracle bound), then write OUT/report.md.
+    """Sweep paper-s1 and paper-s2 (every built-in planner, or --planners) and paper-s3 with
+    its rules-off twin (RI-MAC if registered, else greedy, and the oracle bound), then write
+    OUT/report.md.
 
     Rerunning resumes the store; the report is rewritten from it each time.
     """

@@ -9,7 +9,7 @@ import click
 
 from .. import resources
 from ..io import write_json, write_trace
-from ..planners import get_planner_class
+from ..planners import resolve
 from ..runner import run_episode
 from .common import MAX_SEED, BadInput, check_output_dir, resolve_scenario
 
@@ -18,7 +18,8 @@ OUTPUTS = ("summary.json", "trace.npz", "map.png", "search.gif", "replay.html")
 
 @click.command()
 @click.argument("scenario")
-@click.option("--planner", "-p", default="lawnmower", show_default=True, help="registered planner")
+@click.option("--planner", "-p", default="lawnmower", show_default=True,
+              help="registered planner, module:Class or path/to/file.py:Class")
 @click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0, max=MAX_SEED),
               help="root seed")
 @click.option("--steps", type=click.IntRange(min=1), help="override the scenario's steps")
@@ -60,8 +61,8 @@ def run(
     if no_trace and (animate or view):
         flag = "--animate" if animate else "--view"
         raise BadInput(f"{flag}: needs the flight recorder; drop --no-trace")
+    planner = resolve(planner)  # unknown planner or bad spec -> exit 2 before anything is written
     sc = resolve_scenario(scenario, sets, no_rules, steps)
-    get_planner_class(planner)  # unknown planner -> exit 2 before anything is written
     resources.check(sc, record=not no_trace)  # memory and time, before any work
     out_dir = Path(out) if out else Path("runs") / f"{sc.name}-{planner}-seed{seed}"
     check_output_dir(out_dir, "--out")

@@ -6,7 +6,7 @@ import click
 
 from .. import resources
 from ..config import builtin_names, load_scenario
-from ..planners import get_planner_class, planner_names
+from ..planners import REGISTRY, origin, planner_names, plugin_errors
 from .common import resolve_scenario
 
 
@@ -42,8 +42,19 @@ def validate(file: str) -> None:
 
 @click.command()
 def planners() -> None:
-    """List the registered planners."""
-    for name in planner_names():
-        cls = get_planner_class(name)
+    """List the registered planners: the built-ins, then the installed plugins with the
+    distribution they come from (group swarmsearch.planners; docs/plugins.md).
+
+    A plugin that cannot be used is named on stderr with the reason; the others still work.
+    """
+    names = planner_names()
+    builtin = [n for n in names if origin(n).builtin]
+    others = [n for n in names if not origin(n).builtin]
+    for name in builtin + others:
+        cls = REGISTRY[name]
         tag = " [bound]" if cls.needs_truth else ""
-        click.echo(f"{name:<12} {cls.description}{tag}")
+        where = origin(name)
+        src = "" if where.builtin else f"  ({where.kind}: {where.describe()})"
+        click.echo(f"{name:<14} {cls.description}{tag}{src}")
+    for _, why in sorted(plugin_errors().items()):
+        click.echo(f"warning: {why}", err=True)

@@ -25,7 +25,8 @@ from .common import (
 @click.command()
 @click.argument("scenarios", nargs=-1, required=True)
 @click.option("--planners", "-p", "planners", required=True, metavar="P1,P2,...",
-              help="comma-separated registered planners (see `swarmsearch planners`)")
+              help="comma-separated planners: registered names (see `swarmsearch planners`), "
+                   "module:Class or path/to/file.py:Class")
 @click.option("--runs", "-n", type=click.IntRange(min=1, max=MAX_RUNS), default=100,
               show_default=True,
               help="episodes per scenario × planner (episodes 0..N-1)")

@@ -8,6 +8,7 @@ A thin adapter over :class:`swarmsearch.core.sim.Simulator`: nothing is simulate
 * :class:`SearchEnv` — Gymnasium single-agent env for centralised control, registered as
   ``"swarmsearch/Search-v0"`` when this package is imported.
 * :class:`PlannerPolicy` — any registered planner as a policy; :class:`RandomPolicy`.
+* :class:`PolicyPlanner` — any policy of the env as a planner (a contestant in sweeps).
 * :func:`episode_trace` — the ``swarmsearch run`` trace of an env episode (``record=True``),
   for :mod:`swarmsearch.viz`.
 
@@ -28,7 +29,7 @@ except ImportError as exc:  # pragma: no cover - depends on the installed extras
 from .observations import AGENT_CHANNELS, CHANNEL_NAMES, ObservationBuilder, state_channels
 from .options import EnvOptions, parse_options
 from .parallel import SwarmSearchParallelEnv, aec_env, agent_name, parallel_env, raw_env
-from .policy import PlannerPolicy, RandomPolicy
+from .policy import PlannerPolicy, PolicyPlanner, RandomPolicy
 from .render import episode_trace
 from .rewards import RewardContext, contact_shares, expected_revenue, rule_weighted
 from .session import Session
@@ -46,6 +47,7 @@ __all__ = [
     "EnvOptions",
     "ObservationBuilder",
     "PlannerPolicy",
+    "PolicyPlanner",
     "RandomPolicy",
     "RewardContext",
     "SearchEnv",

@@ -1,4 +1,4 @@
-"""Registered planners as policies in the environments (expert and baseline policies).
+"""Planners as policies in the environments (experts, baselines), and policies as planners.
 
 :class:`PlannerPolicy` asks a planner for the current simulator observation, built exactly as
 :func:`swarmsearch.runner.run_episode` builds it (:func:`swarmsearch.runner.build_planner`: the
@@ -8,17 +8,23 @@ episode of ``swarmsearch run SCENARIO --planner NAME --seed N``.
 
 :class:`RandomPolicy` draws uniformly among the actions the simulator takes as given (the action
 masks), from a generator it owns.
+
+:class:`PolicyPlanner` goes the other way: any callable that maps the PettingZoo env's per-agent
+observation to an action becomes a planner, a contestant in ``sweep`` and ``report``.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from typing import Any
+from collections.abc import Callable, Mapping
+from typing import Any, ClassVar
 
 import numpy as np
 
-from ..planners import Decision, Planner
+from ..core import kinematics as kin
+from ..core.state import Observation
+from ..planners import Decision, Planner, PlanningError, resolve
 from ..runner import build_planner
+from .observations import ObservationBuilder
 from .session import Session
 
 
@@ -43,7 +49,8 @@ class PlannerPolicy:
     asked at every step of the episode.
 
     Args:
-        name: registered planner name (:func:`swarmsearch.planners.planner_names`).
+        name: registered planner name (:func:`swarmsearch.planners.planner_names`), or a
+            ``module:Class`` / ``path/to/file.py:Class`` spec (docs/plugins.md).
         env: a :class:`SwarmSearchParallelEnv`, its AEC form, or a :class:`SearchEnv`
             (wrappers are looked through via ``.unwrapped``).
         overrides: planner parameters over the scenario's ``[planners.<name>]`` table.
@@ -58,7 +65,7 @@ class PlannerPolicy:
     """
 
     def __init__(self, name: str, env: Any, overrides: Mapping[str, Any] | None = None):
-        self.name = name
+        self.name = resolve(name)  # a spec is loaded here: unknown or broken -> ScenarioError
         self.env = env
         self.overrides = dict(overrides or {})
         self._session = _session(env)
@@ -141,3 +148,118 @@ class RandomPolicy:
             agents = getattr(self.env, "agents", None) or []
             return {a: int(acts[int(a.rsplit("_", 1)[1])]) for a in agents}
         return acts
+
+
+class PolicyPlanner(Planner):
+    """A policy of the RL environments as a contestant: a planner that asks a policy.
+
+    The policy maps one UAV's observation of the PettingZoo env (the ``[15, nx, ny]`` float32
+    planes of :mod:`swarmsearch.env.observations`, built by the same
+    :class:`~swarmsearch.env.observations.ObservationBuilder` from the same core
+    :class:`~swarmsearch.core.state.Observation`) to an action index.  An action the simulator
+    would not take as given is replaced as :meth:`Simulator.step` replaces it in the env (the
+    nearest feasible one), so the planner flies the env's episode: a policy trained in
+    ``parallel_env(SCENARIO)`` then plays, in ``sweep`` and ``report``, the same episodes as
+    every planner (same seeds, common random numbers, the same paired tests).
+
+    Make one with :meth:`wrap`, at module level so that sweep workers can import it::
+
+        # my_policies.py
+        import swarmsearch.env as se
+        Straight = se.PolicyPlanner.wrap(lambda obs: 1, name="straight")
+
+    then ``swarmsearch sweep paper-s2 -p my_policies:Straight,greedy ...`` (or declare it as an
+    entry point, docs/plugins.md).  Or subclass it: set ``name`` and override
+    :meth:`make_policy` (built once per episode: cache a loaded network yourself), or
+    :meth:`act` for a policy that takes the whole fleet at once or draws from ``self.rng``.
+
+    Class attributes:
+        policy: ``f(observation) -> action`` (or ``f(observation, action_mask)`` when
+            ``masked``); used by the default :meth:`make_policy`.
+        masked: also pass the agent's action mask (``infos[agent]["action_mask"]`` of the env).
+
+    ``decision.extras["repaired"]`` counts the actions replaced at each step.
+    """
+
+    description = "an RL policy of the PettingZoo env as a contestant"
+    policy: ClassVar[Callable[..., Any] | None] = None
+    masked: ClassVar[bool] = False
+
+    def __init__(self, *args: Any, **kwargs: Any):
+        super().__init__(*args, **kwargs)
+        self.builder = ObservationBuilder(self.model, self.model.steps)
+        self._policy: Callable[..., Any] | None = None
+
+    @classmethod
+    def wrap(cls, policy: Callable[..., Any], name: str, description: str = "",
+             masked: bool = False) -> type[PolicyPlanner]:
+        """A PolicyPlanner class named ``name`` that asks ``policy`` (see the class doc)."""
+        if not callable(policy):
+            raise TypeError(f"policy must be callable, got {policy!r}")
+        module = getattr(policy, "__module__", None) or __name__
+        attrs = {
+            "name": name,
+            "description": description or cls.description,
+            "policy": staticmethod(policy),
+            "masked": bool(masked),
+            "__module__": module,
+            "__qualname__": f"PolicyPlanner[{name}]",
+        }
+        return type(f"PolicyPlanner_{name}", (cls,), attrs)
+
+    def make_policy(self) -> Callable[..., Any]:
+        """The callable asked for actions (default: the class's ``policy``)."""
+        pol = type(self).policy
+        if pol is None:
+            raise PlanningError(f"planner {self.name!r}: a PolicyPlanner needs a policy (set "
+                                "`policy`, override make_policy, or use PolicyPlanner.wrap)")
+        return pol
+
+    def reset(self) -> None:
+        super().reset()
+        self.builder.reset()
+        reset = getattr(self._policy, "reset", None)
+        if callable(reset):
+            reset()
+
+    def action_masks(self, obs: Observation) -> np.ndarray:
+        """[N, K] int8, the env's action masks (:meth:`Session.action_masks`)."""
+        m = self.model
+        mask = np.asarray(obs.feasible).astype(np.int8)
+        for i in np.flatnonzero(~mask.any(axis=1)):
+            a = kin.fallback_action(
+                np.asarray(obs.uav_xy)[i], float(np.asarray(obs.uav_heading)[i]),
+                m.step_km[i], m.turns, m.airspace, m.motion, m.allow_stay,
+            )
+            mask[i, a] = 1
+        return mask
+
+    def act(self, observations: np.ndarray, masks: np.ndarray, alive: np.ndarray) -> np.ndarray:
+        """[N] actions from [N, 15, nx, ny] observations and [N, K] masks; UAVs not ``alive``
+        are not asked (the env has no agent for them)."""
+        if self._policy is None:
+            self._policy = self.make_policy()
+        pol = self._policy
+        out = np.zeros(len(alive), dtype=np.int64)
+        for i in np.flatnonzero(alive):
+            a = pol(observations[i], masks[i]) if self.masked else pol(observations[i])
+            try:
+                out[i] = int(np.asarray(a).reshape(()))
+            except (TypeError, ValueError):
+                raise PlanningError(f"planner {self.name!r}: the policy returned {a!r} for "
+                                    f"UAV {i}, not one action index") from None
+        return out
+
+    def _plan(self, obs: Observation) -> Decision:
+        alive = np.asarray(obs.uav_alive, dtype=bool)
+        acts = self.act(self.builder.agents(obs), self.action_masks(obs), alive)
+        acts = np.asarray(acts, dtype=np.int64).reshape(-1)
+        feas = np.asarray(obs.feasible)
+        repaired = 0
+        for i in np.flatnonzero(alive):
+            a = acts[i]
+            if 0 <= a < self.model.n_actions and feas[i].any() and not feas[i, a]:
+                ok = np.flatnonzero(feas[i])  # as Simulator.step repairs it in the env
+                acts[i] = ok[np.argmin(np.abs(ok - a))]
+                repaired += 1
+        return Decision(actions=acts, evaluations=0, extras={"repaired": repaired})

@@ -24,7 +24,7 @@ from ..config import CLASSES, ScenarioError, builtin_names, load_scenario
 from ..io import atomic_write_bytes
 from . import paper as P
 from . import stats
-from .spec import SweepSpec, safe_name
+from .spec import SweepSpec, describe_plugin, safe_name
 from .store import Store, StoreError, StoreStatus
 
 TOTALS: dict[str, str] = {
@@ -658,6 +658,11 @@ def render_markdown(
         L.append(f"`{'`, `'.join(bound)}` sees the true targets: it is a bound, never a "
                  "contestant, and is left out of the significance tests.")
         L.append("")
+    plugins = {c.planner: describe_plugin(c.plugin) for c in spec.cells if c.plugin}
+    if plugins:
+        L.append("Planners from outside swarmsearch (docs/plugins.md): " + ", ".join(
+            f"`{p}` ({w})" for p, w in plugins.items()) + ".")
+        L.append("")
     missing = [p for p in P.PLANNER_LABELS if p not in order]
     if missing:
         L.append(f"Not in this store (not registered when it was swept): "
@@ -1012,7 +1017,6 @@ def _examples(spec: SweepSpec, steps: pd.DataFrame, out: Path, colours: Mapping[
               figs: dict[str, str]) -> Examples:
     from ..core.sim import Simulator
     from ..io import trace_arrays
-    from ..planners import planner_names
     from ..runner import run_episode
     from . import figures as F
 
@@ -1034,12 +1038,12 @@ def _examples(spec: SweepSpec, steps: pd.DataFrame, out: Path, colours: Mapping[
                                       sim.targets.xy, sim.targets.cls,
                                       f"prior TPM, episode 0 — {', '.join(names)}"))
         figs[f"prior:prior {', '.join(names)}"] = rel
-    registered = set(planner_names())
     for name, sc in spec.scenarios.items():
         traces = {}
         for p in spec.planners_of(name):
-            if p not in registered:
-                ex.skipped.append(f"{name} × {p} (planner not registered)")
+            why = spec.cell(name, p).unavailable()  # resolves the stored spec (a plugin too)
+            if why:
+                ex.skipped.append(f"{name} × {p} ({why})")
                 continue
             try:
                 res = run_episode(sc, p, seed=spec.seed, episode=0, record=True)

@@ -12,7 +12,10 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from ..config import Scenario, load_scenario
-from ..planners import planner_names
+
+# the reproduction's defaults are the built-in planners (the same store on every machine); an
+# installed plugin enters through --planners
+from ..planners.registry import builtin_names as planner_names
 from .spec import SweepSpec
 
 PLANNER_ORDER: tuple[str, ...] = (

@@ -13,13 +13,13 @@ import json
 import platform
 import re
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from importlib import metadata
 from typing import Any
 
 from .. import __version__
 from ..config import Scenario, ScenarioError, scenario_from_dict
-from ..planners import get_planner_class
+from ..planners import get_planner_class, origin, resolve
 
 FORMAT = "swarmsearch-store"
 FORMAT_VERSION = 3
@@ -49,6 +49,11 @@ class Cell:
         runs: number of episodes.
         params: the planner's resolved parameters (its schema's defaults included).
         bound: the planner sees ground truth (the oracle): a bound, not a contestant.
+        spec: what resolves the planner in a worker or a later report: its name (a built-in
+            or an installed plugin), ``module:Class`` or ``/absolute/file.py:Class``.
+        plugin: where a planner that is not built in comes from
+            (:meth:`swarmsearch.planners.Origin.to_json`: kind, distribution and version, or the
+            file's sha256); None for a built-in.
     """
 
     scenario: str
@@ -56,6 +61,30 @@ class Cell:
     runs: int
     params: Mapping[str, Any]
     bound: bool = False
+    spec: str = ""
+    plugin: Mapping[str, Any] | None = None
+
+    def unavailable(self) -> str | None:
+        """Why this cell's planner cannot be flown again in this process (None if it can):
+        its stored spec does not resolve, or resolves to another plugin version."""
+        try:
+            name = resolve(self.spec or self.planner)
+        except ScenarioError as exc:
+            return f"planner not available here: {'; '.join(m for _, _, m in exc.problems)}"
+        here = origin(name).to_json()
+        have = Cell("", "", 1, {}, plugin=here).identity if here else {}
+        if name != self.planner or have != self.identity:
+            return (f"stored with {describe_plugin(self.plugin)}, here "
+                    f"{describe_plugin(here) if name == self.planner else repr(name)}")
+        return None
+
+    @property
+    def identity(self) -> dict[str, Any]:
+        """What of a plugin determines its results (distribution and version, or sha256)."""
+        if not self.plugin:
+            return {}
+        return {k: self.plugin[k] for k in ("distribution", "version", "sha256")
+                if k in self.plugin and (k != "sha256" or "distribution" not in self.plugin)}
 
     @property
     def key(self) -> tuple[str, str]:
@@ -106,10 +135,13 @@ class SweepSpec:
                         [("scenario", sc.name, f"its file name would clash with {other!r}")],
                     )
                 scenarios[sc.name] = sc
-                for p in planners:
+                for ref in planners:
+                    p = resolve(ref)
                     pcls = get_planner_class(p)
+                    where = origin(p)
                     params = pcls.parse_params(sc.planners.get(p, {})).model_dump(mode="json")
-                    cell = Cell(sc.name, p, int(runs), params, bool(pcls.needs_truth))
+                    cell = Cell(sc.name, p, int(runs), params, bool(pcls.needs_truth),
+                                where.spec, where.to_json())
                     prev = cells.get(cell.key)
                     if prev is not None and prev.runs != cell.runs:
                         raise ScenarioError(
@@ -132,8 +164,10 @@ class SweepSpec:
             "swarmsearch": __version__,
             "seed": self.seed,
             "scenarios": {n: self.scenarios[n].digest() for n in sorted(self.scenarios)},
-            "cells": sorted(
-                [[c.scenario, c.planner, dict(c.params)] for c in self.cells],
+            "cells": sorted(  # a plugin's identity only where there is one: built-in stores
+                # keep the hash they had before plugins existed
+                [[c.scenario, c.planner, dict(c.params)] + ([c.identity] if c.identity else [])
+                 for c in self.cells],
                 key=lambda x: (x[0], x[1]),
             ),
         }
@@ -164,10 +198,7 @@ class SweepSpec:
         return [c.planner for c in self.cells if c.scenario == scenario]
 
     def with_runs(self, runs: Mapping[tuple[str, str], int]) -> SweepSpec:
-        cells = tuple(
-            Cell(c.scenario, c.planner, int(runs.get(c.key, c.runs)), c.params, c.bound)
-            for c in self.cells
-        )
+        cells = tuple(replace(c, runs=int(runs.get(c.key, c.runs))) for c in self.cells)
         return SweepSpec(self.seed, self.scenarios, cells)
 
     # ------------------------------------------------------------------ run.json
@@ -185,6 +216,8 @@ class SweepSpec:
                     "runs": c.runs,
                     "bound": c.bound,
                     "params": dict(c.params),
+                    "spec": c.spec or c.planner,
+                    "plugin": dict(c.plugin) if c.plugin else None,
                 }
                 for c in self.cells
             ],
@@ -209,7 +242,9 @@ class SweepSpec:
             for n, d in data["scenarios"].items()
         }
         cells = tuple(
-            Cell(c["scenario"], c["planner"], int(c["runs"]), dict(c["params"]), bool(c["bound"]))
+            Cell(c["scenario"], c["planner"], int(c["runs"]), dict(c["params"]), bool(c["bound"]),
+                 str(c.get("spec") or c["planner"]),
+                 dict(c["plugin"]) if c.get("plugin") else None)
             for c in data["cells"]
         )
         return cls(int(data["seed"]), scenarios, cells)
@@ -250,6 +285,20 @@ def format_mismatch(version: Any) -> str:
     )
 
 
+def _plugin_identity(cell: Mapping[str, Any]) -> dict[str, Any]:
+    plugin = cell.get("plugin")
+    return Cell("", "", 1, {}, plugin=plugin).identity if plugin else {}
+
+
+def describe_plugin(plugin: Mapping[str, Any] | None) -> str:
+    """``my-pkg 0.1.0`` or ``sha256 0123abcd…`` (``built-in`` for None)."""
+    if not plugin:
+        return "built-in"
+    if plugin.get("distribution"):
+        return f"{plugin['distribution']} {plugin.get('version')}"
+    return f"sha256 {str(plugin.get('sha256'))[:12]}"
+
+
 def describe_differences(stored: Mapping[str, Any], new: SweepSpec, limit: int = 6) -> list[str]:
     """Human-readable differences between a store's ``run.json`` and a new spec."""
     out: list[str] = []
@@ -280,6 +329,12 @@ def describe_differences(stored: Mapping[str, Any], new: SweepSpec, limit: int =
             out.append(f"{key[0]} × {key[1]}: not in the store")
         elif key not in new_cells:
             out.append(f"{key[0]} × {key[1]}: in the store but not asked for")
+        elif _plugin_identity(old_cells[key]) != new_cells[key].identity:
+            out.append(
+                f"{key[0]} × {key[1]}: the plugin changed, {describe_plugin(old_cells[key])} -> "
+                f"{describe_plugin(new_cells[key].plugin)}; its stored episodes were flown by "
+                "the old one"
+            )
         elif dict(old_cells[key]["params"]) != dict(new_cells[key].params):
             out.append(
                 f"{key[0]} × {key[1]}: planner parameters {old_cells[key]['params']} -> "

@@ -431,9 +431,23 @@ class Store:
 def _load_run(root: Path) -> dict[str, Any]:
     path = root / RUN_JSON
     try:
-        return json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
+        data = path.read_bytes()
+    except OSError as exc:
         raise StoreError(f"{root}: cannot read {RUN_JSON}: {exc}") from None
+    try:
+        run = json.loads(data.decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise StoreError(
+            f"{path}: not UTF-8 text (byte {exc.start} is 0x{data[exc.start]:02x}): the file is "
+            "damaged or was overwritten; restore it from a copy, or rerun the sweep with --new "
+            "(discarding this store's results) or into another directory"
+        ) from None
+    except json.JSONDecodeError as exc:
+        raise StoreError(f"{root}: cannot read {RUN_JSON}: {exc}") from None
+    if not isinstance(run, dict):
+        raise StoreError(f"{path}: not a swarmsearch store description (a JSON "
+                         f"{type(run).__name__}, not an object)")
+    return run
 
 
 def open_store(root: str | Path) -> Store:

@@ -39,6 +39,7 @@ import pyarrow as pa
 
 from .. import __version__
 from ..config import scenario_from_dict
+from ..planners import PlanningError
 from ..runner import run_episode
 from .rows import SCHEMAS, episode_rows, merge_columns
 from .spec import SweepSpec, safe_name
@@ -121,12 +122,16 @@ def plan_tasks(missing: Mapping[tuple[str, str], Sequence[int]], size: int) -> l
 
 
 def task_payload(spec: SweepSpec, task: Task) -> dict[str, Any]:
-    """Everything a worker needs, as plain data."""
+    """Everything a worker needs, as plain data (a plugin travels as its spec and identity:
+    the worker imports it itself)."""
+    cell = spec.cell(task.scenario, task.planner)
     return {
         "stem": task.stem,
         "scenario_name": task.scenario,
         "scenario": spec.scenarios[task.scenario].to_dict(),
         "planner": task.planner,
+        "planner_spec": cell.spec or task.planner,
+        "plugin": dict(cell.plugin) if cell.plugin else None,
         "seed": spec.seed,
         "episodes": list(task.episodes),
         "version": __version__,
@@ -173,12 +178,46 @@ def run_task(payload: Mapping[str, Any]) -> dict[str, Any]:
         return _run_task(payload)
 
 
+def resolve_task_planner(payload: Mapping[str, Any]) -> str:
+    """Resolve a task's planner in this process, as the driver did; refuse another version.
+
+    Raises:
+        SweepError: the planner cannot be loaded here, resolves to another name, or this
+            worker has another version of its plugin than the driver.
+    """
+    from ..config import ScenarioError
+    from ..planners import origin, resolve
+    from .spec import Cell, describe_plugin
+
+    want = payload["planner"]
+    ref = payload.get("planner_spec") or want
+    try:
+        name = resolve(ref)
+    except ScenarioError as exc:
+        raise SweepError(f"planner {want!r} cannot be loaded on this worker: {exc}") from None
+    if name != want:
+        raise SweepError(f"planner spec {ref!r} names {name!r} on this worker, {want!r} on the "
+                         "driver")
+    here = origin(name).to_json()
+    stored = payload.get("plugin")
+    if (Cell("", "", 1, {}, plugin=here).identity if here else {}) != (
+            Cell("", "", 1, {}, plugin=stored).identity if stored else {}):
+        raise SweepError(f"planner {name!r}: this worker has {describe_plugin(here)}, the "
+                         f"driver {describe_plugin(stored)}: install the same on every worker")
+    return name
+
+
 def _run_task(payload: Mapping[str, Any]) -> dict[str, Any]:
     sc = scenario_from_dict(payload["scenario"], source=payload["scenario_name"])
+    planner = resolve_task_planner(payload)
     parts: dict[str, list[dict[str, list[Any]]]] = {name: [] for name in SCHEMAS}
     for e in payload["episodes"]:
-        res = run_episode(sc, payload["planner"], seed=int(payload["seed"]), episode=int(e),
-                          record=False)
+        try:
+            res = run_episode(sc, planner, seed=int(payload["seed"]), episode=int(e),
+                              record=False)
+        except PlanningError as exc:
+            raise PlanningError(f"{exc} (scenario {payload['scenario_name']}, episode {e}, "
+                                f"root seed {payload['seed']})") from None
         rows = episode_rows(res, payload["scenario_name"])
         for name in SCHEMAS:
             parts[name].append(rows[name])
@@ -225,7 +264,7 @@ class InlineBackend:
         for p in payloads:
             try:
                 yield run_task(p)
-            except SweepError:
+            except (SweepError, PlanningError):
                 raise
             except Exception as exc:
                 raise SweepError(f"task {p['stem']} failed: {type(exc).__name__}: {exc}") from exc
@@ -269,7 +308,7 @@ class ProcessPoolBackend:
                         except BrokenProcessPool:
                             broken = True
                             continue
-                        except SweepError:
+                        except (SweepError, PlanningError):
                             raise
                         except Exception as exc:
                             raise SweepError(
@@ -359,7 +398,7 @@ class DaskBackend:
             for fut in as_completed(futs, loop=self.client.loop):
                 try:
                     res = fut.result()
-                except SweepError:
+                except (SweepError, PlanningError):
                     raise
                 except Exception as exc:
                     raise SweepError(

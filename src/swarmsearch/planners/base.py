@@ -1,4 +1,4 @@
-"""One planner interface, one public method, one hook; and the registry of planners.
+"""One planner interface, one public method, one hook (the registry: :mod:`.registry`).
 
 A planner is built once per episode from the static :class:`~swarmsearch.core.model.SearchModel`,
 its validated parameters, the shared planning settings (horizon H and evaluation budget) and its
@@ -11,14 +11,13 @@ from __future__ import annotations
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, ValidationError, field_validator
 
 from ..config import (
     PlanningSpec,
-    Scenario,
     ScenarioError,
     refuse_bool_for_numbers,
     validation_problems,
@@ -112,89 +111,81 @@ class Planner:
         t0 = time.perf_counter()
         dec = self._plan(obs)
         dec.plan_ms = (time.perf_counter() - t0) * 1e3
-        acts = np.asarray(dec.actions, dtype=np.int64).reshape(-1)
+        where = f"planner {self.name!r} broke the planner contract at step {obs.step}"
+        try:
+            acts = np.asarray(dec.actions, dtype=np.int64).reshape(-1)
+        except (TypeError, ValueError) as exc:
+            raise PlanningError(f"{where}: actions are not integers ({exc})") from None
         n = self.model.n_uavs
         if acts.shape[0] != n:
-            raise PlanningError(f"{self.name}: {acts.shape[0]} actions for {n} UAVs")
+            raise PlanningError(f"{where}: {acts.shape[0]} actions for {n} UAVs")
         alive = np.asarray(obs.uav_alive)
         for i in range(n):
             if not alive[i]:
                 continue
             a = acts[i]
             if not (0 <= a < self.model.n_actions):
-                raise PlanningError(f"{self.name}: action {a} of UAV {i} out of range")
+                raise PlanningError(
+                    f"{where}: action {a} of UAV {i} out of range [0, {self.model.n_actions})"
+                )
             if obs.feasible[i].any() and not obs.feasible[i, a]:
-                raise PlanningError(f"{self.name}: infeasible action {a} for UAV {i}")
+                raise PlanningError(
+                    f"{where}: infeasible action {a} for UAV {i} (obs.feasible[{i}] allows "
+                    f"{np.flatnonzero(obs.feasible[i]).tolist()})"
+                )
         if dec.evaluations > self.planning.budget:
             raise PlanningError(
-                f"{self.name}: {dec.evaluations} evaluations over the budget {self.planning.budget}"
+                f"{where}: {dec.evaluations} utility evaluations over the budget "
+                f"{self.planning.budget}"
             )
         dec.actions = acts
         self.decisions += 1
         return dec
 
+    def successors(self, obs: Observation) -> tuple[np.ndarray, np.ndarray]:
+        """Where each action takes each UAV in one step: ([N, K, 2] positions km, [N, K]
+        headings rad), the simulator's own kinematics (eq 15, or the grid moves) - a helper for
+        planners that reason about the next cell (docs/plugins.md)."""
+        from ..core import kinematics as kin
+
+        m = self.model
+        n, k = m.n_uavs, m.n_actions
+        xy = np.broadcast_to(np.asarray(obs.uav_xy, dtype=float)[:, None, :], (n, k, 2))
+        hd = np.broadcast_to(np.asarray(obs.uav_heading, dtype=float)[:, None], (n, k))
+        step = np.broadcast_to(np.asarray(m.step_km, dtype=float).reshape(-1, 1), (n, k))
+        acts = np.broadcast_to(np.arange(k)[None, :], (n, k))
+        if m.grid:
+            nxy, nh = kin.grid_step(xy, hd, acts, step, m.motion, m.allow_stay)
+        else:
+            nxy, nh = kin.step_pose(xy, hd, np.asarray(m.turns)[acts], step)
+        return np.asarray(nxy, dtype=float), np.asarray(nh, dtype=float)
+
     def _plan(self, obs: Observation) -> Decision:  # pragma: no cover - abstract
         raise NotImplementedError
 
 
-REGISTRY: dict[str, type[Planner]] = {}
+# The registry lives in :mod:`swarmsearch.planners.registry`; these names stay importable from
+# here (``from swarmsearch.planners.base import register``), looked up on first use so that this
+# module imports no planner and the registry module imports this one, not the reverse.
+_REGISTRY_NAMES = frozenset({
+    "REGISTRY", "register", "planner_names", "get_planner_class", "make_planner",
+    "validate_planner_tables",
+})
+
+if TYPE_CHECKING:
+    from .registry import (  # noqa: F401
+        REGISTRY,
+        get_planner_class,
+        make_planner,
+        planner_names,
+        register,
+        validate_planner_tables,
+    )
 
 
-def register(cls: type[Planner]) -> type[Planner]:
-    """Class decorator: add a planner to the registry under ``cls.name``."""
-    if not cls.name:
-        raise ValueError(f"{cls.__name__} has no name")
-    REGISTRY[cls.name] = cls
-    return cls
+def __getattr__(name: str) -> Any:
+    if name in _REGISTRY_NAMES:
+        from . import registry
 
-
-def planner_names() -> list[str]:
-    _load_builtin()
-    return sorted(REGISTRY)
-
-
-def get_planner_class(name: str) -> type[Planner]:
-    _load_builtin()
-    try:
-        return REGISTRY[name]
-    except KeyError:
-        raise ScenarioError(
-            "planner", [("planner", name, f"unknown planner; registered: {sorted(REGISTRY)}")]
-        ) from None
-
-
-def make_planner(
-    name: str,
-    scenario: Scenario,
-    model: SearchModel,
-    rng: np.random.Generator,
-    overrides: Mapping[str, Any] | None = None,
-) -> Planner:
-    """Build a registered planner from the scenario's ``[planners.<name>]`` table + overrides."""
-    cls = get_planner_class(name)
-    params = dict(scenario.planners.get(name, {}))
-    params.update(overrides or {})
-    return cls(model, params, scenario.planning, rng)
-
-
-def validate_planner_tables(scenario: Scenario) -> None:
-    """Check every ``[planners.X]`` table of a scenario: X registered, parameters valid."""
-    problems: list[tuple[str, Any, str]] = []
-    _load_builtin()
-    for name, table in scenario.planners.items():
-        if name not in REGISTRY:
-            problems.append(
-                (f"planners.{name}", table, f"unknown planner; registered: {sorted(REGISTRY)}")
-            )
-            continue
-        try:
-            REGISTRY[name].parse_params(table)
-        except ScenarioError as exc:
-            problems.extend(exc.problems)
-    if problems:
-        raise ScenarioError(scenario.name, problems)
-
-
-def _load_builtin() -> None:
-    """Import the modules that register the built-in planners (each module registers its own)."""
-    from . import aco, beam, bee_colony, classical, lookahead, pso  # noqa: F401
+        return getattr(registry, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
