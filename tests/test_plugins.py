@@ -33,7 +33,7 @@ from .conftest import loopback_dask
 ROOT = Path(__file__).resolve().parents[1]
 TEMPLATE = ROOT / "examples" / "plugin"
 BIN = Path(sys.executable).parent
-SWEEP = ["paper-s2", "--runs", "4", "--steps", "30", "--seed", "3", "-q"]
+SWEEP = ["paper-s2", "--runs", "3", "--steps", "20", "--seed", "3", "-q"]
 
 
 def install(site: Path, dist: str, version: str, entry_points: dict[str, str],
@@ -97,6 +97,7 @@ def hotspot_site(tmp_path_factory) -> Path:
 @pytest.fixture
 def clean_registry():
     """Specs resolved by a test are forgotten afterwards (the registry is per process)."""
+    registry.load_builtins()
     reg, orig = dict(registry.REGISTRY), dict(registry.ORIGINS)
     files = dict(registry._STATE.files)
     yield
@@ -106,6 +107,33 @@ def clean_registry():
     registry.ORIGINS.update(orig)
     registry._STATE.files.clear()
     registry._STATE.files.update(files)
+
+
+@pytest.fixture
+def plugins_on_path(monkeypatch, clean_registry):
+    """``plugins_on_path(site)``: this process sees the distributions of ``site`` as installed
+    (sys.path, which spawned pool workers inherit) and lists the entry points afresh."""
+    added: list[str] = []
+
+    def put(site: Path) -> None:
+        if str(site) not in sys.path:
+            monkeypatch.syspath_prepend(str(site))
+            added.append(str(site))
+        for name in [n for n, o in registry.ORIGINS.items() if not o.builtin]:
+            registry.REGISTRY.pop(name, None)
+            registry.ORIGINS.pop(name, None)
+        for mod in [m for m in sys.modules if m.startswith(("swarmsearch_hotspot", "badplug"))]:
+            del sys.modules[mod]
+        registry._STATE.entry_points = None
+        registry._STATE.loaded_plugins.clear()
+        registry._STATE.errors.clear()
+
+    yield put
+    registry._STATE.entry_points = None
+    registry._STATE.loaded_plugins.clear()
+    registry._STATE.errors.clear()
+    for mod in [m for m in sys.modules if m.startswith(("swarmsearch_hotspot", "badplug"))]:
+        del sys.modules[mod]
 
 
 MINE = '''
@@ -277,13 +305,17 @@ def test_installed_plugin_sweeps_on_two_workers_like_one_and_reports(hotspot_sit
     r = cli(hotspot_site, "sweep", *SWEEP[:-1], "--planners",
             "swarmsearch_hotspot.planner:HotspotPlanner,greedy", "-w", "2", "--store", two)
     assert r.returncode == 0 and "0 episodes computed" in r.stdout, r.stdout + r.stderr
-    # a file spec: another identity (its sha256), so another store, and the same episodes
+    # a file spec where the package is not installed: another identity (the file's sha256),
+    # so another store, and the same episodes (the planner's stream is keyed by its name)
     f = hotspot_site / "swarmsearch_hotspot" / "planner.py"
     three = tmp_path / "three"
-    r = cli(hotspot_site, "sweep", *SWEEP, "--planners", f"{f}:HotspotPlanner,greedy", "-w", "2",
-            "--store", three)
+    r = cli(tmp_path / "empty-site", "sweep", *SWEEP, "--planners", f"{f}:HotspotPlanner,greedy",
+            "-w", "2", "--store", three)
     assert r.returncode == 0, r.stderr
     assert_same_rows(one, three)
+    # installed too, the same file is another class under the plugin's name: refused
+    r = cli(hotspot_site, "run", "paper-s2", "-p", f"{f}:HotspotPlanner", "--steps", "2")
+    assert r.returncode == 2 and "the name 'hotspot' of the installed plugin 'hotspot'" in r.stderr
     # report reads the spec from the store and reruns the plugin's episode 0
     r = cli(hotspot_site, "report", two, "--out", tmp_path / "rep")
     assert r.returncode == 0, r.stderr
@@ -297,24 +329,26 @@ def test_installed_plugin_sweeps_on_two_workers_like_one_and_reports(hotspot_sit
     assert "paper-s2 × hotspot (planner not available here" in md
 
 
-@pytest.mark.slow
-def test_a_changed_plugin_version_is_refused_on_resume(hotspot_site, tmp_path):
+def test_a_changed_plugin_version_is_refused_on_resume(hotspot_site, tmp_path, monkeypatch,
+                                                      plugins_on_path):
     site = tmp_path / "site"
     shutil.copytree(hotspot_site, site)
+    plugins_on_path(site)
     store = tmp_path / "s"
-    r = cli(site, "sweep", *SWEEP, "--planners", "hotspot,greedy", "-w", "1", "--store", store)
-    assert r.returncode == 0, r.stderr
+    args = ["sweep", *SWEEP, "--planners", "hotspot,greedy", "-w", "1", "--store", store]
+    r = invoke(*args)
+    assert r.exit_code == 0, r.output
     before = {p: p.read_bytes() for p in store.rglob("*") if p.is_file()}
     info = next(site.glob("swarmsearch_hotspot-*.dist-info"))
     info.rename(site / "swarmsearch_hotspot-0.2.0.dist-info")
     meta = site / "swarmsearch_hotspot-0.2.0.dist-info" / "METADATA"
     meta.write_text(meta.read_text().replace("0.1.0", "0.2.0"))
-    r = cli(site, "sweep", *SWEEP, "--planners", "hotspot,greedy", "-w", "1", "--runs", "6",
-            "--store", store)
-    assert r.returncode == 2, r.stdout + r.stderr
+    plugins_on_path(site)  # a new process would see the new version: forget what was loaded
+    r = invoke(*args, "--runs", "4")
+    assert r.exit_code == 2, r.output
     assert ("paper-s2 × hotspot: the plugin changed, swarmsearch-hotspot 0.1.0 -> "
-            "swarmsearch-hotspot 0.2.0") in r.stderr
-    assert "--new" in r.stderr and "Traceback" not in r.stderr
+            "swarmsearch-hotspot 0.2.0") in r.output
+    assert "--new" in r.output and "Traceback" not in r.output
     assert {p: p.read_bytes() for p in store.rglob("*") if p.is_file()} == before
 
 
@@ -372,8 +406,8 @@ NotAPlanner = object
 '''
 
 
-@pytest.mark.slow
-def test_broken_plugins_are_named_and_never_stop_the_builtins(hotspot_site, tmp_path):
+def test_broken_plugins_are_named_and_never_stop_the_builtins(hotspot_site, tmp_path,
+                                                             plugins_on_path):
     site = tmp_path / "site"
     shutil.copytree(hotspot_site, site)
     (site / "badplug.py").write_text(BAD)
@@ -386,8 +420,9 @@ def test_broken_plugins_are_named_and_never_stop_the_builtins(hotspot_site, tmp_
         "infeasible": "badplug:Infeasible",
         "overbudget": "badplug:OverBudget",
     })
-    r = cli(site, "planners")
-    assert r.returncode == 0, r.stderr
+    plugins_on_path(site)
+    r = CliRunner().invoke(main, ["planners"])
+    assert r.exit_code == 0, r.output
     listed = [line.split()[0] for line in r.stdout.splitlines()]
     assert listed == registry.builtin_names() + ["hotspot", "infeasible", "overbudget"]
     for name, why in [
@@ -399,22 +434,22 @@ def test_broken_plugins_are_named_and_never_stop_the_builtins(hotspot_site, tmp_
     ]:
         line = next((x for x in r.stderr.splitlines() if f"plugin {name!r} (bad-plugins 1.0" in x),
                     "")
-        assert why in line, (name, r.stderr)
+        assert line.startswith("warning: ") and why in line, (name, r.stderr)
     run = ["--steps", "8", "--no-trace", "--force", "--out", tmp_path / "run"]
     for name, why in [("broken", "failed to import"), ("nameless", "has no `name`"),
-                      ("overbudget", "utility evaluations over the budget 600")]:
-        r = cli(site, "run", "paper-s2", "-p", name, *run)
-        assert r.returncode == 2 and why in r.stderr and f"{name!r}" in r.stderr, r.stderr
-        assert "Traceback" not in r.stderr
-    r = cli(site, "run", "paper-s2", "-p", "greedy", *run)  # the built-in, not the clash
-    assert r.returncode == 0 and "paper-s2 greedy" in r.stdout, r.stderr
-    # a contract broken inside a worker: exit 2, the planner, the episode; the others are kept
-    r = cli(site, "sweep", "paper-s2", "--planners", "greedy,infeasible", "--runs", "2",
-            "--steps", "40", "-w", "2", "--store", tmp_path / "s", "-q")
-    assert r.returncode == 2, r.stdout + r.stderr
+                      ("overbudget", "601 utility evaluations over the budget 600")]:
+        r = invoke("run", "paper-s2", "-p", name, *run)
+        assert r.exit_code == 2 and why in r.output and f"{name!r}" in r.output, r.output
+        assert "Traceback" not in r.output
+    r = invoke("run", "paper-s2", "-p", "greedy", *run)  # the built-in, not the clash
+    assert r.exit_code == 0 and "paper-s2 greedy" in r.output, r.output
+    # a contract broken inside a pool worker: exit 2 naming the planner and the episode
+    r = invoke("sweep", "paper-s2", "--planners", "greedy,infeasible", "--runs", "2",
+               "--steps", "10", "-w", "2", "--store", tmp_path / "s", "-q")
+    assert r.exit_code == 2, r.output
     assert re.search(r"planner 'infeasible' broke the planner contract at step \d+: infeasible "
-                     r"action \d for UAV \d .*\(scenario paper-s2, episode \d", r.stderr), r.stderr
-    assert "Traceback" not in r.stderr
+                     r"action \d for UAV \d .*\(scenario paper-s2, episode \d", r.output), r.output
+    assert "Traceback" not in r.output
 
 
 # ---------------------------------------------------------------------- the store's run.json

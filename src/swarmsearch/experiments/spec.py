@@ -331,7 +331,8 @@ def describe_differences(stored: Mapping[str, Any], new: SweepSpec, limit: int =
             out.append(f"{key[0]} × {key[1]}: in the store but not asked for")
         elif _plugin_identity(old_cells[key]) != new_cells[key].identity:
             out.append(
-                f"{key[0]} × {key[1]}: the plugin changed, {describe_plugin(old_cells[key])} -> "
+                f"{key[0]} × {key[1]}: the plugin changed, "
+                f"{describe_plugin(old_cells[key].get('plugin'))} -> "
                 f"{describe_plugin(new_cells[key].plugin)}; its stored episodes were flown by "
                 "the old one"
             )
