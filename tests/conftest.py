@@ -89,10 +89,13 @@ def loopback_dask(d: Path, env: Mapping[str, str] | None = None, workers: int = 
              "--scheduler-file", str(sched_file)],
             cwd=d, start_new_session=True, stdout=log, stderr=subprocess.STDOUT, env=env))
         deadline = time.monotonic() + 60
-        while not sched_file.exists() and time.monotonic() < deadline:
-            time.sleep(0.1)
-        assert sched_file.exists(), (d / "dask.log").read_text()
-        address = json.loads(sched_file.read_text())["address"]
+        address = None
+        while address is None and time.monotonic() < deadline:
+            try:  # the scheduler may not have finished writing it
+                address = json.loads(sched_file.read_text())["address"]
+            except (OSError, ValueError, KeyError):
+                time.sleep(0.1)
+        assert address is not None, (d / "dask.log").read_text()
         assert address.startswith("tcp://127.0.0.1:")
         procs.append(subprocess.Popen(
             [str(dask), "worker", address, "--nworkers", str(workers), "--nthreads", "1",

@@ -468,3 +468,32 @@ def test_a_run_json_that_is_not_utf8_exits_2_naming_the_file(tmp_path):
         assert "--new" in r.output and "Traceback" not in r.output
         assert run.read_bytes() == bad
     assert not (tmp_path / "rep").exists()
+
+
+@pytest.mark.slow
+def test_the_template_passes_its_own_tests(hotspot_site, tmp_path):
+    r = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
+                        "-p", "no:xdist", str(TEMPLATE / "tests")], env=env_with(hotspot_site),
+                       cwd=tmp_path, capture_output=True, text=True, timeout=1200)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert re.search(r"\b\d+ passed\b", r.stdout) and "failed" not in r.stdout
+
+
+@pytest.mark.slow
+def test_reproduce_and_bench_take_a_spec(tmp_path, clean_registry):
+    f = tmp_path / "mine.py"
+    f.write_text(MINE)
+    out = tmp_path / "rep"
+    r = invoke("reproduce", "--runs", "2", "--s3-runs", "1", "--steps", "8", "-w", "1", "-q",
+               "--planners", f"{f}:Mine,greedy", "--out", out)
+    assert r.exit_code == 0, r.output
+    st = open_store(out / "store")
+    assert st.spec.planners_of("paper-s2") == ["mine-test", "greedy"]
+    assert st.spec.cell("paper-s2", "mine-test").spec == f"{f}:Mine"
+    md = (out / "report.md").read_text()
+    assert "`mine-test` (sha256 " in md and "Not rerun" not in md
+    r = invoke("bench", "--json", "-p", f"{f}:Mine", "--decisions", "3",
+               "--reference-decisions", "0", "--no-simulator", "--no-scaling")
+    assert r.exit_code == 0, r.output
+    rep = json.loads(r.output)
+    assert [p["planner"] for p in rep["results"]] == ["mine-test"]
