@@ -33,7 +33,9 @@ from .conftest import loopback_dask
 ROOT = Path(__file__).resolve().parents[1]
 TEMPLATE = ROOT / "examples" / "plugin"
 BIN = Path(sys.executable).parent
-SWEEP = ["paper-s2", "--runs", "3", "--steps", "20", "--seed", "3", "-q"]
+SWEEP = ["paper-s2", "--runs", "3", "--steps", "20", "--seed", "3",
+         "--set", "planners.hotspot.explore=0.25", "-q"]
+"""Every sweep of a plugin here: hotspot draws from its random stream (explore)."""
 
 
 def install(site: Path, dist: str, version: str, entry_points: dict[str, str],
@@ -137,16 +139,18 @@ def plugins_on_path(monkeypatch, clean_registry):
 
 
 MINE = '''
+from typing import Literal
+
 import numpy as np
 from swarmsearch.planners import Decision, Planner, PlannerParams
 
 
 class MineParams(PlannerParams):
-    turn: int = 0
+    pick: Literal["random", "first"] = "random"
 
 
 class Mine(Planner):
-    """First feasible action from the end `turn` picks (0: lowest index)."""
+    """A feasible action per UAV: drawn from self.rng, or the lowest index."""
     name = "mine-test"
     Params = MineParams
 
@@ -155,7 +159,7 @@ class Mine(Planner):
         for i, f in enumerate(obs.feasible):
             ok = np.flatnonzero(f)
             if ok.size:
-                out[i] = ok[-1] if self.params.turn else ok[0]
+                out[i] = ok[0] if self.params.pick == "first" else self.rng.choice(ok)
         return Decision(out)
 '''
 
@@ -204,9 +208,11 @@ def test_a_file_spec_runs_everywhere_a_name_does(tmp_path, clean_registry):
     b = swarmsearch.run_episode(sc, "mine-test", seed=2)
     assert a.planner == "mine-test" and np.array_equal(a.sim.uav_xy, b.sim.uav_xy)
     # its [planners.<name>] table applies (resolved above, so the name is registered)
-    c = swarmsearch.run_episode(sc.with_updates(**{"planners.mine-test": {"turn": 1}}), spec,
-                                seed=2)
+    c = swarmsearch.run_episode(sc.with_updates(**{"planners.mine-test": {"pick": "first"}}),
+                                spec, seed=2)
     assert not np.array_equal(a.sim.uav_xy, c.sim.uav_xy)
+    d = swarmsearch.run_episode(sc, spec, seed=3)  # it does draw from its stream
+    assert not np.array_equal(a.sim.uav_xy, d.sim.uav_xy)
     # plan() on a map of one's own
     p = np.full((20, 20), 0.01)
     res = swarmsearch.plan(p, [[3.0, 3.0], [5.0, 3.0]], [90, 90], planner=spec, seed=0)

@@ -66,24 +66,31 @@ def test_it_sees_the_env_observation_and_flies_the_env_episode():
 
 
 def test_known_actions_are_repaired_as_the_simulator_repairs_them():
-    sc = load_scenario("paper-s2").with_updates(steps=60)
+    sc = load_scenario("paper-s2").with_updates(steps=80)
+    SEEN.clear()
     sim = Simulator(sc, 1, 0, record=False)
-    pl = build_planner(sc, f"{__name__}:Straight", 1, 0, sim=sim)
-    repaired = expected = 0
+    pl = build_planner(sc, f"{__name__}:Looking", 1, 0, sim=sim)
+    repaired = expected = nearest_not_first = 0
     for _ in range(sim.steps):
         obs = sim.observe()
+        n_seen = len(SEEN)
         dec = pl.plan(obs)  # the base class checks feasibility: a repair it missed would raise
-        for i in np.flatnonzero(obs.uav_alive):
-            f = obs.feasible[i]
-            if f.any() and not f[1]:
+        asked = [looking(o) for o in SEEN[n_seen:]]  # what the policy said, UAV by UAV
+        del SEEN[n_seen:]
+        for k, i in enumerate(np.flatnonzero(obs.uav_alive)):
+            ok = np.flatnonzero(obs.feasible[i])
+            if ok.size and asked[k] not in ok:
                 expected += 1
-                assert f[dec.actions[i]] and dec.actions[i] in (0, 2)  # a neighbouring turn
+                want = ok[np.argmin(np.abs(ok - asked[k]))]  # the nearest feasible index
+                assert dec.actions[i] == want
+                nearest_not_first += int(want != ok[0])
             else:
-                assert dec.actions[i] == 1
+                assert dec.actions[i] == asked[k]
         repaired += dec.extras["repaired"]
         sim.step(dec.actions)
-    assert repaired == expected > 0  # flying straight runs into the airspace's edge
-    env = fly_env(sc, 1, 0, lambda obs: 1)  # the env repairs the raw action itself
+    assert repaired == expected > 0
+    assert nearest_not_first > 0  # the case where "nearest" is not just "first feasible"
+    env = fly_env(sc, 1, 0, looking)  # the env hands the raw actions to the simulator
     assert np.array_equal(env.sim.uav_xy, sim.uav_xy)
 
 
