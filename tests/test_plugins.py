@@ -503,3 +503,32 @@ def test_reproduce_and_bench_take_a_spec(tmp_path, clean_registry):
     assert r.exit_code == 0, r.output
     rep = json.loads(r.output)
     assert [p["planner"] for p in rep["results"]] == ["mine-test"]
+
+
+@pytest.mark.parametrize("motion", [{}, {"fleet.motion": "grid4", "fleet.allow_stay": True},
+                                    {"fleet.motion": "grid8"}])
+def test_successors_are_where_the_simulator_goes(motion):
+    from swarmsearch.core.sim import Simulator
+    from swarmsearch.runner import build_planner
+
+    sc = swarmsearch.load_scenario("paper-s2").with_updates(**motion)
+    sim = Simulator(sc, 0, 0, record=False)
+    for _ in range(3):  # off the start, with headings of every kind
+        sim.step(np.array([np.flatnonzero(f)[-1] for f in sim.feasible()]))
+    pl = build_planner(sc, "greedy", 0, 0, sim=sim)
+    obs = sim.observe()
+    xy, heading = pl.successors(obs)
+    k = pl.model.n_actions
+    assert xy.shape == (pl.model.n_uavs, k, 2) and heading.shape == (pl.model.n_uavs, k)
+    checked = 0
+    for a in range(k):
+        if not obs.feasible[:, a].all():
+            continue
+        nxt = Simulator(sc, 0, 0, record=False)
+        for _ in range(3):
+            nxt.step(np.array([np.flatnonzero(f)[-1] for f in nxt.feasible()]))
+        nxt.step(np.full(pl.model.n_uavs, a))
+        assert np.allclose(nxt.uav_xy, xy[:, a]), (motion, a)
+        assert np.allclose(np.cos(nxt.uav_heading), np.cos(heading[:, a]))
+        checked += 1
+    assert checked >= 2
