@@ -40,7 +40,6 @@ def run_examples(spec: SweepSpec, steps: pd.DataFrame, out: Path, colours: Mappi
               figs: dict[str, str]) -> Examples:
     from ...core.sim import Simulator
     from ...io import trace_arrays
-    from ...planners import planner_names
     from ...runner import run_episode
     from .. import figures as F
 
@@ -62,12 +61,12 @@ def run_examples(spec: SweepSpec, steps: pd.DataFrame, out: Path, colours: Mappi
                                       sim.targets.xy, sim.targets.cls,
                                       f"prior TPM, episode 0 — {', '.join(names)}"))
         figs[f"prior:prior {', '.join(names)}"] = rel
-    registered = set(planner_names())
     for name, sc in spec.scenarios.items():
         traces = {}
         for p in spec.planners_of(name):
-            if p not in registered:
-                ex.skipped.append(f"{name} × {p} (planner not registered)")
+            why = spec.cell(name, p).unavailable()  # resolves the stored spec (a plugin too)
+            if why:
+                ex.skipped.append(f"{name} × {p} ({why})")
                 continue
             try:
                 res = run_episode(sc, p, seed=spec.seed, episode=0, record=True)

@@ -11,7 +11,7 @@ import numpy as np
 from ...config import CLASSES, ScenarioError, builtin_names, load_scenario
 from .. import paper as P
 from .. import stats
-from ..spec import SweepSpec, safe_name
+from ..spec import SweepSpec, describe_plugin, safe_name
 from ..store import StoreStatus
 from .figures import Examples
 from .tables import (
@@ -387,6 +387,11 @@ def render_markdown(
     if bound:
         L.append(f"`{'`, `'.join(bound)}` sees the true targets: it is a bound, never a "
                  "contestant, and is left out of the significance tests.")
+        L.append("")
+    plugins = {c.planner: describe_plugin(c.plugin) for c in spec.cells if c.plugin}
+    if plugins:
+        L.append("Planners from outside swarmsearch (docs/plugins.md): " + ", ".join(
+            f"`{p}` ({w})" for p, w in plugins.items()) + ".")
         L.append("")
     missing = [p for p in P.PLANNER_LABELS if p not in order]
     if missing:
