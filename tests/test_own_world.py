@@ -200,8 +200,10 @@ def test_belief_map_refuses_bad_input():
         swarmsearch.BeliefMap(np.zeros((5, 5))).update([[9, 0]], [1])
     with pytest.raises(ValueError, match="readings must be 1"):
         swarmsearch.BeliefMap(np.zeros((5, 5))).update([[1, 1]], [2])
-    with pytest.raises(ValueError, match="prior values must be probabilities"):
+    with pytest.raises(ValueError, match=r"prior\[0, 0\] = 2 is above 1.*above_one='spread'"):
         swarmsearch.BeliefMap(np.full((5, 5), 2.0))
+    with pytest.raises(ValueError, match="prior values must be finite and >= 0"):
+        swarmsearch.BeliefMap(np.full((5, 5), -0.1))
     with pytest.raises(ValueError, match="pd must exceed pf"):
         swarmsearch.BeliefMap(np.zeros((5, 5)), pd=0.1, pf=0.2)
 

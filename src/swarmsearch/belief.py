@@ -5,7 +5,10 @@ the motion prediction of ``tpm.prediction`` (:func:`~swarmsearch.core.tpm.predic
 :func:`~swarmsearch.core.tpm.predict_headings`, :func:`~swarmsearch.core.tpm.predict_paper`) and
 the Bayes update of ``tpm.update`` (eq 7 / eq 11 cell by cell, or the exclusive update;
 :func:`~swarmsearch.core.sensing.bayes_update_sparse`) — so a loop around a simulator of your
-own is: observe → ``update`` → :func:`swarmsearch.plan` → act → ``predict``.
+own is: observe → ``update`` → :func:`swarmsearch.plan` → act → ``predict``.  A known current
+(``drift_kmh``), a known number of targets (:meth:`BeliefMap.set_expected_count`,
+:meth:`BeliefMap.remove_target`), priors above one per cell (``above_one="spread"``) and
+look-ahead without mutation (:meth:`BeliefMap.copy`, :meth:`BeliefMap.predicted`): docs/api.md.
 
 >>> import numpy as np, swarmsearch
 >>> belief = swarmsearch.BeliefMap(np.full((20, 20), 0.01), pd=0.9, pf=0.05, diffusion=0.1)
@@ -17,6 +20,7 @@ np.float64(0.154)
 
 from __future__ import annotations
 
+import copy as _copy
 import math
 from collections.abc import Sequence
 from typing import Any
@@ -26,14 +30,35 @@ import numpy as np
 from .core import sensing
 from .core.tpm import (
     diffusion_rate,
+    drift_cells,
     heading_courant,
     predict_diffusion,
     predict_headings,
     predict_paper,
+    shift_drift,
+    spread_excess,
 )
 
 PREDICTIONS = ("diffusion", "headings", "paper", "none")
 UPDATES = ("independent", "exclusive")
+ABOVE_ONE = ("refuse", "spread")
+
+
+def _number(name: str, v: Any, lo: float, *, open_lo: bool = False) -> float:
+    ok = isinstance(v, int | float | np.integer | np.floating) and not isinstance(v, bool)
+    if not ok or not math.isfinite(float(v)) or (float(v) <= lo if open_lo else float(v) < lo):
+        raise ValueError(f"{name} must be a number {'>' if open_lo else '>='} {lo:g}, got {v!r}")
+    return float(v)
+
+
+def _velocity(name: str, v: Any) -> tuple[float, float]:
+    try:
+        a = np.asarray(v, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        a = np.zeros(0)
+    if a.shape != (2,) or not np.isfinite(a).all():
+        raise ValueError(f"{name} must be (vx, vy) km/h (east, north), got {v!r}")
+    return float(a[0]), float(a[1])
 
 
 def _prob(name: str, v: Any, c: int) -> np.ndarray:
@@ -65,6 +90,15 @@ class BeliefMap:
             unsensed cells decay, p ← tau1·p) or ``none`` (static targets).
         diffusion: the share that moves per step; or give ``target_speed_kmh`` and ``dt_s``
             (with ``cell_km``) and it is (4/π)·v·dt/cell, as the simulator derives it.
+        dt_s, cell_km: the step length (s) and the cell size (km); ``dt_s`` may be given on its
+            own (a known drift needs it, the diffusion share does not).
+        drift_kmh: a known current that carries every target, on top of ``prediction``: (vx,
+            vy) km/h (east, north) every step, a [T, 2] array (row t for the t-th
+            :meth:`predict`), or a callable ``f(step) -> (vx, vy)`` (step 0, 1, ...).  Needs
+            ``dt_s``; :meth:`predict`'s own ``drift_kmh=`` overrides it for one step.
+        above_one: a prior value above 1 (an expected count per cell, not a probability):
+            ``refuse`` (the default) or ``spread`` (cap at 1, the excess to the nearest cells
+            below 1: :func:`~swarmsearch.core.tpm.spread_excess`, docs/api.md).
         tau1: eq 6's decay for ``prediction="paper"``.
         update: ``independent`` (default: eq 7 / 11, each read cell on its own) or
             ``exclusive`` (the simulator's default: at most one target per block of
@@ -73,6 +107,9 @@ class BeliefMap:
 
     Attributes:
         layers: [C, nx, ny] the current map.  map: the same, [nx, ny] for a single layer.
+        steps: the predictions made so far (the index of the next step's drift).
+        expected_count: [C] the known number of targets per layer (NaN: not known), set by
+            :meth:`set_expected_count` and lowered by :meth:`remove_target`.
     """
 
     def __init__(
@@ -90,6 +127,8 @@ class BeliefMap:
         heading_bins: int = 8,
         update: str = "independent",
         exclusion_cells: int = 1,
+        drift_kmh: Any = None,
+        above_one: str = "refuse",
     ) -> None:
         try:
             p = np.array(prior, dtype=float)
@@ -101,8 +140,20 @@ class BeliefMap:
             p = p[None]
         if p.ndim != 3 or p.shape[1] < 1 or p.shape[2] < 1:
             raise ValueError(f"prior must be [nx, ny] or [C, nx, ny], got shape {np.shape(prior)}")
-        if not np.isfinite(p).all() or p.min() < 0 or p.max() > 1:
-            raise ValueError("prior values must be probabilities in [0, 1]")
+        if above_one not in ABOVE_ONE:
+            raise ValueError(f"above_one must be one of {', '.join(ABOVE_ONE)}, got {above_one!r}")
+        if not np.isfinite(p).all() or p.min() < 0:
+            raise ValueError("prior values must be finite and >= 0 (probabilities per cell)")
+        if p.max() > 1:
+            if above_one == "refuse":
+                at = np.unravel_index(int(np.argmax(p)), p.shape)
+                where = [int(i) for i in (at[1:] if self._single else at)]
+                raise ValueError(
+                    f"prior{where} = {p.max():g} is above 1: a cell's probability of holding a "
+                    "target is at most 1; for expected counts per cell (e.g. a density times "
+                    "the number of targets) pass above_one='spread' (docs/api.md, 'Priors "
+                    "above one per cell')")
+            p = spread_excess(p)
         c = p.shape[0]
         self.pd = _prob("pd", pd, c)
         self.pf = _prob("pf", pf, c)
@@ -114,13 +165,15 @@ class BeliefMap:
                              f"{prediction!r}")
         if not (isinstance(cell_km, int | float) and math.isfinite(cell_km) and cell_km > 0):
             raise ValueError(f"cell_km must be a number > 0 km, got {cell_km!r}")
+        if dt_s is not None:
+            dt_s = _number("dt_s", dt_s, 0.0)
+        if target_speed_kmh is not None:
+            target_speed_kmh = _number("target_speed_kmh", target_speed_kmh, 0.0)
+            if dt_s is None:
+                raise ValueError("target_speed_kmh needs dt_s, the step length in seconds "
+                                 "(or give diffusion= directly)")
         if diffusion is None:
-            if target_speed_kmh is not None or dt_s is not None:
-                if target_speed_kmh is None or dt_s is None:
-                    raise ValueError("give target_speed_kmh and dt_s together (or diffusion=)")
-                for name, v in (("target_speed_kmh", target_speed_kmh), ("dt_s", dt_s)):
-                    if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
-                        raise ValueError(f"{name} must be a number >= 0, got {v!r}")
+            if target_speed_kmh is not None and dt_s is not None:
                 diffusion = diffusion_rate(float(target_speed_kmh), float(dt_s), cell_km)
             else:
                 diffusion = 0.0
@@ -141,6 +194,25 @@ class BeliefMap:
             self._courant = heading_courant(float(target_speed_kmh), float(dt_s), float(cell_km),
                                             heading_bins)
             self._headings = np.repeat(p[:, None] / heading_bins, heading_bins, axis=1)
+        self._drift: Any = None
+        if drift_kmh is not None:
+            if dt_s is None:
+                raise ValueError("drift_kmh needs dt_s, the step length in seconds (a drift "
+                                 "in km/h moves v·dt_s/3600/cell_km cells a step)")
+            if callable(drift_kmh):
+                self._drift = drift_kmh
+            else:
+                a = np.asarray(drift_kmh, dtype=float) if not isinstance(drift_kmh, str) \
+                    else np.zeros(0)
+                if a.ndim == 2 and a.shape[1] == 2 and a.shape[0] >= 1:
+                    if not np.isfinite(a).all():
+                        raise ValueError("drift_kmh must hold finite velocities km/h")
+                    self._drift = a.copy()
+                else:
+                    self._drift = _velocity("drift_kmh", drift_kmh)
+        self.dt_s = dt_s
+        self.steps = 0
+        self.expected_count = np.full(c, np.nan)
         self.exclusion = exclusion_cells if update == "exclusive" else 0
         self.prediction = prediction
         self.diffusion = float(diffusion)
@@ -165,15 +237,22 @@ class BeliefMap:
         return sensing.cell_of(np.asarray(xy, dtype=float), self.cell_km, nx, ny)
 
     # ------------------------------------------------------------------ the two steps
-    def predict(self, sensed: Any = None) -> BeliefMap:
+    def predict(self, sensed: Any = None, *, drift_kmh: Any = None) -> BeliefMap:
         """Move the map one step forward in time (the targets move).
 
         ``diffusion``: :func:`~swarmsearch.core.tpm.predict_diffusion`.  ``headings``:
         :func:`~swarmsearch.core.tpm.predict_headings` (the per-heading shares are kept between
         calls, and follow any change you make to ``layers``).  ``paper`` (eq 6): cells
         not in ``sensed`` (the [R, 2] cells about to be read this step, or a [C, nx, ny] mask)
-        decay by tau1.  ``none``: unchanged.  Returns ``self``.
+        decay by tau1.  ``none``: unchanged.
+
+        Then a known drift (``drift_kmh`` here, (vx, vy) km/h for this step, else the
+        constructor's) carries the whole map v·dt_s/3600/cell_km cells
+        (:func:`~swarmsearch.core.tpm.shift_drift`: whole cells, then a linear share of the
+        fraction; the edge keeps what would leave; cells pushed above 1 are spread,
+        :func:`~swarmsearch.core.tpm.spread_excess`).  Returns ``self``.
         """
+        drift = self._drift_of(self.steps, drift_kmh)
         if self.prediction == "diffusion":
             self.layers = predict_diffusion(self.layers, self.diffusion)
         elif self.prediction == "headings":
@@ -189,7 +268,40 @@ class BeliefMap:
                     cells = self._cells("sensed", s)
                     mask[:, cells[:, 0], cells[:, 1]] = True
             self.layers = predict_paper(self.layers, mask, self.tau1)
+        if drift is not None and drift != (0.0, 0.0):
+            assert self.dt_s is not None
+            sx, sy = drift_cells(drift[0], drift[1], self.dt_s, self.cell_km)
+            self.layers = shift_drift(self.layers, sx, sy)
+            if self._headings is not None:
+                self._headings = shift_drift(self._headings, sx, sy)
+            if self.layers.max() > 1.0:
+                self.layers = spread_excess(self.layers)
+        self.steps += 1
         return self
+
+    def _drift_of(self, step: int, given: Any) -> tuple[float, float] | None:
+        """The drift (vx, vy) km/h of prediction number ``step``, or None."""
+        if given is not None:
+            if self.dt_s is None:
+                raise ValueError("drift_kmh needs dt_s: give BeliefMap(..., dt_s=) the step "
+                                 "length in seconds")
+            return _velocity("drift_kmh", given)
+        d = self._drift
+        if d is None:
+            return None
+        if callable(d):
+            try:
+                v = d(step)
+            except Exception as exc:  # the user's callback: name it and the step
+                raise ValueError(f"drift_kmh({step}) raised {type(exc).__name__}: {exc}") \
+                    from exc
+            return _velocity(f"drift_kmh({step})", v)
+        if isinstance(d, np.ndarray):
+            if step >= d.shape[0]:
+                raise ValueError(f"drift_kmh holds {d.shape[0]} steps; this is prediction "
+                                 f"{step} (counted from 0): give a longer array or a callable")
+            return float(d[step, 0]), float(d[step, 1])
+        return tuple(d)  # type: ignore[return-value]
 
     def update(self, cells: Any, readings: Any) -> BeliefMap:
         """Bayes update on the step's readings (eq 7 for a detection, eq 11 for none; with
@@ -227,7 +339,114 @@ class BeliefMap:
             self.layers, cl[None], r[None].astype(np.int8), self.pd, self.pf, self._powers,
             exclusion=self.exclusion,
         )
+        for k in np.flatnonzero(np.isfinite(self.expected_count)):
+            read = np.zeros(self.shape, dtype=bool)
+            rows = r[:, k] >= 0
+            read[cl[rows, 0], cl[rows, 1]] = True
+            self._hold_count(int(k), keep=read)
         return self
+
+    # ------------------------------------------------------------------ known targets
+    def set_expected_count(self, n: Any, cls: int | None = None) -> BeliefMap:
+        """Declare the number of targets a layer holds, and scale the layer to it.
+
+        The layer is multiplied by n / its sum, and cells then above 1 are spread
+        (:func:`~swarmsearch.core.tpm.spread_excess`).  From then on the count is kept: after
+        each :meth:`update` the cells read keep their posterior and the cells not read are
+        scaled so the layer sums to n again (for one target and one read cell, exactly Bayes'
+        rule for a single target); :meth:`remove_target` lowers it by one.  ``n=None``
+        forgets the count.
+
+        Args:
+            n: the expected number of targets (a number >= 0, at most the cells of the map).
+            cls: the layer (default: every layer with one map, else it must be given).
+
+        Returns ``self``.
+        """
+        ks = self._layers_of("set_expected_count", cls)
+        if n is None:
+            self.expected_count[ks] = np.nan
+            return self
+        v = _number("n", n, 0.0)
+        nx, ny = self.shape
+        if v > nx * ny:
+            raise ValueError(f"n = {v:g} targets do not fit on the {nx} x {ny} map (at most "
+                             "one per cell)")
+        for k in ks:
+            tot = float(self.layers[k].sum())
+            if tot <= 0.0 and v > 0.0:
+                raise ValueError(f"layer {k} is empty (sums to 0): there is nothing to scale to "
+                                 f"n = {v:g} targets; set its layers first")
+            self.layers[k] = spread_excess(self.layers[k] * (v / tot if tot > 0 else 0.0))
+            self.expected_count[k] = v
+        return self
+
+    def remove_target(self, cell: Any = None, cls: int = 0, *, xy: Any = None) -> BeliefMap:
+        """A target of layer ``cls`` is found at ``cell`` (m, n), or at ``xy`` km: take it out.
+
+        The cell is emptied (p = 0: at most one target per cell).  With a known count
+        (:meth:`set_expected_count`) the count drops by one and the other cells are scaled to
+        sum to the targets left (then spread if any is above 1); with none, the other cells are
+        left as they are (nothing says how many targets they hold).  Returns ``self``.
+        """
+        if (cell is None) == (xy is None):
+            raise ValueError("remove_target needs the cell (m, n) or xy=(x, y) km, one of them")
+        if xy is not None:
+            c = self.cells_at(np.asarray(xy, dtype=float).reshape(2))
+            if (c < 0).any():
+                raise ValueError(f"xy = {list(np.asarray(xy).reshape(-1))} km is off the map")
+        else:
+            c = self._cells("cell", np.asarray(cell))[0]
+        (k,) = self._layers_of("remove_target", cls)
+        m, q = int(c[0]), int(c[1])
+        self.layers[k, m, q] = 0.0
+        if np.isfinite(self.expected_count[k]):
+            self.expected_count[k] = max(self.expected_count[k] - 1.0, 0.0)
+            keep = np.zeros(self.shape, dtype=bool)
+            keep[m, q] = True
+            self._hold_count(k, keep=keep)
+        return self
+
+    def _hold_count(self, k: int, keep: np.ndarray) -> None:
+        """Scale layer k's cells outside ``keep`` so the layer sums to its known count."""
+        lay = self.layers[k]
+        fixed = float(lay[keep].sum())
+        rest = float(lay[~keep].sum())
+        want = float(self.expected_count[k]) - fixed
+        if rest > 0.0:
+            lay[~keep] *= max(want, 0.0) / rest
+        if lay.max() > 1.0:
+            self.layers[k] = spread_excess(lay)
+
+    def _layers_of(self, what: str, cls: int | None) -> list[int]:
+        c = self.layers.shape[0]
+        if cls is None:
+            if c == 1:
+                return [0]
+            raise ValueError(f"{what}: the map has {c} layers: give cls= (0..{c - 1})")
+        if isinstance(cls, bool) or not isinstance(cls, int | np.integer) or not 0 <= cls < c:
+            raise ValueError(f"cls must be a layer index 0..{c - 1}, got {cls!r}")
+        return [int(cls)]
+
+    # ------------------------------------------------------------------ look-ahead
+    def copy(self) -> BeliefMap:
+        """An independent copy (the layers, heading shares, counts and step counter): predict or
+        update it without touching this belief."""
+        return _copy.deepcopy(self)
+
+    def predicted(self, steps: int = 1, sensed: Any = None, *, drift_kmh: Any = None) \
+            -> np.ndarray:
+        """The map ``steps`` predictions ahead (as :attr:`map`), this belief left unchanged.
+
+        Each step is :meth:`predict` on a copy (with ``sensed`` and ``drift_kmh`` for every
+        step); a drift array or callable is read from this belief's step on.
+        """
+        if isinstance(steps, bool) or not isinstance(steps, int | np.integer) or steps < 0:
+            raise ValueError(f"steps must be an integer >= 0, got {steps!r}")
+        b = self.copy()
+        for _ in range(int(steps)):
+            b.predict(sensed, drift_kmh=drift_kmh)
+        return b.map
 
     def _cells(self, name: str, a: np.ndarray) -> np.ndarray:
         nx, ny = self.shape

@@ -120,6 +120,104 @@ def predict_headings(p: np.ndarray, layers: np.ndarray, courant: np.ndarray) -> 
     return np.minimum(out, 1.0)
 
 
+def drift_cells(vx_kmh: float, vy_kmh: float, dt_s: float, cell_km: float) -> tuple[float, float]:
+    """The cells a known current of (vx, vy) km/h carries a target in one step of ``dt_s``:
+    (vx, vy)·dt/3600/cell (x east, y north)."""
+    f = dt_s / 3600.0 / cell_km
+    return vx_kmh * f, vy_kmh * f
+
+
+def _shift_whole(a: np.ndarray, k: int, axis: int) -> np.ndarray:
+    """Move every cell ``k`` whole cells along ``axis``; what would cross the edge stays on the
+    edge cell (the targets stay in the area), so the total is conserved."""
+    if k == 0:
+        return a
+    n = a.shape[axis]
+    src = np.moveaxis(a, axis, 0)
+    out = np.zeros_like(src)
+    if abs(k) >= n:
+        out[-1 if k > 0 else 0] = src.sum(axis=0)
+    elif k > 0:
+        out[k:] = src[: n - k]
+        out[-1] += src[n - k:].sum(axis=0)
+    else:
+        out[: n + k] = src[-k:]
+        out[0] += src[:-k].sum(axis=0)
+    return np.moveaxis(out, 0, axis)
+
+
+def shift_drift(p: np.ndarray, sx: float, sy: float) -> np.ndarray:
+    """The known-drift prediction: the map carried (sx, sy) cells along x and y (the last two
+    axes of ``p``, any leading axes).
+
+    Each axis in turn: the whole part of |s| moves every cell that many cells; the fraction f
+    moves a share f of every cell one cell further (linear, "cloud in cell" interpolation: a
+    blob at x carried to x + s lands (1 - f) on its cell and f on the next).  What would cross
+    the edge stays on the edge cell, so the total is conserved exactly; an edge cell can then
+    hold more than one expected target (see :func:`spread_excess`).
+    """
+    out = p
+    for axis, s in ((p.ndim - 2, sx), (p.ndim - 1, sy)):
+        if s == 0.0:
+            continue
+        sign = 1 if s > 0 else -1
+        whole = int(math.floor(abs(s)))
+        out = _shift_whole(out, sign * whole, axis)
+        out = _advect(out, sign * (abs(s) - whole), axis)
+    return out if out is not p else p.copy()
+
+
+def spread_excess(p: np.ndarray) -> np.ndarray:
+    """Cells holding more than one expected target: cap them at 1 and spread the excess over the
+    nearest cells below 1 (the "clip and spread" rule of docs/api.md).
+
+    For each [nx, ny] slice of ``p`` (any leading axes), the cells above 1 are taken in order of
+    their value (largest first; ties by flat index).  A cell's excess e = p - 1 goes ring by ring
+    (Chebyshev distance r = 1, 2, ...; cells on the map only) to the cells with room 1 - p > 0:
+    if the ring's room R >= e, each of its cells gets e·room/R; otherwise each is filled to 1 and
+    e - R moves on to the next ring.  The total is conserved and no cell ends above 1.
+
+    Raises:
+        ValueError: a slice holds more expected targets than it has cells.
+    """
+    out = np.array(p, dtype=float, copy=True)
+    nx, ny = out.shape[-2:]
+    flat = out.reshape(-1, nx, ny)
+    ii, jj = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
+    for q in flat:
+        if not (q > 1.0).any():
+            continue
+        total = float(q.sum())
+        if total > nx * ny * (1.0 + 1e-12):
+            raise ValueError(f"the map holds {total:g} expected targets on {nx * ny} cells: "
+                             "more than one per cell everywhere, nothing to spread onto")
+        over = np.flatnonzero(q.ravel() > 1.0)
+        over = over[np.lexsort((over, -q.ravel()[over]))]
+        for f in over:
+            m, n = divmod(int(f), ny)
+            e = q[m, n] - 1.0
+            if e <= 0.0:
+                continue
+            q[m, n] = 1.0
+            d = np.maximum(np.abs(ii - m), np.abs(jj - n))
+            for r in range(1, max(nx, ny)):
+                ring = d == r
+                room = np.where(ring, np.maximum(1.0 - q, 0.0), 0.0)
+                big_r = float(room.sum())
+                if big_r <= 0.0:
+                    continue
+                got = room > 0.0
+                if big_r >= e:
+                    # a share can round a hair above 1: cap the receiving cells only (a cell
+                    # still above 1 waits for its own turn)
+                    q[got] = np.minimum(q[got] + e * room[got] / big_r, 1.0)
+                    e = 0.0
+                    break
+                q[got] = 1.0
+                e -= big_r
+    return out
+
+
 def gaussian_blob(
     model: SearchModel, centre: np.ndarray, mass: float, sigma_km: float
 ) -> np.ndarray:
