@@ -126,9 +126,12 @@ class SwarmsearchPolicy:
         xy = world.pos + 0.5  # cell centres, km (1 km cells)
         kw: dict[str, Any] = {}
         if self.previous is None:
-            kw = dict(planner=self.planner, motion="grid8", cell_km=1.0, horizon=self.horizon,
-                      budget=self.budget, pd=world.pd, pf=world.pf, seed=seed,
-                      allow_stay=self.allow_stay)
+            given = dict(horizon=self.horizon, budget=self.budget, pd=world.pd, pf=world.pf,
+                         seed=seed)  # to the planners that read them (plan() refuses others)
+            reads = swarmsearch.api.plan_arguments(self.planner)
+            kw = dict(planner=self.planner, motion="grid8", cell_km=1.0,
+                      allow_stay=self.allow_stay,
+                      **{k: v for k, v in given.items() if k in reads})
         res = swarmsearch.plan(belief.map, xy, None, previous=self.previous, **kw)
         self.previous = res
         return res.actions  # grid8 directions (8: the stay): the world's action ids

@@ -167,8 +167,10 @@ def test_beam_is_deterministic_and_never_over_budget_standalone():
     p = np.full((20, 20), 0.01)
     p[14:17, 4:7] = 0.4
     kw = dict(planner="beam", max_turn_deg=180.0, turn_choices=9, horizon=8, budget=3000)
-    a = swarmsearch.plan(p, [[5.0, 5.0], [6.0, 5.0]], [90.0, 0.0], seed=1, **kw)
-    b = swarmsearch.plan(p, [[5.0, 5.0], [6.0, 5.0]], [90.0, 0.0], seed=2, **kw)
+    a = swarmsearch.plan(p, [[5.0, 5.0], [6.0, 5.0]], [90.0, 0.0], **kw)
+    b = swarmsearch.plan(p, [[5.0, 5.0], [6.0, 5.0]], [90.0, 0.0], **kw)
     np.testing.assert_array_equal(a.plan, b.plan)  # no randomness: the seed does not matter
+    with pytest.raises(ValueError, match="seed does not apply to planner 'beam'"):
+        swarmsearch.plan(p, [[5.0, 5.0], [6.0, 5.0]], [90.0, 0.0], seed=2, **kw)
     assert a.evaluations <= 3000
     assert a.planner.width() == width_for_budget(3000, 2, 8, 9, None)

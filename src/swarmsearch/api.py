@@ -426,18 +426,18 @@ def plan(
     max_turn_deg: float = 45.0,
     turn_choices: int = 3,
     margin_km: float = 0.0,
-    horizon: int = 6,
-    budget: int = 600,
-    pd: float | Sequence[float] = 0.89,
-    pf: float | Sequence[float] = 0.05,
-    min_separation_km: float = 0.05,
+    horizon: int | None = None,
+    budget: int | None = None,
+    pd: float | Sequence[float] | None = None,
+    pf: float | Sequence[float] | None = None,
+    min_separation_km: float | None = None,
     threats: np.ndarray | None = None,
     regions: np.ndarray | None = None,
     search_mask: np.ndarray | None = None,
     truth: np.ndarray | None = None,
     params: Mapping[str, Any] | None = None,
     utility: Mapping[str, Any] | None = None,
-    seed: int = 0,
+    seed: int | None = None,
     previous: PlanResult | None = None,
 ) -> PlanResult:
     """Plan the next moves of a UAV team on a probability map.
@@ -459,9 +459,11 @@ def plan(
         cell_km, speed_kmh, max_turn_deg, turn_choices: the motion limits (the turns only).
         margin_km: how far outside the map the UAVs may fly (sensing nothing there); 0, the
             default, keeps every plan on the map.
-        horizon, budget: planning horizon H (steps) and utility evaluations per decision.
-        pd, pf: detection and false-alarm probability (one value, or one per layer); pd = 1
-            and pf = 0 (a perfect sensor) are allowed.
+        horizon, budget: planning horizon H (steps; default 6) and utility evaluations per
+            decision (default 600).
+        pd, pf: detection and false-alarm probability (one value, or one per layer; default
+            0.89 and 0.05); pd = 1 and pf = 0 (a perfect sensor) are allowed.
+        min_separation_km: the separation eq 15 keeps between UAVs (default 0.05 km).
         threats: [M, 3] (x, y, safe radius km) threat disks (eq 20).
         regions: [C, nx, ny] int rule regions (1 hp, 2 lp) for the rule terms of eq 17.
         search_mask: [C, nx, ny] bool, False on cells whose targets are already accounted for.
@@ -469,7 +471,7 @@ def plan(
             ``oracle`` bound only (every target given counts as not yet found).
         params: the planner's parameters (its ``[planners.<name>]`` table).
         utility: the utility's parameters (``[planning.utility]``, see UtilitySpec).
-        seed: seeds the planner's random generator.
+        seed: seeds the planner's random generator (default 0).
         previous: the result of the previous call, to continue with the same planner (warm
             start, pheromone memory).  Arguments left at their defaults continue the previous
             call's values; changing one (the motion, the sensor, the horizon...) is refused.
@@ -477,9 +479,27 @@ def plan(
     Returns:
         :class:`PlanResult` with the next actions and the planned paths.
 
+    Every argument given takes effect for the chosen planner, or is refused: an argument the
+    planner does not read (``horizon`` for lookahead, whose horizon is ``params={"horizon":
+    n}``; ``threats`` for random; ``truth`` for all but the oracle...) raises a ValueError
+    naming the parameter that does.  :func:`plan_arguments` lists what a planner reads.
+
     Raises:
-        ValueError: malformed inputs (the message names the argument).
+        ValueError: malformed inputs, or an argument the planner does not read (the message
+            names the argument).
     """
+    given = {k for k, v in (("horizon", horizon), ("budget", budget), ("pd", pd), ("pf", pf),
+                            ("min_separation_km", min_separation_km), ("threats", threats),
+                            ("regions", regions), ("search_mask", search_mask),
+                            ("truth", truth), ("utility", utility), ("seed", seed))
+             if v is not None}
+    horizon = PLAN_DEFAULTS["horizon"] if horizon is None else horizon
+    budget = PLAN_DEFAULTS["budget"] if budget is None else budget
+    pd = PLAN_DEFAULTS["pd"] if pd is None else pd
+    pf = PLAN_DEFAULTS["pf"] if pf is None else pf
+    if min_separation_km is None:
+        min_separation_km = PLAN_DEFAULTS["min_separation_km"]
+    seed = 0 if seed is None else seed
     if isinstance(allow_stay, np.bool_):
         allow_stay = bool(allow_stay)
     args: dict[str, Any] = dict(cell_km=cell_km, speed_kmh=speed_kmh, max_turn_deg=max_turn_deg,
@@ -508,6 +528,7 @@ def plan(
         threats=threats, regions=regions, search_mask=search_mask, seed=seed, utility=utility,
         previous=previous, motion=motion, truth=truth, planner=planner, allow_stay=allow_stay,
     )
+    _refuse_unread(planner if previous is None else previous.planner, params, given)
     settings = _settings(cell_km=cell_km, speed_kmh=speed_kmh, max_turn_deg=max_turn_deg,
                          turn_choices=turn_choices, margin_km=margin_km, horizon=horizon,
                          budget=budget, pd=pd, pf=pf, min_separation_km=min_separation_km,
@@ -607,6 +628,44 @@ def plan(
         settings=settings,
         arguments=args,
     )
+
+
+PLAN_ARGUMENTS = ("horizon", "budget", "pd", "pf", "min_separation_km", "threats", "regions",
+                  "search_mask", "truth", "utility", "seed")
+"""The :func:`plan` arguments a planner may not read (the motion arguments, ``params`` and
+``previous`` apply to every planner)."""
+
+_TRUTH = ("truth is the oracle bound's input (planner='oracle'); {name!r} never sees ground "
+          "truth")
+
+
+def plan_arguments(planner: str, params: Mapping[str, Any] | None = None) -> tuple[str, ...]:
+    """The arguments of :func:`plan` among :data:`PLAN_ARGUMENTS` that ``planner`` (with these
+    ``params``) reads; :func:`plan` refuses the others.  For a loop over planners:
+    ``plan(..., **{k: v for k, v in kw.items() if k in plan_arguments(name)})``."""
+    cls = get_planner_class(planner)
+    unread = _unread(cls, params)
+    return tuple(k for k in PLAN_ARGUMENTS if k not in unread)
+
+
+def _unread(cls: type[Planner], params: Any) -> dict[str, str]:
+    out = dict(cls.unread_arguments(cls.parse_params(params)))
+    if not cls.needs_truth:
+        out.setdefault("truth", _TRUTH.format(name=cls.name))
+    return out
+
+
+def _refuse_unread(planner: Any, params: Any, given: set[str]) -> None:
+    """A ValueError for the first argument in ``given`` the planner does not read."""
+    if isinstance(planner, Planner):
+        cls, params = type(planner), planner.params
+    else:
+        cls = get_planner_class(planner)
+    unread = _unread(cls, params)
+    for k in PLAN_ARGUMENTS:
+        if k in given and k in unread:
+            raise ValueError(f"{k} does not apply to planner {cls.name!r}: {unread[k]} "
+                             f"(drop {k}; plan_arguments({cls.name!r}) lists what it reads)")
 
 
 def _dirs(model: SearchModel) -> int:

@@ -75,6 +75,15 @@ class Planner:
     needs_truth: ClassVar[bool] = False
     description: ClassVar[str] = ""
     Params: ClassVar[type[PlannerParams]] = PlannerParams
+    plan_unread: ClassVar[dict[str, str]] = {}
+    """:func:`swarmsearch.plan` arguments this planner does not read, each with the reason and
+    the parameter to use instead; ``plan()`` refuses them rather than ignoring them."""
+
+    @classmethod
+    def unread_arguments(cls, params: PlannerParams) -> dict[str, str]:
+        """:attr:`plan_unread` for these parameters (a planner may read an argument only under
+        some of its parameters)."""
+        return dict(cls.plan_unread)
 
     def __init__(
         self,

@@ -466,6 +466,8 @@ class BeamPlanner(SwarmPlanner):
     width reaches K^(H-1)).  Width from the budget unless given; see the module docstring."""
 
     name = "beam"
+    plan_unread = {"seed": "beam is deterministic: it draws no random numbers, so the seed "
+                           "changes nothing"}
     description = "beam search over action sequences (exhaustive at width K^(H-1)); a reference"
     Params = BeamParams
 

@@ -75,6 +75,27 @@ def manoeuvre_to(model: SearchModel, obs: Observation, i: int, goal: np.ndarray,
     return int(seqs[int(np.argmin(score)), 0])
 
 
+def _unread(name: str, what: str, *args: str, **extra: str) -> dict[str, str]:
+    """:attr:`Planner.plan_unread` of a planner that ``what`` and reads none of ``args``."""
+    why = {
+        "horizon": f"{name} {what}: it plans one move, so there is no horizon",
+        "budget": f"{name} {what}: it scores no plans, so there is no evaluation budget",
+        "pd": f"{name} {what}: it reads no sensor model",
+        "pf": f"{name} {what}: it reads no false-alarm rate",
+        "min_separation_km": f"{name} {what}: it keeps no separation between UAVs",
+        "threats": f"{name} {what}: it does not avoid threats (greedy, beam, lookahead and the "
+                   "swarm planners do)",
+        "regions": f"{name} {what}: it reads no rule regions (greedy, beam and the swarm planners "
+                   "do)",
+        "search_mask": f"{name} {what}: it reads no search mask",
+        "utility": f"{name} {what}: it scores no plans with the utility",
+        "seed": f"{name} {what}: it draws no random numbers, so the seed changes nothing",
+    }
+    out = {k: why[k] for k in args}
+    out.update(extra)
+    return out
+
+
 # --------------------------------------------------------------------------- random
 class RandomParams(PlannerParams):
     pass
@@ -87,6 +108,9 @@ class RandomPlanner(Planner):
     name = "random"
     description = "uniform random feasible heading change per UAV (a floor)"
     Params = RandomParams
+    plan_unread = _unread("random", "draws a feasible move uniformly", "horizon", "budget",
+                          "pd", "pf", "min_separation_km", "threats", "regions", "search_mask",
+                          "utility")
 
     def _plan(self, obs: Observation) -> Decision:
         acts = np.full(self.model.n_uavs, self.model.straight_action, dtype=np.int64)
@@ -194,6 +218,8 @@ class MyopicPlanner(Planner):
     name = "myopic"
     description = "best expected detection on the next step only, UAVs in turn"
     Params = MyopicParams
+    plan_unread = _unread("myopic", "scores the next cell only (pd·p)", "horizon", "budget",
+                          "pf", "min_separation_km", "threats", "regions", "utility")
 
     def _plan(self, obs: Observation) -> Decision:
         m = self.model
@@ -262,6 +288,9 @@ class LawnmowerPlanner(Planner):
     name = "lawnmower"
     description = "parallel sweep, one strip per UAV, turn-limited lane following"
     Params = LawnmowerParams
+    plan_unread = _unread("lawnmower", "follows its lanes (params lane_spacing_km, "
+                          "orientation, confirm_threshold)", "horizon", "budget", "pd", "pf",
+                          "min_separation_km", "threats", "regions", "utility", "seed")
 
     def reset(self) -> None:
         super().reset()
@@ -357,6 +386,12 @@ class OraclePlanner(Planner):
     needs_truth = True
     description = "knows the true targets (an upper bound, not a contestant)"
     Params = OracleParams
+    plan_unread = _unread(
+        "oracle", "flies to the true targets (truth=)", "budget", "pd", "pf",
+        "min_separation_km", "threats", "regions", "search_mask", "utility", "seed",
+        horizon="oracle flies to the true targets (truth=): its manoeuvre search is "
+                "params={'lookahead': n} steps deep, not horizon",
+    )
 
     def _plan(self, obs: Observation) -> Decision:
         m = self.model

@@ -662,6 +662,28 @@ class LookaheadPlanner(Planner):
         "formations shared out"
     )
     Params = LookaheadParams
+    plan_unread = {
+        "horizon": "lookahead plans its own horizon: pass params={'horizon': n} (default 16); "
+                   "plan(horizon=) is the swarm planners' H",
+        "utility": "lookahead scores expected first detections with its own parameters, not "
+                   "the eq 17-21 utility: pass params= (declare_weight, threat_penalty, "
+                   "discount, tail_weight, ...; docs/cli.md)",
+        "min_separation_km": "lookahead keeps the UAVs apart by its claims, not a minimum "
+                             "separation: pass params={'claim_km': d}",
+        "seed": "lookahead is deterministic: it draws no random numbers, so the seed changes "
+                "nothing",
+    }
+
+    @classmethod
+    def unread_arguments(cls, params: PlannerParams) -> dict[str, str]:
+        out = dict(cls.plan_unread)
+        if params.rule_terms == "none":  # type: ignore[attr-defined]
+            out["regions"] = ("lookahead reads rule regions only with params={'rule_terms': "
+                              "'paper'} or 'weight' (default 'none')")
+        if params.declare_weight <= 0.0:  # type: ignore[attr-defined]
+            out["pf"] = ("lookahead reads pf only in its declaration term: pass params="
+                         "{'declare_weight': w} with w > 0 (default 0)")
+        return out
 
     def reset(self) -> None:
         super().reset()
