@@ -20,14 +20,17 @@ finds a castaway on the drone's cell with probability pd (reward > 0) and takes 
 
 ``DriftingCastaways`` is a stand-in with DSSE's interface and rules (40 x 40 cells, 4 drones, 4
 castaways starting within 2 cells of the centre and drifting with a known current plus a random
-walk, pd 0.9, 200 steps), used when DSSE is not installed and by the tests; ``env_greedy`` is the
-env's own greedy (each drone climbs the env's matrix and searches on a local peak).
+walk, pd 0.9, 200 steps), which the measurement and the tests run (DSSE itself pins an old
+matplotlib, so it is not a dependency); ``env_greedy`` is the env's own greedy (each drone climbs
+the env's matrix and searches on a local peak).  For DSSE itself, give the adapter its
+``person_amount``, its pd and its current in cells per step (``vector`` over the matrix's
+time-step relation).
 
     PYTHONPATH=src python examples/dsse_adapter.py --episodes 60
 
 prints castaways found of 4 in 200 env steps per policy over paired episodes (the same castaway
 starts, drift noise and detection draws for every policy), with 95% CIs of the difference from
-the env's greedy.  ``--env dsse`` drives DSSE itself, if installed.
+the env's greedy.
 """
 
 from __future__ import annotations
@@ -237,26 +240,15 @@ def env_greedy(env: Any, seed: int) -> int:
     return found
 
 
-def make_env(kind: str) -> Any:
-    if kind == "dsse":
-        from DSSE import DroneSwarmSearch  # an optional peer package
-
-        return DroneSwarmSearch(grid_size=40, drone_amount=4, person_amount=4,
-                                probability_of_detection=0.9, timestep_limit=200,
-                                person_initial_position=(20, 20), render_mode="ansi")
-    return DriftingCastaways()
-
-
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--episodes", type=int, default=60)
     ap.add_argument("--root-seed", type=int, default=2026)
     ap.add_argument("--planners", default="greedy,ri-mac,lookahead,beam")
-    ap.add_argument("--env", choices=("standin", "dsse"), default="standin")
     ap.add_argument("--no-drift", action="store_true",
                     help="plan as if the current were unknown (the belief only diffuses)")
     a = ap.parse_args(argv)
-    env = make_env(a.env)
+    env = DriftingCastaways()
     current = (0.0, 0.0) if a.no_drift else tuple(float(v) for v in env.vector)
     seeds = [a.root_seed * 1000 + e for e in range(a.episodes)]
     t0 = time.perf_counter()

@@ -306,6 +306,11 @@ def test_a_hover_costs_the_flight_time_of_a_move_and_no_turning():
 
 
 # --------------------------------------------------------------------------- plan()
+def _reads(planner, **kw):
+    """The arguments of ``kw`` the planner reads (plan() refuses the others)."""
+    reads = swarmsearch.api.plan_arguments(planner)
+    return {k: v for k, v in kw.items() if k in reads}
+
 @pytest.mark.parametrize(
     "planner", ["greedy", "beam", "ri-mac", "mac", "abc", "lawnmower", "lookahead"]
 )
@@ -314,7 +319,8 @@ def test_plan_hovers_on_a_promising_cell(planner):
     p = np.full((10, 10), 0.001)
     p[2, 2] = 0.9
     res = swarmsearch.plan(p, [[1.25, 1.25]], None, planner=planner, motion="grid8",
-                           allow_stay=True, horizon=4, budget=400, seed=1, pd=0.8)
+                           allow_stay=True, **_reads(planner, horizon=4, budget=400, seed=1,
+                                                     pd=0.8))
     assert int(res.actions[0]) == 8  # the stay (absolute "direction" D)
     np.testing.assert_array_equal(res.next_xy, [[1.25, 1.25]])
     assert res.moves.tolist() == kin.grid_offsets("grid8").tolist() + [[0, 0]]
@@ -328,7 +334,8 @@ def test_plans_with_stay_are_their_moves(m, n, motion, seed, planner):
     """The plan's absolute moves fly its paths, on cell centres, on the map."""
     p = np.random.default_rng(seed).random((10, 10)) * 0.3
     res = swarmsearch.plan(p, [[m * 0.5 + 0.25, n * 0.5 + 0.25]], None, planner=planner,
-                           motion=motion, allow_stay=True, horizon=5, budget=200, seed=seed)
+                           motion=motion, allow_stay=True,
+                           **_reads(planner, horizon=5, budget=200, seed=seed))
     np.testing.assert_allclose(np.diff(res.paths[0], axis=0), 0.5 * res.moves[res.plan[0]],
                                atol=1e-12)
     assert (res.paths >= 0).all() and (res.paths <= 5.0).all()

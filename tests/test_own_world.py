@@ -54,8 +54,9 @@ def test_grid_feasible_keeps_the_map_and_one_action_per_move():
 def test_plan_grid8_takes_the_diagonal_to_the_mass(planner):
     p = np.full((10, 10), 0.001)
     p[3:6, 3:6] = 0.5  # north-east of the UAV
+    seed = {"seed": 1} if "seed" in swarmsearch.api.plan_arguments(planner) else {}
     res = swarmsearch.plan(p, [[1.25, 1.25]], None, planner=planner, motion="grid8",
-                           horizon=4, budget=400, seed=1)
+                           horizon=4, budget=400, **seed)
     assert int(res.actions[0]) == 1  # north-east
     np.testing.assert_allclose(res.next_xy, [[1.75, 1.75]])
     assert res.moves.tolist() == kin.grid_offsets("grid8").tolist()

@@ -20,7 +20,8 @@ from .common import SwarmGroup
 def main() -> None:
     """Cooperative multi-UAV search over a rule-driven target probability map.
 
-    Start with `swarmsearch scenarios`, then `swarmsearch run paper-s2 --planner lawnmower`.
+    Start with `swarmsearch scenarios`, then `swarmsearch run paper-s2 --planner ri-mac --view`
+    (the paper's planner; open the replay.html it writes).
     """
 
 

@@ -47,3 +47,5 @@ def planners() -> None:
         cls = get_planner_class(name)
         tag = " [bound]" if cls.needs_truth else ""
         click.echo(f"{name:<12} {cls.description}{tag}")
+    click.echo("note: `greedy` plans with value-to-go since 2026-12-14; the one-step greedy of "
+               "earlier scripts and stores is now `myopic` (CHANGELOG.md)")
