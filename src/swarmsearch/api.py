@@ -719,8 +719,8 @@ def _warn_cold_start(cls: type[Planner]) -> None:
 
         warnings.warn(
             f"swarmsearch: the first {cls.name!r} plan compiles its kernels (numba), about a "
-            "minute of CPU (longer on a busy machine); they are cached on disk, so later calls and later processes start in "
-            "about a second (docs/api.md, 'Cold start')",
+            "minute of CPU (longer on a busy machine); they are cached on disk, so later "
+            "calls and later processes start in about a second (docs/api.md, 'Cold start')",
             CompileWarning,
             stacklevel=3,
         )
