@@ -58,3 +58,5 @@ def planners() -> None:
         click.echo(f"{name:<14} {cls.description}{tag}{src}")
     for _, why in sorted(plugin_errors().items()):
         click.echo(f"warning: {why}", err=True)
+    click.echo("note: `greedy` plans with value-to-go since 2026-12-14; the one-step greedy of "
+               "earlier scripts and stores is now `myopic` (CHANGELOG.md)")
