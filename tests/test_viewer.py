@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -265,3 +266,129 @@ def test_paper_s2_200_steps_under_5_mb(tmp_path):
     assert r.exit_code == 0, r.output
     size = (out / "replay.html").stat().st_size
     assert size <= 5_000_000, size
+
+
+# ------------------------------------------------------------------ colours (no browser needed)
+_JS = (Path(__file__).parents[1] / "src/swarmsearch/viewer/replay.js").read_text()
+
+
+def _js_hexes(name: str) -> list[str]:
+    m = re.search(name + r"\s*=\s*(\[[^\]]*\]|\{[^}]*\}|\"#[0-9a-fA-F]{6}\")", _JS, re.S)
+    assert m, name
+    return re.findall(r'"#([0-9a-fA-F]{6})"', m.group(1))
+
+
+def _lab(hex6: str, cvd: np.ndarray) -> np.ndarray:
+    """CIELAB (D65) of an sRGB colour as seen through a colour-vision matrix (on linear RGB)."""
+    c = np.array([int(hex6[i : i + 2], 16) for i in (0, 2, 4)]) / 255
+    lin = np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+    lin = np.clip(cvd @ lin, 0, 1)
+    xyz = np.array([[0.4124, 0.3576, 0.1805], [0.2126, 0.7152, 0.0722], [0.0193, 0.1192, 0.9505]])
+    x = (xyz @ lin) / np.array([0.95047, 1.0, 1.08883])
+    f = np.where(x > 0.008856, np.cbrt(x), 7.787 * x + 16 / 116)
+    return np.array([116 * f[1] - 16, 500 * (f[0] - f[1]), 200 * (f[1] - f[2])])
+
+
+# Machado, Oliveira & Fernandes (2009), severity 1.0, on linear RGB
+CVD = {
+    "normal": np.eye(3),
+    "protan": np.array(
+        [[0.152286, 1.052583, -0.204868], [0.114503, 0.786281, 0.099216],
+         [-0.003882, -0.048116, 1.051998]]
+    ),
+    "deutan": np.array(
+        [[0.367322, 0.860646, -0.227968], [0.280085, 0.672501, 0.047413],
+         [-0.011820, 0.042940, 0.968881]]
+    ),
+}  # fmt: skip
+
+
+def test_lab_by_hand():
+    assert np.allclose(_lab("ffffff", CVD["normal"]), [100, 0, 0], atol=0.05)
+    assert np.allclose(_lab("000000", CVD["normal"]), [0, 0, 0], atol=1e-9)
+    # sRGB red: L* 53.24, a* 80.09, b* 67.20
+    assert np.allclose(_lab("ff0000", CVD["normal"]), [53.24, 80.09, 67.20], atol=0.1)
+    # a deuteranope cannot tell this red from this green apart by hue: far closer than normal
+    red_green = {k: np.linalg.norm(_lab("ff3b30", m) - _lab("3ddc4a", m)) for k, m in CVD.items()}
+    assert red_green["deutan"] < 0.5 * red_green["normal"]
+
+
+def test_uav_palette_is_disjoint_from_the_meaning_colours_for_colour_blind_readers_too():
+    import colorsys
+
+    uavs = _js_hexes("UAV_COLOURS")
+    meanings = (
+        _js_hexes("KIND_COLOURS")
+        + _js_hexes("THREAT_COLOUR")
+        + _js_hexes("REGION_COLOUR")
+        + ["ffffff"]  # truth, reports, mask
+    )
+    assert len(uavs) >= 8 and len(meanings) == 6
+    for u in uavs:  # cool hues only: the warm ones mean something
+        rgb = [int(u[i : i + 2], 16) / 255 for i in (0, 2, 4)]
+        assert 185 <= colorsys.rgb_to_hls(*rgb)[0] * 360 <= 335, u
+        assert _lab(u, CVD["normal"])[0] >= 50, f"{u} too dark on the dark map"
+    for name, m in CVD.items():
+        for u in uavs:
+            for c in meanings:
+                d = np.linalg.norm(_lab(u, m) - _lab(c, m))
+                assert d >= 15, f"UAV colour #{u} too close to meaning colour #{c} ({name}: {d:.1f})"
+        for a, b in [(a, b) for i, a in enumerate(uavs[:4]) for b in uavs[i + 1 : 4]]:
+            d = np.linalg.norm(_lab(a, m) - _lab(b, m))
+            assert d >= 15, f"UAV colours #{a} and #{b} too close ({name}: {d:.1f})"
+
+
+# ------------------------------------------------------------------ compile time apart from planning
+def test_kernel_time_measures_a_first_call_compile_and_nothing_after():
+    from numba import njit
+
+    from swarmsearch.runner import kernel_time
+
+    @njit(cache=False)
+    def fresh(x):  # a new dispatcher: its first call compiles
+        return x * 2 + 1
+
+    with kernel_time() as first:
+        assert fresh(3) == 7
+    with kernel_time() as second:
+        assert fresh(4) == 9
+    with kernel_time() as plain:
+        sum(range(1000))
+    assert first.ms > 1.0  # compiling even a tiny kernel takes milliseconds
+    assert second.ms == 0.0 and plain.ms == 0.0
+
+
+def test_compile_ms_recorded_per_decision_and_packed(run_dir):
+    from swarmsearch.config import scenario_from_dict
+    from swarmsearch.io import trace_arrays
+    from swarmsearch.planners.base import Decision, Planner
+    from tests.conftest import small_dict
+
+    from numba import njit
+
+    @njit(cache=False)
+    def straight(n):
+        return np.zeros(n, dtype=np.int64) + n // n - 1
+
+    class Compiles(Planner):
+        name = "compiles-once"
+
+        def _plan(self, obs):
+            acts = straight(self.model.n_uavs)  # compiles on the first decision only
+            mid = self.model.n_actions // 2
+            return Decision(actions=acts + mid)
+
+    sc = scenario_from_dict(small_dict(steps=4))
+    from swarmsearch.core.model import SearchModel
+
+    pl = Compiles(SearchModel.from_scenario(sc))
+    res = run_episode(sc, pl, seed=1)
+    assert res.compile_ms is not None and res.compile_ms.shape == (4,)
+    assert res.compile_ms[0] > 1.0 and (res.compile_ms[1:] == 0).all()
+    assert (res.compile_ms <= res.plan_ms).all()
+    assert res.summary()["compile_ms"] == pytest.approx(res.compile_ms.sum())
+    tr = trace_arrays(res)
+    assert np.array_equal(tr["compile_ms"], res.compile_ms)
+    d = pack_run(tr, res.summary())
+    assert d["compile_ms"][0] == pytest.approx(res.compile_ms[0], abs=1e-3)
+    assert d["compile_ms"][1:] == [0.0, 0.0, 0.0]

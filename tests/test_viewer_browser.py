@@ -12,6 +12,7 @@ import base64
 import io
 import json
 import os
+import re
 import shutil
 from pathlib import Path
 
@@ -117,11 +118,11 @@ def browser():
 class Page:
     """A page with its console errors and every request it attempted recorded."""
 
-    def __init__(self, browser, path: Path):
+    def __init__(self, browser, path: Path, viewport: tuple[int, int] = (1400, 1000)):
         self.errors: list[str] = []
         self.blocked: list[str] = []
         self.requests: list[str] = []
-        self.ctx = browser.new_context(viewport={"width": 1400, "height": 1000})
+        self.ctx = browser.new_context(viewport={"width": viewport[0], "height": viewport[1]})
         self.page = self.ctx.new_page()
         self.page.on("console", lambda m: m.type == "error" and self.errors.append(m.text))
         self.page.on("pageerror", lambda e: self.errors.append(str(e)))
@@ -313,3 +314,317 @@ def test_two_runs_share_one_slider(browser, runs):
         pg.assert_clean()
     finally:
         pg.close()
+
+
+# ------------------------------------------------------------------ the slider and the hover box
+def _slider_x(pg: Page, step: int) -> tuple[float, float]:
+    """Where the slider's thumb sits at ``step`` (the thumb is 14 px wide: its centre travels from
+    7 px to width - 7 px)."""
+    x, y, w, h = pg.js("() => { const r = document.getElementById('slider').getBoundingClientRect();"
+                       " return [r.left, r.top, r.width, r.height]; }")  # fmt: skip
+    return x + 7 + (w - 14) * step / STEPS, y + h / 2
+
+
+def test_slider_follows_a_mouse_click_and_drag(one):
+    one.set_step(5)
+    x, y = _slider_x(one, 5)
+    one.page.mouse.move(x, y)
+    one.page.mouse.down()
+    for s in (8, 14, 20, 27):  # a drag: the step follows the mouse while the button is held
+        one.page.mouse.move(*_slider_x(one, s), steps=3)
+        assert abs(one.state()["step"] - s) <= 1, s
+    one.page.mouse.up()
+    assert abs(one.state()["step"] - 27) <= 1
+    # a click elsewhere on the track jumps there
+    one.page.mouse.click(*_slider_x(one, 33))
+    assert abs(one.state()["step"] - 33) <= 1
+    assert one.js("() => Number(document.getElementById('slider').value)") == one.state()["step"]
+    # and a drag stops playback
+    one.js("() => window.replay.play()")
+    one.page.mouse.click(*_slider_x(one, 10))
+    st = one.state()
+    assert st["playing"] is False and abs(st["step"] - 10) <= 1
+    one.assert_clean()
+
+
+def _shown(tip: str, layer: str) -> float:
+    """The probability the hover box shows for a layer."""
+    m = re.search(rf"(?m)^{layer}: p = ([0-9.e+-]+)", tip)
+    assert m, tip
+    return float(m.group(1))
+
+
+def _close(shown: float, p: float) -> bool:
+    # 4 decimals for p >= 0.01, else 4 significant digits; the code's own error is 2e-4 relative
+    return abs(shown - p) <= (6e-5 if p >= 0.01 else 6e-4 * p) + 2e-4 * p
+
+
+def test_hover_box_follows_a_keyboard_step_change(one, runs):
+    trace = load_trace(runs["a"] / "trace.npz")
+    cell = float(trace["cell_km"])
+    x0, x1, y0, y1 = trace["airspace_km"]
+    tpm = trace["tpm"]
+    # a cell whose surface probability changes between step 20 and 30 (one a UAV reads)
+    k = 20
+    x, y = trace["uav_xy"][k + 5, 0]
+    i, j = int(x // cell), int(y // cell)
+    assert not _close(tpm[k, 0, i, j], tpm[k + 10, 0, i, j])
+    one.set_step(k)
+    geo = one.js("() => { const c = document.getElementById('map-0').getBoundingClientRect();"
+                 " return [c.left, c.top, c.width, c.height]; }")  # fmt: skip
+    px = geo[0] + ((i + 0.5) * cell - x0) / (x1 - x0) * geo[2]
+    py = geo[1] + (y1 - (j + 0.5) * cell) / (y1 - y0) * geo[3]
+    one.page.mouse.move(px, py)
+    tip = one.page.inner_text("#tip")
+    assert f"cell ({i}, {j})" in tip and f"step {k}" in tip
+    assert _close(_shown(tip, "surface"), tpm[k, 0, i, j]), tip
+    one.page.keyboard.press("Shift+ArrowRight")  # the mouse does not move
+    assert one.state()["step"] == k + 10
+    tip = one.page.inner_text("#tip")
+    assert f"step {k + 10}" in tip, tip
+    assert _close(_shown(tip, "surface"), tpm[k + 10, 0, i, j]), tip
+    assert _close(_shown(tip, "subsurface"), tpm[k + 10, 1, i, j]), tip
+    one.page.keyboard.press("ArrowLeft")
+    assert f"step {k + 9}" in one.page.inner_text("#tip")
+    one.page.mouse.move(1, 1)
+    assert not one.page.is_visible("#tip")
+    one.assert_clean()
+
+
+# ------------------------------------------------------------------ the tick rows under the slider
+def test_one_tick_row_per_run_contacts_clear_of_rules_and_under_the_thumb(browser, runs):
+    pg = Page(browser, runs["both"])
+    try:
+        for ri, s in enumerate((runs["sa"], runs["sb"])):
+            row = f"#ticks-{ri}"
+            contacts = pg.page.query_selector_all(f"{row} span.c")
+            rules = pg.page.query_selector_all(f"{row} span.r")
+            assert len(contacts) == len(s["contacts"]) and len(rules) == len(s["rule_events"])
+            label = pg.page.get_attribute(row, "title")
+            assert label and s["planner"] in label  # the row says which run it belongs to
+            for c in contacts:
+                assert label in c.get_attribute("title")
+            # contact ticks and rule ticks lie in separate bands: neither hides the other
+            cb = [c.bounding_box() for c in contacts]
+            rb = [r.bounding_box() for r in rules]
+            for a in cb:
+                for b in rb:
+                    assert a["y"] + a["height"] <= b["y"] + 0.01, (a, b)
+        rows = [pg.page.query_selector(f"#ticks-{ri}").bounding_box() for ri in (0, 1)]
+        assert rows[0]["y"] + rows[0]["height"] <= rows[1]["y"] + 0.01
+        # a tick sits where the thumb is at its step: a click on the slider above it goes there
+        c0 = runs["sa"]["contacts"][0]
+        tick = pg.page.query_selector("#ticks-0 span.c").bounding_box()
+        x = tick["x"] + tick["width"] / 2
+        assert abs(x - _slider_x(pg, c0["step"])[0]) < 1.5
+        pg.page.mouse.click(x, _slider_x(pg, 0)[1])
+        assert pg.state()["step"] == c0["step"]
+        pg.assert_clean()
+    finally:
+        pg.close()
+
+
+# ------------------------------------------------------------------ the layout
+LAYOUT_IDS = ("card-0", "card-1", "panel-0", "panel-1", "chart-box", "legend", "controls")
+
+
+@pytest.mark.parametrize("size", [(1280, 720), (1400, 900)], ids=["1280x720", "1400x900"])
+@pytest.mark.parametrize("n_runs", [1, 2], ids=["one-run", "two-runs"])
+def test_layout_fits_the_window_without_overlap(browser, runs, size, n_runs, tmp_path):
+    w, h = size
+    pg = Page(browser, runs["a"] / "replay.html" if n_runs == 1 else runs["both"], viewport=size)
+    try:
+        pg.set_step(STEPS // 2)
+        boxes = pg.js(
+            "ids => Object.fromEntries(ids.filter(i => document.getElementById(i)).map(i => {"
+            " const r = document.getElementById(i).getBoundingClientRect();"
+            " return [i, [r.left, r.top, r.right, r.bottom]]; }))",
+            list(LAYOUT_IDS),
+        )
+        want = {"card-0", "panel-0", "chart-box", "legend", "controls"}
+        if n_runs == 2:
+            want |= {"card-1", "panel-1"}
+        assert set(boxes) == want
+        for name, (left, top, right, bottom) in boxes.items():
+            assert left >= 0 and top >= 0 and right <= w + 0.5 and bottom <= h + 0.5, (name, boxes)
+            assert right - left > 100 and bottom - top > 40, (name, boxes)
+        names = sorted(boxes)
+        for a in names:
+            for b in names:
+                if a < b:
+                    la, ta, ra, ba = boxes[a]
+                    lb, tb, rb, bb = boxes[b]
+                    overlap = min(ra, rb) - max(la, lb) > 0.5 and min(ba, bb) - max(ta, tb) > 0.5
+                    assert not overlap, (a, b, boxes)
+        # nothing below the fold or off to the side
+        scroll = pg.js("() => [document.documentElement.scrollWidth, document.documentElement.scrollHeight]")
+        assert scroll[0] <= w and scroll[1] <= h, scroll
+        # the maps use the height: at most a few px of the window are left under them
+        maps = pg.js("n => [...Array(n).keys()].map(i => document.getElementById('map-' + i)"
+                     ".getBoundingClientRect().height)", n_runs)  # fmt: skip
+        chart = pg.js("() => document.getElementById('chart').getBoundingClientRect().height")
+        assert chart >= 100
+        if n_runs == 1:
+            assert h - boxes["card-0"][3] <= 20 and maps[0] >= h - 140
+        else:
+            assert maps[0] == maps[1] and maps[0] >= 0.5 * (h - 140)
+        # the panel's rows are all there
+        text = pg.page.inner_text("#panel-0")
+        for row in ("step", "declared", "first detected", "false contacts", "rule", "plan", "UAV"):
+            assert row in text, row
+        shot = tmp_path / f"replay-{n_runs}-run-{w}x{h}.png"
+        pg.page.screenshot(path=str(shot))
+        assert Image.open(shot).size == (w, h)
+        print(f"\nscreenshot: {shot}")
+        pg.assert_clean()
+    finally:
+        pg.close()
+
+
+def test_maps_scale_with_the_window_height(browser, runs):
+    heights = []
+    for size in ((1280, 720), (1400, 900), (1600, 1000)):
+        pg = Page(browser, runs["a"] / "replay.html", viewport=size)
+        heights.append(pg.js("() => document.getElementById('map-0').getBoundingClientRect().height"))
+        pg.close()
+    assert heights[0] < heights[1] < heights[2], heights
+    # and a resize redraws at the new size
+    pg = Page(browser, runs["a"] / "replay.html", viewport=(1280, 720))
+    try:
+        pg.page.set_viewport_size({"width": 1400, "height": 900})
+        pg.page.wait_for_function(
+            "h => document.getElementById('map-0').getBoundingClientRect().height > h", arg=heights[0]
+        )
+        pg.assert_clean()
+    finally:
+        pg.close()
+
+
+# ------------------------------------------------------------------ the panel: rules, compile time, courses
+@pytest.fixture(scope="module")
+def edited(runs, tmp_path_factory):
+    """Run a with a step-0 decision of 27 s compiling + 12.5 ms planning, UAV 1 on a course of
+    -0.4 degrees at step 3 (0 degrees, not 360), and a second rule applied at a rule's step."""
+    d = tmp_path_factory.mktemp("edited")
+    trace = load_trace(runs["a"] / "trace.npz")
+    trace["plan_ms"] = trace["plan_ms"].copy()
+    trace["plan_ms"][0] = 27_012.5
+    trace["compile_ms"] = np.zeros_like(trace["plan_ms"])
+    trace["compile_ms"][0] = 27_000.0
+    trace["uav_heading"] = trace["uav_heading"].copy()
+    trace["uav_heading"][3, 0] = np.radians(90.4)
+    np.savez_compressed(d / "trace.npz", **trace)
+    summary = json.loads((runs["a"] / "summary.json").read_text())
+    first = summary["rule_events"][0]
+    names = [r["name"] for r in summary["params"]["association"]["rules"]]
+    other = next(n for n in names if n != first["rule"])
+    summary["rule_events"].insert(1, {"step": first["step"], "rule": other, "contact": 0})
+    (d / "summary.json").write_text(json.dumps(summary))
+    r = CliRunner().invoke(main, ["view", str(d), "-q"])
+    assert r.exit_code == 0, r.output
+    return {"dir": d, "summary": summary, "first": first, "other": other}
+
+
+def _panel(pg: Page) -> dict[str, str]:
+    rows = pg.js("() => [...document.querySelectorAll('#panel-0 table:first-of-type tr')]"
+                 ".map(tr => [...tr.children].map(td => td.innerText))")  # fmt: skip
+    return {r[0]: r[1] for r in rows if len(r) == 2}
+
+
+def test_panel_shows_compile_time_apart_from_planning(browser, edited):
+    pg = Page(browser, edited["dir"] / "replay.html")
+    try:
+        pg.set_step(0)
+        st = pg.state()
+        assert st["compile_ms"] == 27_000.0 and st["plan_ms"] == pytest.approx(12.5)
+        rows = _panel(pg)
+        assert rows["plan (step k)"].startswith("12.50 ms"), rows
+        assert rows["compile"].startswith("27.0 s compiling"), rows
+        pg.set_step(1)
+        assert "compile" not in _panel(pg) and pg.state()["compile_ms"] == 0
+        pg.assert_clean()
+    finally:
+        pg.close()
+
+
+def test_course_reads_0_not_360(browser, edited):
+    pg = Page(browser, edited["dir"] / "replay.html")
+    try:
+        pg.set_step(3)
+        cells = pg.js("() => [...document.querySelectorAll('#panel-0 table.uavs tr')][1]"
+                      ".children[2].innerText")  # fmt: skip
+        assert cells == "0°"
+        pg.assert_clean()
+    finally:
+        pg.close()
+
+
+def test_every_rule_applied_at_a_step_is_named(browser, edited, one, runs):
+    first, other = edited["first"], edited["other"]
+    pg = Page(browser, edited["dir"] / "replay.html")
+    try:
+        pg.set_step(first["step"])
+        st = pg.state()
+        assert st["rules_applied"] == [first["rule"], other]
+        rule = _panel(pg)["rule"]
+        assert first["rule"] in rule and other in rule and "at this step" in rule
+        events = pg.page.inner_text("#panel-0 .events")
+        assert f"rule {first['rule']} applied" in events and f"rule {other} applied" in events
+        pg.assert_clean()
+    finally:
+        pg.close()
+    # unedited run a: after each step with rules, the panel names the step they were applied at
+    # (the latest such step, also when the same rule was selected again)
+    ev = runs["sa"]["rule_events"]
+    for k in range(ev[0]["step"], STEPS + 1):
+        since = max(e["step"] for e in ev if e["step"] <= k)
+        one.set_step(k)
+        rule = _panel(one)["rule"]
+        names = [e["rule"] for e in ev if e["step"] == since]
+        if since == k:
+            assert "applied at this step" in rule, (k, rule)
+        else:
+            assert f"(applied at step {since})" in rule, (k, rule)
+        assert all(n in rule for n in names), (k, rule)
+    one.assert_clean()
+
+
+# ------------------------------------------------------------------ tracks and layers
+def test_tail_control_and_layer_order(one, runs):
+    one.set_step(STEPS)
+    assert one.state()["tail"] == 25  # the default: a fading recent tail
+    full = one.js("() => window.replay.setTail('all')")
+    assert full == -1 and one.page.input_value("#tail") == "-1"
+    a = one.canvas()
+    one.page.select_option("#tail", "0")
+    assert one.state()["tail"] == 0
+    b = one.canvas()
+    one.page.select_option("#tail", "10")
+    c = one.canvas()
+    diff = lambda x, y: (np.abs(x.astype(int) - y.astype(int)).sum(axis=2) > 0).sum()  # noqa: E731
+    assert diff(a, b) > 200 and diff(c, b) > 20 and diff(a, c) > 100  # all > 10 > none
+    one.js("() => window.replay.setTail(25)")
+    order = one.js("() => window.replay.layerOrder")
+    want = ["map", "regions", "mask", "tracks", "plans", "threats", "contacts", "truth"]
+    assert [x for x in order if x in want] == want and order.index("truth") > order.index("uavs")
+    # truth on top: the centre of a true target's marker is white whatever lies beneath
+    trace = load_trace(runs["a"] / "trace.npz")
+    one.set_step(STEPS)
+    one.js("() => window.replay.setOverlay('truth', true)")
+    px = one.canvas()
+    geo = one.js("() => { const c = document.getElementById('map-0'); return [c.width, c.height]; }")
+    x0, x1, y0, y1 = trace["airspace_km"]
+    white = (255, 255, 255)
+    for (x, y), cls in zip(trace["target_xy"][STEPS], trace["target_class"], strict=True):
+        u = round((x - x0) / (x1 - x0) * geo[0])
+        v = round((y1 - y) / (y1 - y0) * geo[1])
+        if cls == 0:  # a warship: a white diamond
+            assert tuple(px[v, u, :3]) == white, (x, y)
+        else:  # a submarine: a white diamond with a black centre
+            ring = px[v - 1 : v + 2, u + 3 : u + 5, :3].min(axis=2).max()  # inside the white band
+            assert tuple(px[v, u, :3]) == (0, 0, 0) and ring >= 240, (x, y)
+    one.js("() => window.replay.setOverlay('truth', false)")
+    with pytest.raises(Exception, match="tail"):
+        one.js("() => window.replay.setTail(-5)")
+    one.errors.clear()  # the thrown error above is the one expected
+    one.assert_clean()

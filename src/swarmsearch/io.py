@@ -81,6 +81,8 @@ def trace_arrays(res: EpisodeResult) -> dict[str, Any]:
     out["first_detected_step"] = sim.first_detected.copy()
     out["reports_km"] = sim.reports.copy()
     out["plan_ms"] = res.plan_ms.copy()
+    if res.compile_ms is not None:
+        out["compile_ms"] = res.compile_ms.copy()
     out["evaluations"] = res.evaluations.copy()
     out["utility"] = res.utility.copy()
     contacts = sim.contacts

@@ -6,11 +6,14 @@ the CLI, sweeps and the RL adapter all call :func:`run_episode` or step a Simula
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+import time
+from collections.abc import Callable, Iterator, Mapping
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from numba.core import event as nb_event
 
 from . import __version__
 from . import rng as rngmod
@@ -31,6 +34,10 @@ class EpisodeResult:
     utility: np.ndarray
     convergence: list[np.ndarray] = field(default_factory=list)
     paths: list[np.ndarray | None] = field(default_factory=list)
+    compile_ms: np.ndarray | None = None
+    """[T] ms of each decision's ``plan_ms`` spent compiling numba kernels or loading them from
+    the disk cache (:func:`kernel_time`): tens of seconds on the first decision of a fresh
+    install, about a second from the cache, then 0.  ``plan_ms - compile_ms`` is planning."""
 
     def summary(self) -> dict[str, Any]:
         return episode_summary(self)
@@ -54,6 +61,35 @@ def build_planner(
     )
     p.reset()
     return p
+
+
+class _KernelTimer(nb_event.Listener):
+    """Milliseconds spent holding numba's compiler lock (compiling or loading cached kernels)."""
+
+    def __init__(self) -> None:
+        self.ms = 0.0
+        self._depth = 0
+        self._t0 = 0.0
+
+    def on_start(self, event: Any) -> None:
+        if self._depth == 0:
+            self._t0 = time.perf_counter()
+        self._depth += 1
+
+    def on_end(self, event: Any) -> None:
+        self._depth -= 1
+        if self._depth == 0:
+            self.ms += (time.perf_counter() - self._t0) * 1e3
+
+
+@contextmanager
+def kernel_time() -> Iterator[_KernelTimer]:
+    """Measure the time the enclosed code spends compiling numba kernels (or loading them from the
+    disk cache): numba's ``numba:compiler_lock`` events, which bracket both.  Only observes: what
+    the code computes is unchanged."""
+    timer = _KernelTimer()
+    with nb_event.install_listener("numba:compiler_lock", timer):
+        yield timer
 
 
 def run_episode(
@@ -86,14 +122,17 @@ def run_episode(
         pl.reset()
     n = sim.steps
     plan_ms = np.zeros(n)
+    compile_ms = np.zeros(n)
     evals = np.zeros(n, dtype=np.int64)
     util = np.full(n, np.nan)
     conv: list[np.ndarray] = []
     paths: list[np.ndarray | None] = []
     for t in range(n):
         obs = sim.observe(with_truth=pl.needs_truth)
-        dec: Decision = pl.plan(obs)
+        with kernel_time() as kt:
+            dec: Decision = pl.plan(obs)
         plan_ms[t] = dec.plan_ms
+        compile_ms[t] = min(kt.ms, dec.plan_ms)
         evals[t] = dec.evaluations
         if dec.utility is not None:
             util[t] = dec.utility
@@ -104,7 +143,7 @@ def run_episode(
         sim.step(dec.actions)
         if on_step is not None:
             on_step(t + 1)
-    return EpisodeResult(sim, pl.name, plan_ms, evals, util, conv, paths)
+    return EpisodeResult(sim, pl.name, plan_ms, evals, util, conv, paths, compile_ms)
 
 
 def episode_summary(res: EpisodeResult) -> dict[str, Any]:
@@ -155,6 +194,7 @@ def episode_summary(res: EpisodeResult) -> dict[str, Any]:
         "evaluations_max": int(res.evaluations.max()) if len(res.evaluations) else 0,
         "fitness": (float(fit.mean()) if fit.size else None),
         "plan_ms": float(np.median(res.plan_ms)) if len(res.plan_ms) else 0.0,
+        "compile_ms": float(res.compile_ms.sum()) if res.compile_ms is not None else 0.0,
         "dt_s": sim.model.dt_s,
         "prediction": sc.tpm.prediction,
         "update": sc.tpm.update,

@@ -323,6 +323,7 @@ def pack_run(trace: dict[str, np.ndarray], summary: dict[str, Any], label: str =
         "first_found_step": _steps(first_found),
         "first_detected_step": _steps(first_det),
         "plan_ms": _nan_to_none(trace["plan_ms"], 3) if "plan_ms" in trace else None,
+        "compile_ms": _nan_to_none(trace["compile_ms"], 3) if "compile_ms" in trace else None,
         "evaluations": (
             np.asarray(trace["evaluations"], int).tolist() if "evaluations" in trace else None
         ),
@@ -372,12 +373,16 @@ def same_world(a: dict[str, np.ndarray], b: dict[str, np.ndarray]) -> tuple[bool
     return True, "the same world: same grid, targets and reports at step 0"
 
 
-def colour_lut(name: str = "viridis") -> list[str]:
-    """256 hex colours of a matplotlib colour map (the page's TPM palette)."""
+def colour_lut(name: str = "gray", lo: float = 0.07, hi: float = 0.86) -> list[str]:
+    """256 hex colours of a matplotlib colour map from ``lo`` to ``hi`` (the page's TPM palette).
+
+    The default is a grey ramp: the probability is read from lightness alone, which every reader
+    sees, and every hue is left to the overlays (UAVs, contacts, regions).  It stops short of
+    black and white so that dark casings and white markers stand out at either end."""
     from matplotlib import colormaps
 
     cmap = colormaps[name]
-    rgb = (np.asarray(cmap(np.linspace(0, 1, 256)))[:, :3] * 255).round().astype(int)
+    rgb = (np.asarray(cmap(np.linspace(lo, hi, 256)))[:, :3] * 255).round().astype(int)
     return ["".join(f"{v:02x}" for v in row) for row in rgb]
 
 
@@ -421,5 +426,9 @@ def pack(run_dirs: list[str | Path]) -> dict[str, Any]:
         "format": FORMAT_VERSION,
         "runs": runs,
         "world": world,
-        "colour": {"lut": colour_lut(), "log_range": colour_range([t for t, _ in loaded])},
+        "colour": {
+            "lut": colour_lut(),
+            "log_range": colour_range([t for t, _ in loaded]),
+            "log_min": LOG_MIN,
+        },
     }

@@ -8,20 +8,36 @@
  * API for tests and notebooks: window.replay (set when ready; the "replay-ready" event fires)
  *   replay.steps, replay.ready, replay.readyMs, replay.setStep(k), replay.state(),
  *   replay.play(), replay.pause(), replay.setLayer(i | name), replay.setOverlay(name, on),
- *   replay.cell(i, j), replay.events()
+ *   replay.setTail(n), replay.cell(i, j), replay.events(), replay.layerOrder, replay.palette
+ *
+ * Colours: the TPM is a grey ramp (lightness only), so hue is left to the overlays.  Meanings
+ * take the warm hues (rule regions orange, threats and false contacts red, duplicates yellow,
+ * true contacts green, truth white); the UAVs take cool hues (blues, violets, pinks), which stay
+ * apart from the warm ones for red-green colour-blind readers too, and carry their number.
  */
 (function () {
   "use strict";
   const DATA = JSON.parse(document.getElementById("replay-data").textContent);
   const RUNS = DATA.runs;
   const CODE_MAX = 65535;
-  const UAV_COLOURS = ["#ff5050", "#ffa640", "#4dd86a", "#c07bff", "#c99a6b", "#ff7ad9",
-                       "#d4d44a", "#3fd9e8"];
-  const RUN_COLOURS = ["#5fb3ff", "#ff9f43"];
-  const KIND_COLOURS = { true: "#39ff14", duplicate: "#ffd700", false: "#ff3030" };
-  const REGION_COLOURS = [null, "rgba(255,159,28,0.30)", "rgba(46,196,182,0.30)", "rgba(199,125,255,0.26)"];
-  const REGION_EDGES = [null, "#ff9f1c", "#2ec4b6", "#c77dff"];
+  // cool hues only (185-335 degrees), each at least CIELAB dE 15 from every meaning colour and,
+  // for UAVs 1-4, from each other, for normal, protan and deutan vision (tests/test_viewer.py);
+  // each UAV also carries its number on the map
+  const UAV_COLOURS = ["#8f83fc", "#3499b2", "#d9b4fd", "#f91fa2", "#7588d7", "#c4d5ee", "#f91f8c",
+                       "#75b0d7"];
+  const RUN_COLOURS = ["#e6e6e6", "#8fb8ff"];
+  const KIND_COLOURS = { true: "#3ddc4a", duplicate: "#ffd60a", false: "#ff3b30" };
+  const THREAT_COLOUR = "#ff3b30";
+  const REGION_COLOUR = "#ff9f1c";
+  const REGION_FILLS = [null, "rgba(255,159,28,0.16)", "rgba(255,159,28,0.05)", "rgba(255,159,28,0.10)"];
+  const REGION_DASHES = [null, [], [1.5, 2.5], [5, 3]];       // hp solid, lp dotted, mp dashed
   const REGION_NAMES = ["", "hp", "lp", "mp"];
+  const RULE_TICK = REGION_COLOUR;
+  const MEANING_COLOURS = { region: REGION_COLOUR, threat: THREAT_COLOUR, truth: "#ffffff",
+                            report: "#ffffff", ...Object.fromEntries(Object.entries(KIND_COLOURS)
+                              .map(([k, v]) => ["contact_" + k, v])) };
+  const LAYER_ORDER = ["map", "regions", "mask", "reports", "tracks", "plans", "uavs", "threats",
+                       "contacts", "truth", "hover"];
   const LUT = DATA.colour.lut.map(h => [parseInt(h.slice(0, 2), 16), parseInt(h.slice(2, 4), 16),
                                         parseInt(h.slice(4, 6), 16)]);
   const [LOG_LO, LOG_HI] = DATA.colour.log_range;
@@ -30,7 +46,7 @@
   const CLASSES = RUNS[0].classes;
   const $ = id => document.getElementById(id);
 
-  const view = { step: 0, layer: 0, playing: false, speed: 10, hover: null,
+  const view = { step: 0, layer: 0, playing: false, speed: 10, hover: null, mouse: null, tail: 25,
                  overlays: { regions: true, mask: true, threats: true, tracks: true, plans: true,
                              contacts: true, reports: true, truth: false } };
 
@@ -97,16 +113,33 @@
 
   // ------------------------------------------------------------------ state
   const at = (arr, k) => (arr && arr.length ? arr[Math.min(k, arr.length - 1)] : null);
+  function rulesAt(r, s) {             // the rules applied at step s, in order
+    return r.rule_events.filter(e => e.step === s).map(e => e.rule);
+  }
+  function lastRuleStep(r, s) {        // the latest step <= s at which rules were applied (-1 none)
+    let t = -1;
+    for (const e of r.rule_events) if (e.step <= s && e.step > t) t = e.step;
+    return t;
+  }
   function runState(r, k) {
     const s = Math.min(k, r.steps);
     const rule = at(r.rule_by_step, s);
+    const total = s < r.steps ? at(r.plan_ms, s) : null;
+    const comp = s < r.steps && r.compile_ms ? at(r.compile_ms, s) : null;
+    const since = lastRuleStep(r, s);
+    const active = rule !== null && rule >= 0 ? (r.rules[rule] || `rule ${rule}`) : null;
     return {
       step: s, ended: k > r.steps, time_s: s * r.dt_s,
       declared: at(r.found_by_step, s), detected: at(r.detected_by_step, s),
       false_contacts: at(r.false_by_step, s), duplicates: at(r.duplicate_by_step, s),
       contacts: r.contacts.filter(c => c.step <= s).length, n_targets: r.n_targets,
-      active_rule: rule !== null && rule >= 0 ? (r.rules[rule] || `rule ${rule}`) : null,
-      plan_ms: s < r.steps ? at(r.plan_ms, s) : null,
+      active_rule: active,
+      active_rules: active === null ? [] : (since >= 0 ? rulesAt(r, since) : [active]),
+      rule_since: active === null ? null : (since >= 0 ? since : null),
+      rules_applied: rulesAt(r, s),
+      // planning time of the decision at step k, without the time spent compiling kernels
+      plan_ms: total === null ? null : (comp ? Math.max(0, total - comp) : total),
+      compile_ms: comp,
       evaluations: s < r.steps ? at(r.evaluations, s) : null,
       utility: s < r.steps ? at(r.utility, s) : null,
       uavs_alive: r.uav_alive[s].reduce((a, b) => a + b, 0),
@@ -117,7 +150,8 @@
     const s = runState(RUNS[0], view.step);
     return Object.assign(s, {
       step: view.step, steps: STEPS, layer: CLASSES[view.layer], playing: view.playing,
-      overlays: Object.assign({}, view.overlays), runs: RUNS.map(r => runState(r, view.step)),
+      tail: view.tail, overlays: Object.assign({}, view.overlays),
+      runs: RUNS.map(r => runState(r, view.step)),
     });
   }
   function cellInfo(i, j) {
@@ -146,19 +180,13 @@
 
   // ------------------------------------------------------------------ drawing: the map
   const DPR = Math.min(2, window.devicePixelRatio || 1);
-  function mapGeometry(r) {
-    const [x0, x1, y0, y1] = r.airspace_km;
-    const size = RUNS.length > 1 ? 520 : 600;
-    const s = size / Math.max(x1 - x0, y1 - y0);
-    return { x0, x1, y0, y1, s, w: Math.round((x1 - x0) * s), h: Math.round((y1 - y0) * s) };
-  }
   const hatch = (() => {
     const c = document.createElement("canvas");
-    c.width = c.height = 8;
+    c.width = c.height = 6;
     const g = c.getContext("2d");
-    g.strokeStyle = "rgba(255,255,255,0.55)";
+    g.strokeStyle = "rgba(255,255,255,0.5)";
     g.lineWidth = 1;
-    g.beginPath(); g.moveTo(0, 8); g.lineTo(8, 0); g.stroke();
+    g.beginPath(); g.moveTo(0, 6); g.lineTo(6, 0); g.stroke();
     return c;
   })();
   function colourOf(p) {
@@ -166,174 +194,234 @@
     const u = (Math.log10(p) - LOG_LO) / (LOG_HI - LOG_LO);
     return LUT[Math.max(0, Math.min(255, Math.round(u * 255)))];
   }
+  const uavColour = n => UAV_COLOURS[n % UAV_COLOURS.length];
+  // the alpha of a track segment `age` steps old: 1 now, fading to 0.15 at the end of the tail
+  function tailAlpha(age, len) { return 0.15 + 0.85 * Math.max(0, 1 - age / Math.max(1, len)); }
+  function tailStart(k) { return view.tail < 0 ? 0 : Math.max(0, k - view.tail); }
+  function strokeTail(g, pts, k, width) {   // pts(t) -> [x, y] px; segments t-1..t for t in the tail
+    const t0 = tailStart(k), len = view.tail < 0 ? Math.max(25, k) : view.tail;
+    g.lineWidth = width; g.lineCap = "round";
+    for (let t = Math.max(1, t0 + 1); t <= k; t++) {
+      const [ax, ay] = pts(t - 1), [bx, by] = pts(t);
+      g.globalAlpha = tailAlpha(k - t, len);
+      g.beginPath(); g.moveTo(ax, ay); g.lineTo(bx, by); g.stroke();
+    }
+    g.globalAlpha = 1; g.lineCap = "butt";
+  }
+  const LAYERS = {
+    map(r, g, c) {
+      const img = r.offctx.createImageData(r.nx, r.ny);
+      for (let i = 0; i < r.nx; i++) {
+        for (let j = 0; j < r.ny; j++) {
+          const col = colourOf(P(r, c.k, c.L, i, j)), o = ((r.ny - 1 - j) * r.nx + i) * 4;
+          img.data[o] = col[0]; img.data[o + 1] = col[1]; img.data[o + 2] = col[2]; img.data[o + 3] = 255;
+        }
+      }
+      r.offctx.putImageData(img, 0, 0);
+      g.imageSmoothingEnabled = false;
+      g.drawImage(r.off, c.X(0), c.Y(r.ny * c.cell), r.nx * c.cpx, r.ny * c.cpx);
+      g.strokeStyle = "rgba(255,255,255,0.5)"; g.lineWidth = 1;     // the search area's border
+      g.strokeRect(c.X(0), c.Y(r.area_km[1]), r.area_km[0] * r.geo.s, r.area_km[1] * r.geo.s);
+    },
+    regions(r, g, c) {                 // a light fill and an outline per level: hp solid, mp dashed, lp dotted
+      if (!view.overlays.regions || !r.R) return;
+      const code = (i, j) => (i < 0 || j < 0 || i >= r.nx || j >= r.ny ? 0 : regionCode(r, c.k, c.L, i, j));
+      for (let i = 0; i < r.nx; i++) for (let j = 0; j < r.ny; j++) {
+        const v = code(i, j);
+        if (v) { g.fillStyle = REGION_FILLS[v]; g.fillRect(c.X(i * c.cell), c.Y((j + 1) * c.cell), c.cpx, c.cpx); }
+      }
+      g.strokeStyle = REGION_COLOUR; g.lineWidth = 1.6;
+      for (const v of [2, 3, 1]) {
+        g.setLineDash(REGION_DASHES[v]);
+        g.beginPath();
+        for (let i = 0; i < r.nx; i++) for (let j = 0; j < r.ny; j++) {
+          if (code(i, j) !== v) continue;
+          const x = c.X(i * c.cell), y = c.Y((j + 1) * c.cell), d = c.cpx;
+          if (code(i - 1, j) !== v) { g.moveTo(x, y); g.lineTo(x, y + d); }
+          if (code(i + 1, j) !== v) { g.moveTo(x + d, y); g.lineTo(x + d, y + d); }
+          if (code(i, j + 1) !== v) { g.moveTo(x, y); g.lineTo(x + d, y); }
+          if (code(i, j - 1) !== v) { g.moveTo(x, y + d); g.lineTo(x + d, y + d); }
+        }
+        g.stroke();
+      }
+      g.setLineDash([]);
+    },
+    mask(r, g, c) {
+      if (!view.overlays.mask) return;
+      g.fillStyle = g.createPattern(hatch, "repeat");
+      for (const ct of r.contacts) {
+        if (ct.step > c.k || ct.cls !== c.L) continue;
+        const i0 = Math.max(0, ct.cell[0] - 1), i1 = Math.min(r.nx - 1, ct.cell[0] + 1);
+        const j0 = Math.max(0, ct.cell[1] - 1), j1 = Math.min(r.ny - 1, ct.cell[1] + 1);
+        g.fillRect(c.X(i0 * c.cell), c.Y((j1 + 1) * c.cell), (i1 - i0 + 1) * c.cpx, (j1 - j0 + 1) * c.cpx);
+      }
+    },
+    reports(r, g, c) {
+      if (!view.overlays.reports) return;
+      g.strokeStyle = "rgba(255,255,255,0.85)"; g.lineWidth = 1.5;
+      for (const [x, y] of r.reports_km) {
+        const px = c.X(x), py = c.Y(y);
+        g.beginPath(); g.moveTo(px - 5, py); g.lineTo(px + 5, py); g.moveTo(px, py - 5); g.lineTo(px, py + 5); g.stroke();
+      }
+    },
+    tracks(r, g, c) {
+      if (!view.overlays.tracks || view.tail === 0) return;
+      for (let n = 0; n < r.n_uavs; n++) {
+        g.strokeStyle = uavColour(n);
+        strokeTail(g, t => { const [x, y] = r.uav_xy[t][n]; return [c.X(x), c.Y(y)]; }, c.k, 2);
+      }
+    },
+    plans(r, g, c) {
+      if (!view.overlays.plans || !r.planned_paths || c.k >= r.steps) return;
+      for (let n = 0; n < r.n_uavs; n++) {
+        if (!r.uav_alive[c.k][n]) continue;
+        const path = r.planned_paths[c.k][n], col = uavColour(n);
+        g.strokeStyle = "rgba(0,0,0,0.6)"; g.lineWidth = 3; g.setLineDash([4, 3]);   // a dark casing
+        g.beginPath();
+        path.forEach(([x, y], h) => (h ? g.lineTo(c.X(x), c.Y(y)) : g.moveTo(c.X(x), c.Y(y))));
+        g.stroke();
+        g.strokeStyle = col; g.lineWidth = 1.5;
+        g.stroke(); g.setLineDash([]);
+        g.fillStyle = col;
+        for (let h = 1; h < path.length; h++) {
+          g.beginPath(); g.arc(c.X(path[h][0]), c.Y(path[h][1]), 2.2, 0, 2 * Math.PI); g.fill();
+        }
+      }
+    },
+    uavs(r, g, c) {                    // arrowheads along the heading, numbered
+      g.font = "bold 10px system-ui, sans-serif"; g.textBaseline = "middle"; g.textAlign = "center";
+      for (let n = 0; n < r.n_uavs; n++) {
+        const [x, y] = r.uav_xy[c.k][n], hd = r.uav_heading[c.k][n];
+        const px = c.X(x), py = c.Y(y), ca = Math.cos(hd), sa = -Math.sin(hd);
+        if (!r.uav_alive[c.k][n]) {
+          g.strokeStyle = "#bbb"; g.lineWidth = 2;
+          g.beginPath(); g.moveTo(px - 5, py - 5); g.lineTo(px + 5, py + 5); g.moveTo(px + 5, py - 5); g.lineTo(px - 5, py + 5); g.stroke();
+          continue;
+        }
+        g.fillStyle = uavColour(n); g.strokeStyle = "#000"; g.lineWidth = 1.2;
+        g.beginPath();
+        g.moveTo(px + 10 * ca, py + 10 * sa);
+        g.lineTo(px - 6 * ca - 5 * sa, py - 6 * sa + 5 * ca);
+        g.lineTo(px - 3 * ca, py - 3 * sa);
+        g.lineTo(px - 6 * ca + 5 * sa, py - 6 * sa - 5 * ca);
+        g.closePath(); g.fill(); g.stroke();
+        const lx = px - 13 * ca, ly = py - 13 * sa;   // the number, behind the arrow
+        g.lineWidth = 3; g.strokeStyle = "rgba(0,0,0,0.85)"; g.strokeText(String(n + 1), lx, ly);
+        g.fillStyle = uavColour(n); g.fillText(String(n + 1), lx, ly);
+      }
+      g.textAlign = "start"; g.textBaseline = "alphabetic";
+    },
+    threats(r, g, c) {                 // disks of kappa * R_T around declared contacts of the threat classes
+      if (!view.overlays.threats || !r.threats.enabled) return;
+      g.strokeStyle = THREAT_COLOUR; g.fillStyle = "rgba(255,59,48,0.10)"; g.lineWidth = 1.5;
+      for (const ct of r.contacts) {
+        if (ct.step > c.k || !r.threats.classes.includes(ct.cls)) continue;
+        g.beginPath();
+        g.arc(c.X((ct.cell[0] + 0.5) * c.cell), c.Y((ct.cell[1] + 0.5) * c.cell), r.threats.radius_km * r.geo.s, 0, 2 * Math.PI);
+        g.fill(); g.stroke();
+      }
+    },
+    contacts(r, g, c) {                // squares: true green, duplicate yellow, false red and crossed
+      if (!view.overlays.contacts) return;
+      for (const ct of r.contacts) {
+        if (ct.step > c.k) continue;
+        g.globalAlpha = ct.cls === c.L ? 1 : 0.4;
+        const x = c.X(ct.cell[0] * c.cell) - 2, y = c.Y((ct.cell[1] + 1) * c.cell) - 2, d = c.cpx + 4;
+        g.strokeStyle = "rgba(0,0,0,0.7)"; g.lineWidth = 4; g.strokeRect(x, y, d, d);
+        g.strokeStyle = KIND_COLOURS[ct.kind]; g.lineWidth = 2; g.strokeRect(x, y, d, d);
+        if (ct.kind === "false") {
+          g.beginPath(); g.moveTo(x, y); g.lineTo(x + d, y + d); g.moveTo(x + d, y); g.lineTo(x, y + d); g.stroke();
+        }
+        g.globalAlpha = 1;
+      }
+    },
+    truth(r, g, c) {                   // on top: white diamonds (warship filled, submarine hollow)
+      if (!view.overlays.truth || !r.target_xy) return;
+      for (let n = 0; n < r.target_xy[0].length; n++) {
+        const pt = t => { const [x, y] = r.target_xy[t][n]; return [c.X(x), c.Y(y)]; };
+        g.strokeStyle = "#ffffff";
+        if (view.tail !== 0) strokeTail(g, pt, c.k, 1.2);
+        const [px, py] = pt(c.k), sub = r.target_class && r.target_class[n] === 1;
+        diamond(g, px, py, 7);
+        g.fillStyle = "#000"; g.fill();
+        diamond(g, px, py, 5.5);
+        g.fillStyle = "#ffffff"; g.fill();
+        if (sub) { diamond(g, px, py, 2.5); g.fillStyle = "#000"; g.fill(); }
+      }
+    },
+    hover(r, g, c) {
+      if (!view.hover) return;
+      const [i, j] = view.hover;
+      g.strokeStyle = "#000"; g.lineWidth = 3;
+      g.strokeRect(c.X(i * c.cell), c.Y((j + 1) * c.cell), c.cpx, c.cpx);
+      g.strokeStyle = "#fff"; g.lineWidth = 1.5;
+      g.strokeRect(c.X(i * c.cell), c.Y((j + 1) * c.cell), c.cpx, c.cpx);
+    },
+  };
+  function diamond(g, x, y, s) {
+    g.beginPath(); g.moveTo(x, y - s); g.lineTo(x + s, y); g.lineTo(x, y + s); g.lineTo(x - s, y); g.closePath();
+  }
   function drawMap(r) {
     const g = r.ctx, geo = r.geo, k = Math.min(view.step, r.steps), L = Math.min(view.layer, r.n_classes - 1);
-    const X = x => (x - geo.x0) * geo.s, Y = y => (geo.y1 - y) * geo.s;
-    const cell = r.cell_km, cpx = cell * geo.s;
+    const c = { k, L, cell: r.cell_km, cpx: r.cell_km * geo.s,
+                X: x => (x - geo.x0) * geo.s, Y: y => (geo.y1 - y) * geo.s };
     g.setTransform(DPR, 0, 0, DPR, 0, 0);
     g.fillStyle = "#23272e";
     g.fillRect(0, 0, geo.w, geo.h);
-    // TPM layer
-    const img = r.offctx.createImageData(r.nx, r.ny);
-    for (let i = 0; i < r.nx; i++) {
-      for (let j = 0; j < r.ny; j++) {
-        const c = colourOf(P(r, k, L, i, j)), o = ((r.ny - 1 - j) * r.nx + i) * 4;
-        img.data[o] = c[0]; img.data[o + 1] = c[1]; img.data[o + 2] = c[2]; img.data[o + 3] = 255;
-      }
-    }
-    r.offctx.putImageData(img, 0, 0);
-    g.imageSmoothingEnabled = false;
-    g.drawImage(r.off, X(0), Y(r.ny * cell), r.nx * cpx, r.ny * cpx);
-    // rule regions
-    if (view.overlays.regions && r.R) {
-      const code = (i, j) => (i < 0 || j < 0 || i >= r.nx || j >= r.ny ? 0 : regionCode(r, k, L, i, j));
-      g.lineWidth = 1.5;
-      for (let i = 0; i < r.nx; i++) for (let j = 0; j < r.ny; j++) {
-        const c = code(i, j);
-        if (!c) continue;
-        const x = X(i * cell), y = Y((j + 1) * cell);
-        g.fillStyle = REGION_COLOURS[c]; g.fillRect(x, y, cpx, cpx);
-        g.strokeStyle = REGION_EDGES[c];       // the region's outline: edges to a cell of another code
-        g.beginPath();
-        if (code(i - 1, j) !== c) { g.moveTo(x, y); g.lineTo(x, y + cpx); }
-        if (code(i + 1, j) !== c) { g.moveTo(x + cpx, y); g.lineTo(x + cpx, y + cpx); }
-        if (code(i, j + 1) !== c) { g.moveTo(x, y); g.lineTo(x + cpx, y); }
-        if (code(i, j - 1) !== c) { g.moveTo(x, y + cpx); g.lineTo(x + cpx, y + cpx); }
-        g.stroke();
-      }
-    }
-    // search mask
-    if (view.overlays.mask) {
-      g.fillStyle = g.createPattern(hatch, "repeat");
-      for (const c of r.contacts) {
-        if (c.step > k || c.cls !== L) continue;
-        const i0 = Math.max(0, c.cell[0] - 1), i1 = Math.min(r.nx - 1, c.cell[0] + 1);
-        const j0 = Math.max(0, c.cell[1] - 1), j1 = Math.min(r.ny - 1, c.cell[1] + 1);
-        g.fillRect(X(i0 * cell), Y((j1 + 1) * cell), (i1 - i0 + 1) * cpx, (j1 - j0 + 1) * cpx);
-      }
-    }
-    // area border
-    g.strokeStyle = "rgba(255,255,255,0.6)"; g.lineWidth = 1;
-    g.strokeRect(X(0), Y(r.area_km[1]), r.area_km[0] * geo.s, r.area_km[1] * geo.s);
-    // intelligence reports
-    if (view.overlays.reports) {
-      g.strokeStyle = "rgba(255,255,255,0.9)"; g.lineWidth = 1.5;
-      for (const [x, y] of r.reports_km) {
-        g.beginPath(); g.moveTo(X(x) - 6, Y(y)); g.lineTo(X(x) + 6, Y(y));
-        g.moveTo(X(x), Y(y) - 6); g.lineTo(X(x), Y(y) + 6); g.stroke();
-      }
-    }
-    // threat disks: declared contacts of the threat classes
-    if (view.overlays.threats && r.threats.enabled) {
-      g.strokeStyle = "#ff4d4d"; g.fillStyle = "rgba(255,77,77,0.12)"; g.lineWidth = 1.5;
-      for (const c of r.contacts) {
-        if (c.step > k || !r.threats.classes.includes(c.cls)) continue;
-        g.beginPath();
-        g.arc(X((c.cell[0] + 0.5) * cell), Y((c.cell[1] + 0.5) * cell), r.threats.radius_km * geo.s, 0, 2 * Math.PI);
-        g.fill(); g.stroke();
-      }
-    }
-    // true targets
-    if (view.overlays.truth && r.target_xy) {
-      for (let n = 0; n < r.target_xy[0].length; n++) {
-        g.strokeStyle = "rgba(255,255,255,0.55)"; g.lineWidth = 1;
-        g.beginPath();
-        for (let t = 0; t <= k; t++) { const [x, y] = r.target_xy[t][n]; t ? g.lineTo(X(x), Y(y)) : g.moveTo(X(x), Y(y)); }
-        g.stroke();
-        const [x, y] = r.target_xy[k][n], sub = r.target_class && r.target_class[n] === 1;
-        g.fillStyle = sub ? "#ffffff" : "#ffe14d"; g.strokeStyle = "#000"; g.lineWidth = 1.2;
-        g.beginPath();
-        const d = sub ? -1 : 1;
-        g.moveTo(X(x), Y(y) - 7 * d); g.lineTo(X(x) - 6, Y(y) + 5 * d); g.lineTo(X(x) + 6, Y(y) + 5 * d);
-        g.closePath(); g.fill(); g.stroke();
-      }
-    }
-    // contacts
-    if (view.overlays.contacts) {
-      for (const c of r.contacts) {
-        if (c.step > k) continue;
-        g.globalAlpha = c.cls === L ? 1 : 0.35;
-        g.strokeStyle = KIND_COLOURS[c.kind]; g.lineWidth = 2;
-        g.strokeRect(X(c.cell[0] * cell) - 2, Y((c.cell[1] + 1) * cell) - 2, cpx + 4, cpx + 4);
-        g.globalAlpha = 1;
-      }
-    }
-    // UAV tracks, planned paths, headings
-    const xy = r.uav_xy;
-    for (let n = 0; n < r.n_uavs; n++) {
-      const col = UAV_COLOURS[n % UAV_COLOURS.length];
-      if (view.overlays.tracks) {
-        g.strokeStyle = col; g.lineWidth = 1.6; g.globalAlpha = 0.85;
-        g.beginPath();
-        for (let t = 0; t <= k; t++) { const [x, y] = xy[t][n]; t ? g.lineTo(X(x), Y(y)) : g.moveTo(X(x), Y(y)); }
-        g.stroke(); g.globalAlpha = 1;
-      }
-      if (view.overlays.plans && r.planned_paths && k < r.steps && r.uav_alive[k][n]) {
-        const path = r.planned_paths[k][n];
-        g.strokeStyle = "#ffffff"; g.lineWidth = 1.4; g.setLineDash([4, 3]);
-        g.beginPath();
-        path.forEach(([x, y], h) => (h ? g.lineTo(X(x), Y(y)) : g.moveTo(X(x), Y(y))));
-        g.stroke(); g.setLineDash([]);
-        g.fillStyle = col;
-        for (let h = 1; h < path.length; h++) { g.beginPath(); g.arc(X(path[h][0]), Y(path[h][1]), 2.2, 0, 2 * Math.PI); g.fill(); }
-      }
-      const [x, y] = xy[k][n], hd = r.uav_heading[k][n];
-      const px = X(x), py = Y(y), ca = Math.cos(hd), sa = -Math.sin(hd);
-      if (!r.uav_alive[k][n]) {
-        g.strokeStyle = "#bbb"; g.lineWidth = 2;
-        g.beginPath(); g.moveTo(px - 5, py - 5); g.lineTo(px + 5, py + 5); g.moveTo(px + 5, py - 5); g.lineTo(px - 5, py + 5); g.stroke();
-        continue;
-      }
-      g.fillStyle = col; g.strokeStyle = "#fff"; g.lineWidth = 1.3;
-      g.beginPath();
-      g.moveTo(px + 10 * ca, py + 10 * sa);
-      g.lineTo(px - 6 * ca - 5 * sa, py - 6 * sa + 5 * ca);
-      g.lineTo(px - 3 * ca, py - 3 * sa);
-      g.lineTo(px - 6 * ca + 5 * sa, py - 6 * sa - 5 * ca);
-      g.closePath(); g.fill(); g.stroke();
-    }
-    // hovered cell
-    if (view.hover) {
-      const [i, j] = view.hover;
-      g.strokeStyle = "#fff"; g.lineWidth = 1.5;
-      g.strokeRect(X(i * cell), Y((j + 1) * cell), cpx, cpx);
-    }
-    g.fillStyle = "rgba(0,0,0,0.55)"; g.fillRect(4, 4, 150, 18);
-    g.fillStyle = "#fff"; g.font = "12px system-ui, sans-serif";
-    g.fillText(`${CLASSES[L]} layer · step ${k}${view.step > r.steps ? " (end)" : ""}`, 9, 17);
+    for (const name of LAYER_ORDER) LAYERS[name](r, g, c);
+    g.font = "12px system-ui, sans-serif";
+    const label = `${CLASSES[L]} layer · step ${k}${view.step > r.steps ? " (episode over)" : ""}`;
+    const w = g.measureText(label).width;
+    g.fillStyle = "rgba(0,0,0,0.65)"; g.fillRect(4, 4, w + 12, 18);
+    g.fillStyle = "#fff"; g.fillText(label, 10, 17);
   }
 
   // ------------------------------------------------------------------ drawing: the panel
   const fmtP = p => (p === null || p === undefined) ? "—" : (p <= 0 ? "< 1e-9" : (p >= 0.01 ? p.toFixed(4) : p.toExponential(3)));
   const fmtTime = s => { const m = Math.floor(s / 60), ss = Math.round(s - 60 * m); return `${m}:${String(ss).padStart(2, "0")}`; };
+  const fmtMs = ms => (ms >= 1000 ? `${(ms / 1000).toFixed(1)} s` : `${ms.toFixed(ms >= 100 ? 0 : 2)} ms`);
   const esc = s => String(s).replace(/[&<>"]/g, ch => ({ "&": "&amp;", "<": "&lt;", ">": "&gt;", '"': "&quot;" }[ch]));
-  function drawPanel(r) {
+  // compass course, clockwise from north, in whole degrees 0..359 (rounded before the wrap)
+  const course = rad => ((Math.round(90 - rad * 180 / Math.PI) % 360) + 360) % 360;
+  function drawPanel(r, ri) {
     const s = runState(r, view.step), k = s.step;
     const prev = k > 0 ? runState(r, k - 1) : null;
     const delta = (a, b) => (prev && a !== null && b !== null && a > b ? ` <b>+${a - b}</b>` : "");
-    const ruleSince = (() => {
-      const rb = r.rule_by_step; if (!rb || rb[k] < 0) return "";
-      let t = k; while (t > 0 && rb[t - 1] === rb[k]) t--;
-      return ` (since step ${t})`;
-    })();
+    let rule = "none";
+    if (s.rules_applied.length) {
+      rule = `<b>${s.rules_applied.map(esc).join(" + ")}</b> applied at this step`;
+    } else if (s.active_rule) {
+      rule = esc(s.active_rules.join(" + ")) + (s.rule_since !== null ? ` (applied at step ${s.rule_since})` : "");
+    }
+    let plan = "—";
+    if (s.plan_ms !== null) {
+      plan = `${fmtMs(s.plan_ms)} · ${s.evaluations ?? "—"} evaluations` +
+        (s.utility !== null && s.utility !== undefined ? ` · utility ${s.utility.toFixed(3)}` : "");
+    }
     const rows = [
       ["step", `${k} / ${r.steps}${s.ended ? " — episode over" : ""} · t = ${fmtTime(s.time_s)} (${(r.dt_s).toFixed(0)} s/step)`],
       ["declared", `${s.declared ?? "—"} / ${r.n_targets}${delta(s.declared, prev && prev.declared)}`],
       ["first detected", `${s.detected ?? "—"} / ${r.n_targets}${delta(s.detected, prev && prev.detected)}`],
       ["false contacts", `${s.false_contacts}${delta(s.false_contacts, prev && prev.false_contacts)} · duplicates ${s.duplicates}`],
-      ["active rule", s.active_rule ? esc(s.active_rule) + ruleSince : "none"],
-      ["plan (step k)", s.plan_ms === null ? "—" : `${s.plan_ms.toFixed(2)} ms · ${s.evaluations ?? "—"} evaluations` +
-        (s.utility !== null && s.utility !== undefined ? ` · utility ${s.utility.toFixed(3)}` : "")],
+      ["rule", rule],
+      ["plan (step k)", plan],
     ];
-    let html = "<table>" + rows.map(([a, b]) => `<tr><td>${a}</td><td>${b}</td></tr>`).join("") + "</table>";
+    if (s.compile_ms) {
+      rows.push(["compile", `<span class="compile">${fmtMs(s.compile_ms)} compiling or loading numba kernels ` +
+        "(first call; not planning)</span>"]);
+    } else if (s.compile_ms === null && k === 0 && s.plan_ms !== null) {
+      rows.push(["compile", '<span class="compile">not recorded in this trace: step 0 may include compiling</span>']);
+    }
+    let html = RUNS.length > 1
+      ? `<h3><span class="swatch" style="background:${RUN_COLOURS[ri]}"></span>${esc(r.label)}</h3>` : "";
+    html += "<table>" + rows.map(([a, b]) => `<tr><td>${a}</td><td>${b}</td></tr>`).join("") + "</table>";
     html += '<table class="uavs"><tr><td>UAV</td><td>x, y km</td><td title="compass: clockwise from north">course</td><td>next turn</td><td></td></tr>';
     for (let n = 0; n < r.n_uavs; n++) {
       const [x, y] = r.uav_xy[k][n];
-      const hd = ((90 - r.uav_heading[k][n] * 180 / Math.PI) % 360 + 360) % 360;  // compass, clockwise from north
       const turn = r.turn_deg && k < r.steps && r.uav_alive[k][n] ? r.turn_deg[k][n] : null;
-      const tt = turn === null ? "—" : (turn === 0 ? "straight" : (turn > 0 ? `left ${turn.toFixed(0)}°` : `right ${(-turn).toFixed(0)}°`));
-      html += `<tr><td><span class="dot" style="background:${UAV_COLOURS[n % UAV_COLOURS.length]}"></span> ${n + 1}</td>` +
-        `<td>${x.toFixed(2)}, ${y.toFixed(2)}</td><td>${hd.toFixed(0)}°</td><td>${tt}</td>` +
+      const tt = turn === null ? "—" : (Math.round(turn) === 0 ? "straight" : (turn > 0 ? `left ${turn.toFixed(0)}°` : `right ${(-turn).toFixed(0)}°`));
+      html += `<tr><td><span class="dot" style="background:${uavColour(n)}"></span> ${n + 1}</td>` +
+        `<td>${x.toFixed(2)}, ${y.toFixed(2)}</td><td>${course(r.uav_heading[k][n])}°</td><td>${tt}</td>` +
         `<td>${r.uav_alive[k][n] ? "" : "lost"}</td></tr>`;
     }
     html += "</table>";
@@ -349,7 +437,7 @@
   }
 
   // ------------------------------------------------------------------ drawing: the chart
-  const chart = { el: $("chart"), pad: { l: 32, r: 18, t: 8, b: 24 } };
+  const chart = { el: $("chart"), pad: { l: 26, r: 10, t: 6, b: 18 }, w: 300, h: 120 };
   function drawChart() {
     const c = chart.el, g = c.getContext("2d"), W = chart.w, H = chart.h, p = chart.pad;
     g.setTransform(DPR, 0, 0, DPR, 0, 0);
@@ -359,10 +447,13 @@
     g.strokeStyle = "#343b45"; g.fillStyle = "#9aa3ad"; g.font = "11px system-ui, sans-serif"; g.lineWidth = 1;
     for (let v = 0; v <= ymax; v++) {
       g.beginPath(); g.moveTo(p.l, Y(v)); g.lineTo(W - p.r, Y(v)); g.stroke();
-      g.fillText(String(v), p.l - 14, Y(v) + 4);
+      g.fillText(String(v), p.l - 12, Y(v) + 4);
     }
-    const tickStep = STEPS > 100 ? 20 : (STEPS > 40 ? 10 : 5);
-    for (let t = 0; t <= STEPS; t += tickStep) g.fillText(String(t), X(t) - 6, H - 8);
+    const room = (W - p.l - p.r) / 40;   // about one label per 40 px
+    const tickStep = [1, 2, 5, 10, 20, 25, 50, 100, 200, 250, 500, 1000].find(d => STEPS / d <= room) || 1000;
+    g.textAlign = "center";
+    for (let t = 0; t <= STEPS; t += tickStep) g.fillText(String(t), X(t), H - 5);
+    g.textAlign = "start";
     RUNS.forEach((r, ri) => {
       g.strokeStyle = RUN_COLOURS[ri];
       for (const [series, dash] of [[r.found_by_step, []], [r.detected_by_step, [5, 4]]]) {
@@ -370,55 +461,89 @@
         g.setLineDash(dash); g.lineWidth = 2;
         g.beginPath();
         series.forEach((v, t) => {
-          if (t === 0) { g.moveTo(X(0), Y(v)); return; }
-          g.lineTo(X(t), Y(series[t - 1])); g.lineTo(X(t), Y(v));   // steps, not slopes
+          const off = RUNS.length > 1 ? (ri ? 1.5 : -1.5) : 0;   // two runs on one count stay apart
+          if (t === 0) { g.moveTo(X(0), Y(v) + off); return; }
+          g.lineTo(X(t), Y(series[t - 1]) + off); g.lineTo(X(t), Y(v) + off);   // steps, not slopes
         });
         g.stroke();
       }
       g.setLineDash([]);
     });
-    g.strokeStyle = "#ffffff"; g.lineWidth = 1.5;
+    g.strokeStyle = "#ffb347"; g.lineWidth = 1.5;
     g.beginPath(); g.moveTo(X(view.step), p.t); g.lineTo(X(view.step), H - p.b); g.stroke();
     if (RUNS.length > 1) {
       RUNS.forEach((r, ri) => { g.fillStyle = RUN_COLOURS[ri]; g.fillText(r.label, p.l + 8, p.t + 12 + 14 * ri); });
     }
   }
   function setupChart() {
-    const W = RUNS.length > 1 ? 720 : 640, H = 190;
-    chart.w = W; chart.h = H;
-    chart.el.width = W * DPR; chart.el.height = H * DPR;
-    chart.el.style.width = W + "px"; chart.el.style.height = H + "px";
     const pick = ev => {
       const rect = chart.el.getBoundingClientRect(), p = chart.pad;
-      const u = (ev.clientX - rect.left - p.l) / (W - p.l - p.r);
-      setStep(Math.round(u * STEPS));
+      const u = (ev.clientX - rect.left - p.l) / (chart.w - p.l - p.r);
+      stop(); setStep(Math.round(u * STEPS));
     };
     let drag = false;
     chart.el.addEventListener("mousedown", ev => { drag = true; pick(ev); });
     window.addEventListener("mouseup", () => { drag = false; });
     chart.el.addEventListener("mousemove", ev => { if (drag) pick(ev); });
   }
-  function drawColourbar() {
-    const c = $("colourbar"), W = 300, H = 34;
+  function drawColourbar(W) {
+    // the colour bar, with a triangle on the left when the smallest values are clipped to its end
+    const c = $("colourbar"), H = 30, clipped = LOG_LO > DATA.colour.log_min;
     c.width = W * DPR; c.height = H * DPR; c.style.width = W + "px"; c.style.height = H + "px";
     const g = c.getContext("2d");
     g.setTransform(DPR, 0, 0, DPR, 0, 0);
-    for (let x = 0; x < W - 20; x++) {
-      const col = LUT[Math.round(x / (W - 21) * 255)];
-      g.fillStyle = `rgb(${col[0]},${col[1]},${col[2]})`; g.fillRect(10 + x, 2, 1, 12);
+    const x0 = clipped ? 14 : 6, x1 = W - 14, bw = x1 - x0;
+    for (let x = 0; x < bw; x++) {
+      const col = LUT[Math.round(x / (bw - 1) * 255)];
+      g.fillStyle = `rgb(${col[0]},${col[1]},${col[2]})`; g.fillRect(x0 + x, 2, 1, 10);
     }
-    g.fillStyle = "#9aa3ad"; g.font = "11px system-ui, sans-serif";
-    for (let d = Math.ceil(LOG_LO); d <= LOG_HI; d++) {
-      const x = 10 + (d - LOG_LO) / (LOG_HI - LOG_LO) * (W - 21);
-      g.fillRect(x, 14, 1, 4);
-      g.fillText(d === 0 ? "1" : `1e${d}`, x - 9, 30);
+    g.strokeStyle = "#4a5562"; g.lineWidth = 1; g.strokeRect(x0 - 0.5, 1.5, bw + 1, 11);
+    if (clipped) {
+      g.fillStyle = `rgb(${LUT[0].join(",")})`;
+      g.beginPath(); g.moveTo(x0 - 1, 2); g.lineTo(x0 - 10, 7); g.lineTo(x0 - 1, 12); g.closePath(); g.fill();
+      g.stroke();
     }
+    g.fillStyle = "#9aa3ad"; g.font = "11px system-ui, sans-serif"; g.textAlign = "center";
+    const decades = LOG_HI - LOG_LO, every = decades > 6 ? 2 : 1;
+    for (let d = Math.ceil(LOG_LO); d <= LOG_HI; d += every) {
+      const x = x0 + (d - LOG_LO) / decades * bw;
+      g.fillRect(x - 0.5, 12, 1, 3);
+      const lab = d === 0 ? "1" : `1e${d}`;
+      g.fillText(d === LOG_LO && clipped ? "≤ " + lab : lab, d === LOG_LO && clipped ? x + 4 : x, 26);
+    }
+    g.textAlign = "start";
+    c.title = "TPM probability per cell, log scale" +
+      (clipped ? `; values below 1e${LOG_LO} (down to 1e${DATA.colour.log_min}) are drawn as 1e${LOG_LO}` : "");
+  }
+  const svg = (w, body) => `<svg width="${w}" height="12" viewBox="0 0 ${w} 12">${body}</svg>`;
+  function buildKeys() {
+    const clipped = LOG_LO > DATA.colour.log_min;
+    const uavs = RUNS[0].n_uavs;
+    const keys = [
+      [svg(16, `<rect x="0" y="1" width="16" height="10" fill="url(#none)" stroke="${REGION_COLOUR}" stroke-width="1.6"/>`), "hp region"],
+      [svg(16, `<rect x="1" y="1" width="14" height="10" fill="none" stroke="${REGION_COLOUR}" stroke-width="1.6" stroke-dasharray="5 3"/>`), "mp region"],
+      [svg(16, `<rect x="1" y="1" width="14" height="10" fill="none" stroke="${REGION_COLOUR}" stroke-width="1.6" stroke-dasharray="1.5 2.5"/>`), "lp region"],
+      [svg(16, '<rect x="1" y="1" width="14" height="10" fill="none" stroke="#888"/><path d="M1 11L7 1M7 11L13 1M12 11L15 6" stroke="#ddd"/>'), "search mask"],
+      [svg(16, `<circle cx="8" cy="6" r="5" fill="rgba(255,59,48,0.15)" stroke="${THREAT_COLOUR}" stroke-width="1.5"/>`), "threat disk"],
+      [svg(16, '<path d="M3 6H13M8 1V11" stroke="#fff" stroke-width="1.5"/>'), "report"],
+      ...["true", "duplicate", "false"].map(kd => [svg(16, `<rect x="2" y="1" width="10" height="10" fill="none" stroke="${KIND_COLOURS[kd]}" stroke-width="2"/>` +
+        (kd === "false" ? `<path d="M2 1L12 11M12 1L2 11" stroke="${KIND_COLOURS[kd]}" stroke-width="1.5"/>` : "")), `${kd}${kd === "duplicate" ? "" : " contact"}`]),
+      [svg(16, '<path d="M8 0L14 6L8 12L2 6Z" fill="#fff" stroke="#000"/>'), "warship (truth)"],
+      [svg(16, '<path d="M8 0L14 6L8 12L2 6Z" fill="#fff" stroke="#000"/><path d="M8 3.5L10.5 6L8 8.5L5.5 6Z" fill="#000"/>'), "submarine (truth)"],
+      [svg(12 * Math.min(uavs, 8), [...Array(Math.min(uavs, 8)).keys()].map(n =>
+        `<path d="M${12 * n + 11} 6L${12 * n + 2} 1.5L${12 * n + 4.5} 6L${12 * n + 2} 10.5Z" fill="${uavColour(n)}" stroke="#000" stroke-width="0.8"/>`).join("")),
+       "UAVs 1…" + uavs],
+      [svg(16, `<path d="M0 6H16" stroke="${uavColour(0)}" stroke-width="1.5" stroke-dasharray="4 3"/>`), "planned path"],
+      [svg(16, `<path d="M0 9L8 6" stroke="${uavColour(0)}" stroke-width="2" opacity="0.3"/><path d="M8 6L16 3" stroke="${uavColour(0)}" stroke-width="2"/>`), "track, fading"],
+    ];
+    $("keys").innerHTML = keys.map(([s, t]) => `<div>${s}${t}</div>`).join("") +
+      `<div style="grid-column:1/-1">TPM probability, log scale${clipped ? `; below 1e${LOG_LO} clipped` : ""}</div>`;
   }
 
   // ------------------------------------------------------------------ hover
   const tip = $("tip");
-  function showTip(ev) {
-    if (!view.hover) { tip.style.display = "none"; return; }
+  function showTip() {
+    if (!view.hover || !view.mouse) { tip.style.display = "none"; return; }
     const [i, j] = view.hover, info = cellInfo(i, j), r0 = RUNS[0];
     let html = `<div class="h">cell (${i}, ${j}) · centre (${((i + 0.5) * r0.cell_km).toFixed(2)}, ${((j + 0.5) * r0.cell_km).toFixed(2)}) km · step ${view.step}</div>`;
     info.runs.forEach((ri, n) => {
@@ -444,20 +569,92 @@
     });
     tip.innerHTML = html;
     tip.style.display = "block";
-    const w = tip.offsetWidth, h = tip.offsetHeight;
-    let x = ev.clientX + 16, y = ev.clientY + 16;
-    if (x + w > window.innerWidth - 4) x = ev.clientX - w - 12;
-    if (y + h > window.innerHeight - 4) y = ev.clientY - h - 12;
+    const w = tip.offsetWidth, h = tip.offsetHeight, [mx, my] = view.mouse;
+    let x = mx + 16, y = my + 16;
+    if (x + w > window.innerWidth - 4) x = mx - w - 12;
+    if (y + h > window.innerHeight - 4) y = my - h - 12;
     tip.style.left = Math.max(2, x) + "px"; tip.style.top = Math.max(2, y) + "px";
+  }
+
+  // ------------------------------------------------------------------ layout
+  // The page fills the window: the maps take the height left under the controls (square cells,
+  // as large as the width allows), the panels and the discovery chart take the rest.  Nothing
+  // scrolls at 1280 x 720 or larger; each panel scrolls inside its own box if it must.
+  const GAP = 8, PADX = 10, PADY = 8, CARD = 12, TITLE = 18;
+  function layout() {
+    const main = $("main"), W = document.documentElement.clientWidth, H = window.innerHeight;
+    const top = Math.round(main.getBoundingClientRect().top + window.scrollY);
+    const avail = Math.max(360, H - top - 2 * PADY);          // height for the grid
+    const innerW = Math.max(900, W - 2 * PADX);
+    const aw = Math.max(...RUNS.map(r => r.airspace_km[1] - r.airspace_km[0]));
+    const ah = Math.max(...RUNS.map(r => r.airspace_km[3] - r.airspace_km[2]));
+    let scale, cols, rows, areas, legendW;
+    if (RUNS.length === 1) {
+      const sideMin = 340;
+      scale = Math.min((avail - CARD - TITLE) / ah, (innerW - GAP - sideMin - CARD) / aw);
+      const mapW = Math.floor(aw * scale) + CARD;
+      const sideW = innerW - mapW - GAP;
+      if (sideW >= 600) {              // panel and legend side by side, the chart under both
+        const panelW = Math.min(480, Math.round(sideW * 0.56));
+        cols = [mapW, panelW, sideW - panelW - GAP];
+        const chartH = Math.max(150, Math.min(300, Math.round(avail * 0.36)));
+        rows = [avail - chartH - GAP, chartH];
+        areas = ['"m0 side legend"', '"m0 chart chart"'];
+        legendW = cols[2] - CARD;
+      } else {                          // panel, chart and legend stacked
+        cols = [mapW, sideW];
+        legendW = sideW - CARD;
+        const chartH = Math.max(140, Math.min(260, Math.round(avail * 0.28)));
+        rows = [0, chartH, 0];
+        areas = ['"m0 side"', '"m0 chart"', '"m0 legend"'];
+      }
+    } else {
+      const sideMin = Math.max(330, Math.min(470, Math.round(innerW * 0.27)));
+      const chartMin = 150;
+      scale = Math.min((avail - CARD - TITLE - GAP - chartMin) / ah, ((innerW - sideMin - 2 * GAP) / 2 - CARD) / aw);
+      const mapW = Math.floor(aw * scale) + CARD, mapH = Math.floor(ah * scale) + CARD + TITLE;
+      const sideW = innerW - 2 * mapW - 2 * GAP;          // the panels take the width the maps leave
+      legendW = Math.max(300, Math.min(420, Math.round(mapW * 0.62)));
+      cols = [mapW, mapW - legendW - GAP, legendW, sideW];
+      rows = [mapH, avail - mapH - GAP];
+      areas = ['"m0 m1 m1 side"', '"chart chart legend side"'];
+      legendW -= CARD;
+    }
+    main.style.gridTemplateColumns = cols.map(c => c + "px").join(" ");
+    main.style.gridTemplateAreas = areas.join(" ");
+    RUNS.forEach((r, ri) => {
+      const [x0, x1, y0, y1] = r.airspace_km;
+      const w = Math.round((x1 - x0) * scale), h = Math.round((y1 - y0) * scale);
+      r.geo = { x0, x1, y0, y1, s: scale, w, h };
+      r.canvas.width = w * DPR; r.canvas.height = h * DPR;
+      r.canvas.style.width = w + "px"; r.canvas.style.height = h + "px";
+    });
+    drawColourbar(Math.max(200, Math.min(420, legendW)));
+    if (rows[0] === 0) {                // stacked: the legend as tall as it needs, the panel the rest
+      main.style.gridTemplateRows = `1px ${rows[1]}px auto`;
+      $("card-0").style.display = "none";   // it spans every row: measure the legend without it
+      const legH = $("legend").offsetHeight;
+      $("card-0").style.display = "";
+      rows = [avail - rows[1] - legH - 2 * GAP, rows[1], legH];
+    }
+    main.style.gridTemplateRows = rows.map(h => h + "px").join(" ");
+    main.style.height = avail + "px";
+    const box = $("chart-box"), head = box.querySelector("h3");
+    chart.w = Math.max(200, box.clientWidth - CARD);
+    chart.h = Math.max(80, box.clientHeight - CARD - head.offsetHeight - 4);
+    chart.el.width = chart.w * DPR; chart.el.height = chart.h * DPR;
+    chart.el.style.width = chart.w + "px"; chart.el.style.height = chart.h + "px";
   }
 
   // ------------------------------------------------------------------ controls
   function render() {
-    for (const r of RUNS) { drawMap(r); drawPanel(r); }
+    RUNS.forEach((r, ri) => { drawMap(r); drawPanel(r, ri); });
     drawChart();
-    $("slider").value = String(view.step);
+    const sl = $("slider");
+    if (sl.value !== String(view.step)) sl.value = String(view.step);
     $("stepbox").textContent = `step ${view.step} / ${STEPS}`;
     $("b-play").innerHTML = view.playing ? "&#x275A;&#x275A; pause" : "&#x25B6; play";
+    if (view.hover) showTip();          // the hover box follows the step, however it changed
   }
   function setStep(k) {
     k = Math.max(0, Math.min(STEPS, Math.round(Number(k)) || 0));
@@ -484,7 +681,8 @@
     requestAnimationFrame(tick);
     render();
   }
-  function pause() { view.playing = false; render(); }
+  function stop() { view.playing = false; }   // stop playing without drawing (the caller draws)
+  function pause() { stop(); render(); }
   function setLayer(l) {
     const i = typeof l === "string" ? CLASSES.indexOf(l) : Number(l);
     if (!(i >= 0 && i < NCLS)) throw new Error(`layer: expected 0..${NCLS - 1} or a class name, got ${l}`);
@@ -498,24 +696,62 @@
     $("o-" + name).checked = !!on;
     render();
   }
+  function setTail(n) {
+    const v = n === "all" || n === null || n === Infinity ? -1 : Math.round(Number(n));
+    if (!(v === -1 || v >= 0)) throw new Error(`tail: expected a number of steps >= 0 or "all", got ${n}`);
+    view.tail = v;
+    const sel = $("tail");
+    if (![...sel.options].some(o => Number(o.value) === v)) {
+      const o = document.createElement("option"); o.value = String(v); o.textContent = String(v); sel.appendChild(o);
+    }
+    sel.value = String(v);
+    render();
+    return v;
+  }
   const eventSteps = () => [...new Set(RUNS.flatMap(r => [...r.eventSteps]))].sort((a, b) => a - b);
   function jumpEvent(dir) {
     const ev = eventSteps();
     const t = dir > 0 ? ev.find(s => s > view.step) : ev.reverse().find(s => s < view.step);
     if (t !== undefined) setStep(t);
   }
+  function buildTicks() {
+    // one row per run: contacts (coloured by kind) on top, rule events (orange) below
+    const ticks = $("ticks");
+    const pos = s => `calc(7px + (100% - 14px) * ${STEPS ? s / STEPS : 0})`;
+    RUNS.forEach((r, ri) => {
+      const row = document.createElement("div");
+      row.className = "tickrow"; row.id = `ticks-${ri}`;
+      row.title = r.label;
+      row.innerHTML = `<div class="lane"></div><div class="who" style="background:${RUN_COLOURS[ri]}"></div>`;
+      for (const c of r.contacts) {
+        const m = document.createElement("span");
+        m.className = "t c"; m.style.left = pos(c.step); m.style.background = KIND_COLOURS[c.kind];
+        m.title = `${r.label} · step ${c.step}: ${c.kind} contact`;
+        row.appendChild(m);
+      }
+      for (const e of r.rule_events) {
+        const m = document.createElement("span");
+        m.className = "t r"; m.style.left = pos(e.step);
+        m.title = `${r.label} · step ${e.step}: rule ${e.rule}`;
+        row.appendChild(m);
+      }
+      ticks.appendChild(row);
+    });
+  }
   function setupControls() {
     const sl = $("slider");
     sl.max = String(STEPS);
-    sl.addEventListener("input", () => { pause(); setStep(sl.value); });
-    $("b-first").onclick = () => setStep(0);
-    $("b-prev").onclick = () => setStep(view.step - 1);
-    $("b-next").onclick = () => setStep(view.step + 1);
-    $("b-last").onclick = () => setStep(STEPS);
+    // read the slider's value before anything redraws (a redraw writes the step back into it)
+    sl.addEventListener("input", () => { const v = sl.value; stop(); setStep(v); });
+    $("b-first").onclick = () => { stop(); setStep(0); };
+    $("b-prev").onclick = () => { stop(); setStep(view.step - 1); };
+    $("b-next").onclick = () => { stop(); setStep(view.step + 1); };
+    $("b-last").onclick = () => { stop(); setStep(STEPS); };
     $("b-play").onclick = () => (view.playing ? pause() : play());
-    $("b-pev").onclick = () => jumpEvent(-1);
-    $("b-nev").onclick = () => jumpEvent(1);
+    $("b-pev").onclick = () => { stop(); jumpEvent(-1); };
+    $("b-nev").onclick = () => { stop(); jumpEvent(1); };
     $("speed").onchange = ev => { view.speed = Number(ev.target.value); };
+    $("tail").onchange = ev => setTail(ev.target.value);
     const lay = $("layers");
     CLASSES.forEach((c, i) => {
       const lab = document.createElement("label");
@@ -526,29 +762,20 @@
     for (const name of Object.keys(view.overlays)) {
       $("o-" + name).onchange = ev => setOverlay(name, ev.target.checked);
     }
-    const ticks = $("ticks");
-    RUNS.forEach(r => {
-      const marks = r.contacts.map(c => [c.step, KIND_COLOURS[c.kind]]).concat(r.rule_events.map(e => [e.step, "#c77dff"]));
-      for (const [s, col] of marks) {
-        const m = document.createElement("span");
-        m.style.left = (STEPS ? 100 * s / STEPS : 0) + "%"; m.style.background = col;
-        m.title = `step ${s}`;
-        ticks.appendChild(m);
-      }
-    });
+    buildTicks();
     document.addEventListener("keydown", ev => {
       if (ev.ctrlKey || ev.metaKey || ev.altKey) return;
       const big = ev.shiftKey ? 10 : 1;
       const keys = {
-        ArrowLeft: () => { pause(); setStep(view.step - big); },
-        ArrowRight: () => { pause(); setStep(view.step + big); },
-        PageUp: () => { pause(); setStep(view.step - 10); },
-        PageDown: () => { pause(); setStep(view.step + 10); },
-        Home: () => { pause(); setStep(0); },
-        End: () => { pause(); setStep(STEPS); },
+        ArrowLeft: () => { stop(); setStep(view.step - big); },
+        ArrowRight: () => { stop(); setStep(view.step + big); },
+        PageUp: () => { stop(); setStep(view.step - 10); },
+        PageDown: () => { stop(); setStep(view.step + 10); },
+        Home: () => { stop(); setStep(0); },
+        End: () => { stop(); setStep(STEPS); },
         " ": () => (view.playing ? pause() : play()),
-        "[": () => { pause(); jumpEvent(-1); },
-        "]": () => { pause(); jumpEvent(1); },
+        "[": () => { stop(); jumpEvent(-1); },
+        "]": () => { stop(); jumpEvent(1); },
         l: () => setLayer((view.layer + 1) % NCLS), L: () => setLayer((view.layer + 1) % NCLS),
         t: () => setOverlay("truth", !view.overlays.truth), T: () => setOverlay("truth", !view.overlays.truth),
       };
@@ -558,37 +785,49 @@
       ev.preventDefault();
       f();
     });
+    let pending = false;
+    window.addEventListener("resize", () => {
+      if (pending) return;
+      pending = true;
+      requestAnimationFrame(() => { pending = false; layout(); render(); });
+    });
   }
   function setupRuns() {
     const main = $("main");
     RUNS.forEach((r, ri) => {
       const card = document.createElement("div");
-      card.className = "run";
+      card.className = "card run"; card.id = `card-${ri}`;
+      card.style.gridArea = `m${ri}`;
       card.innerHTML = `<h2><span class="swatch" style="background:${RUN_COLOURS[ri]}"></span>${esc(r.label)}</h2>`;
       const cv = document.createElement("canvas");
       cv.className = "map"; cv.id = `map-${ri}`;
-      r.geo = mapGeometry(r);
-      cv.width = r.geo.w * DPR; cv.height = r.geo.h * DPR;
-      cv.style.width = r.geo.w + "px"; cv.style.height = r.geo.h + "px";
       r.canvas = cv; r.ctx = cv.getContext("2d");
       r.off = document.createElement("canvas"); r.off.width = r.nx; r.off.height = r.ny;
       r.offctx = r.off.getContext("2d");
+      card.appendChild(cv);
+      main.insertBefore(card, $("side"));
       const panel = document.createElement("div");
-      panel.className = "stats"; panel.id = `panel-${ri}`;
+      panel.className = "card stats"; panel.id = `panel-${ri}`;
       r.panel = panel;
-      card.appendChild(cv); card.appendChild(panel);
-      main.appendChild(card);
-      cv.addEventListener("mousemove", ev => {
+      $("side").appendChild(panel);
+      const hover = ev => {
         const rect = cv.getBoundingClientRect();
         const x = r.geo.x0 + (ev.clientX - rect.left) / r.geo.s, y = r.geo.y1 - (ev.clientY - rect.top) / r.geo.s;
         const i = Math.floor(x / r.cell_km), j = Math.floor(y / r.cell_km);
         const inside = i >= 0 && j >= 0 && i < r.nx && j < r.ny;
         const h = inside ? [i, j] : null;
+        view.mouse = [ev.clientX, ev.clientY];
         if (String(h) !== String(view.hover)) { view.hover = h; RUNS.forEach(drawMap); }
-        showTip(ev);
+        showTip();
+      };
+      cv.addEventListener("mousemove", hover);
+      cv.addEventListener("mouseleave", () => {
+        view.hover = null; view.mouse = null; tip.style.display = "none"; RUNS.forEach(drawMap);
       });
-      cv.addEventListener("mouseleave", () => { view.hover = null; tip.style.display = "none"; RUNS.forEach(drawMap); });
     });
+    $("side").style.gridArea = "side";
+    $("chart-box").style.gridArea = "chart";
+    $("legend").style.gridArea = "legend";
     const sub = [];
     if (DATA.world) sub.push(DATA.world.same ? `comparing two runs on ${DATA.world.note}`
                                              : `<span class="warn">warning: ${esc(DATA.world.note)}</span>`);
@@ -596,6 +835,7 @@
     sub.push(`${r0.nx} × ${r0.ny} cells of ${r0.cell_km} km · ${r0.n_uavs} UAVs · ${r0.n_targets} targets · ` +
              `${STEPS} steps of ${r0.dt_s.toFixed(0)} s`);
     $("subtitle").innerHTML = sub.join(" · ");
+    $("subtitle").title = $("subtitle").textContent;
   }
 
   async function start() {
@@ -603,12 +843,15 @@
       throw new Error("this browser lacks DecompressionStream (use a current Chromium, Firefox or Safari)");
     }
     for (const r of RUNS) await prepare(r);
-    setupRuns(); setupControls(); setupChart(); drawColourbar();
+    setupRuns(); setupControls(); setupChart(); buildKeys();
+    layout();
     render();
     const api = {
       steps: STEPS, runs: RUNS.length, ready: true, readyMs: performance.now(),
-      setStep, state, play, pause, setLayer, setOverlay, events,
+      setStep, state, play, pause, setLayer, setOverlay, setTail, events,
       cell: cellInfo, get step() { return view.step; },
+      layerOrder: LAYER_ORDER.slice(),
+      palette: { uavs: UAV_COLOURS.slice(), meanings: Object.assign({}, MEANING_COLOURS) },
     };
     window.replay = api;
     window.dispatchEvent(new CustomEvent("replay-ready", { detail: api }));
