@@ -529,15 +529,15 @@
       ...["true", "duplicate", "false"].map(kd => [svg(16, `<rect x="2" y="1" width="10" height="10" fill="none" stroke="${KIND_COLOURS[kd]}" stroke-width="2"/>` +
         (kd === "false" ? `<path d="M2 1L12 11M12 1L2 11" stroke="${KIND_COLOURS[kd]}" stroke-width="1.5"/>` : "")), `${kd}${kd === "duplicate" ? "" : " contact"}`]),
       [svg(16, '<path d="M8 0L14 6L8 12L2 6Z" fill="#fff" stroke="#000"/>'), "warship (truth)"],
-      [svg(16, '<path d="M8 0L14 6L8 12L2 6Z" fill="#fff" stroke="#000"/><path d="M8 3.5L10.5 6L8 8.5L5.5 6Z" fill="#000"/>'), "submarine (truth)"],
+      [svg(16, '<path d="M8 0L14 6L8 12L2 6Z" fill="#fff" stroke="#000"/><path d="M8 3.5L10.5 6L8 8.5L5.5 6Z" fill="#000"/>'), "sub (truth)"],
       [svg(12 * Math.min(uavs, 8), [...Array(Math.min(uavs, 8)).keys()].map(n =>
         `<path d="M${12 * n + 11} 6L${12 * n + 2} 1.5L${12 * n + 4.5} 6L${12 * n + 2} 10.5Z" fill="${uavColour(n)}" stroke="#000" stroke-width="0.8"/>`).join("")),
-       "UAVs 1…" + uavs],
+       uavs > 1 ? `UAVs 1–${uavs}` : "UAV"],
       [svg(16, `<path d="M0 6H16" stroke="${uavColour(0)}" stroke-width="1.5" stroke-dasharray="4 3"/>`), "planned path"],
       [svg(16, `<path d="M0 9L8 6" stroke="${uavColour(0)}" stroke-width="2" opacity="0.3"/><path d="M8 6L16 3" stroke="${uavColour(0)}" stroke-width="2"/>`), "track, fading"],
     ];
     $("keys").innerHTML = keys.map(([s, t]) => `<div>${s}${t}</div>`).join("") +
-      `<div style="grid-column:1/-1">TPM probability, log scale${clipped ? `; below 1e${LOG_LO} clipped` : ""}</div>`;
+      `<div class="wide">grey: TPM probability, log scale${clipped ? `; values below 1e${LOG_LO} drawn as 1e${LOG_LO} (◀)` : ""}</div>`;
   }
 
   // ------------------------------------------------------------------ hover
@@ -588,7 +588,9 @@
     const innerW = Math.max(900, W - 2 * PADX);
     const aw = Math.max(...RUNS.map(r => r.airspace_km[1] - r.airspace_km[0]));
     const ah = Math.max(...RUNS.map(r => r.airspace_km[3] - r.airspace_km[2]));
-    let scale, cols, rows, areas, legendW;
+    let scale, cols, areas, legendW, rowsOf;
+    // a panel's height: its rows, one line per UAV and three lines of events
+    const panelH = Math.min(Math.round(avail * 0.5), 16 * (11 + Math.max(...RUNS.map(r => r.n_uavs))) + CARD);
     if (RUNS.length === 1) {
       const sideMin = 340;
       scale = Math.min((avail - CARD - TITLE) / ah, (innerW - GAP - sideMin - CARD) / aw);
@@ -597,16 +599,14 @@
       if (sideW >= 600) {              // panel and legend side by side, the chart under both
         const panelW = Math.min(480, Math.round(sideW * 0.56));
         cols = [mapW, panelW, sideW - panelW - GAP];
-        const chartH = Math.max(150, Math.min(300, Math.round(avail * 0.36)));
-        rows = [avail - chartH - GAP, chartH];
         areas = ['"m0 side legend"', '"m0 chart chart"'];
         legendW = cols[2] - CARD;
+        rowsOf = legH => { const top = Math.max(panelH, legH); return [top, avail - top - GAP]; };
       } else {                          // panel, chart and legend stacked
         cols = [mapW, sideW];
         legendW = sideW - CARD;
-        const chartH = Math.max(140, Math.min(260, Math.round(avail * 0.28)));
-        rows = [0, chartH, 0];
         areas = ['"m0 side"', '"m0 chart"', '"m0 legend"'];
+        rowsOf = legH => [panelH, avail - panelH - legH - 2 * GAP, legH];
       }
     } else {
       const sideMin = Math.max(330, Math.min(470, Math.round(innerW * 0.27)));
@@ -614,11 +614,11 @@
       scale = Math.min((avail - CARD - TITLE - GAP - chartMin) / ah, ((innerW - sideMin - 2 * GAP) / 2 - CARD) / aw);
       const mapW = Math.floor(aw * scale) + CARD, mapH = Math.floor(ah * scale) + CARD + TITLE;
       const sideW = innerW - 2 * mapW - 2 * GAP;          // the panels take the width the maps leave
-      legendW = Math.max(300, Math.min(420, Math.round(mapW * 0.62)));
+      legendW = Math.max(350, Math.min(440, Math.round(mapW * 0.8)));
       cols = [mapW, mapW - legendW - GAP, legendW, sideW];
-      rows = [mapH, avail - mapH - GAP];
       areas = ['"m0 m1 m1 side"', '"chart chart legend side"'];
       legendW -= CARD;
+      rowsOf = () => [mapH, avail - mapH - GAP];
     }
     main.style.gridTemplateColumns = cols.map(c => c + "px").join(" ");
     main.style.gridTemplateAreas = areas.join(" ");
@@ -630,15 +630,19 @@
       r.canvas.style.width = w + "px"; r.canvas.style.height = h + "px";
     });
     drawColourbar(Math.max(200, Math.min(420, legendW)));
-    if (rows[0] === 0) {                // stacked: the legend as tall as it needs, the panel the rest
-      main.style.gridTemplateRows = `1px ${rows[1]}px auto`;
-      $("card-0").style.display = "none";   // it spans every row: measure the legend without it
-      const legH = $("legend").offsetHeight;
-      $("card-0").style.display = "";
-      rows = [avail - rows[1] - legH - 2 * GAP, rows[1], legH];
-    }
+    // the legend's own height at its width (the map cards span the rows: measure without them)
+    const leg = $("legend"), help = leg.querySelector(".help");
+    help.style.display = "";
+    const cards = RUNS.map((r, ri) => $(`card-${ri}`));
+    cards.forEach(c => { c.style.display = "none"; });
+    main.style.height = "auto";
+    main.style.gridTemplateRows = areas.map(() => "auto").join(" ");
+    const legH = leg.offsetHeight;
+    cards.forEach(c => { c.style.display = ""; });
+    const rows = rowsOf(legH);
     main.style.gridTemplateRows = rows.map(h => h + "px").join(" ");
     main.style.height = avail + "px";
+    if (leg.scrollHeight > leg.clientHeight + 1) help.style.display = "none";   // the keys are in the controls too
     const box = $("chart-box"), head = box.querySelector("h3");
     chart.w = Math.max(200, box.clientWidth - CARD);
     chart.h = Math.max(80, box.clientHeight - CARD - head.offsetHeight - 4);
