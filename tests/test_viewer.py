@@ -332,13 +332,15 @@ def test_uav_palette_is_disjoint_from_the_meaning_colours_for_colour_blind_reade
         for u in uavs:
             for c in meanings:
                 d = np.linalg.norm(_lab(u, m) - _lab(c, m))
-                assert d >= 15, f"UAV colour #{u} too close to meaning colour #{c} ({name}: {d:.1f})"
+                assert d >= 15, (
+                    f"UAV colour #{u} too close to meaning colour #{c} ({name}: {d:.1f})"
+                )
         for a, b in [(a, b) for i, a in enumerate(uavs[:4]) for b in uavs[i + 1 : 4]]:
             d = np.linalg.norm(_lab(a, m) - _lab(b, m))
             assert d >= 15, f"UAV colours #{a} and #{b} too close ({name}: {d:.1f})"
 
 
-# ------------------------------------------------------------------ compile time apart from planning
+# ------------------------------------------------------------------ compile time, apart
 def test_kernel_time_measures_a_first_call_compile_and_nothing_after():
     from numba import njit
 
@@ -359,12 +361,12 @@ def test_kernel_time_measures_a_first_call_compile_and_nothing_after():
 
 
 def test_compile_ms_recorded_per_decision_and_packed(run_dir):
+    from numba import njit
+
     from swarmsearch.config import scenario_from_dict
     from swarmsearch.io import trace_arrays
     from swarmsearch.planners.base import Decision, Planner
     from tests.conftest import small_dict
-
-    from numba import njit
 
     @njit(cache=False)
     def straight(n):

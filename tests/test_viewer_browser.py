@@ -320,7 +320,8 @@ def test_two_runs_share_one_slider(browser, runs):
 def _slider_x(pg: Page, step: int) -> tuple[float, float]:
     """Where the slider's thumb sits at ``step`` (the thumb is 14 px wide: its centre travels from
     7 px to width - 7 px)."""
-    x, y, w, h = pg.js("() => { const r = document.getElementById('slider').getBoundingClientRect();"
+    x, y, w, h = pg.js("() => { const r = document.getElementById('slider')"
+                       ".getBoundingClientRect();"
                        " return [r.left, r.top, r.width, r.height]; }")  # fmt: skip
     return x + 7 + (w - 14) * step / STEPS, y + h / 2
 
@@ -457,7 +458,9 @@ def test_layout_fits_the_window_without_overlap(browser, runs, size, n_runs, tmp
                     overlap = min(ra, rb) - max(la, lb) > 0.5 and min(ba, bb) - max(ta, tb) > 0.5
                     assert not overlap, (a, b, boxes)
         # nothing below the fold or off to the side
-        scroll = pg.js("() => [document.documentElement.scrollWidth, document.documentElement.scrollHeight]")
+        scroll = pg.js(
+            "() => [document.documentElement.scrollWidth, document.documentElement.scrollHeight]"
+        )
         assert scroll[0] <= w and scroll[1] <= h, scroll
         # the maps use the height: at most a few px of the window are left under them
         maps = pg.js("n => [...Array(n).keys()].map(i => document.getElementById('map-' + i)"
@@ -485,7 +488,9 @@ def test_maps_scale_with_the_window_height(browser, runs):
     heights = []
     for size in ((1280, 720), (1400, 900), (1600, 1000)):
         pg = Page(browser, runs["a"] / "replay.html", viewport=size)
-        heights.append(pg.js("() => document.getElementById('map-0').getBoundingClientRect().height"))
+        heights.append(
+            pg.js("() => document.getElementById('map-0').getBoundingClientRect().height")
+        )
         pg.close()
     assert heights[0] < heights[1] < heights[2], heights
     # and a resize redraws at the new size
@@ -493,14 +498,15 @@ def test_maps_scale_with_the_window_height(browser, runs):
     try:
         pg.page.set_viewport_size({"width": 1400, "height": 900})
         pg.page.wait_for_function(
-            "h => document.getElementById('map-0').getBoundingClientRect().height > h", arg=heights[0]
+            "h => document.getElementById('map-0').getBoundingClientRect().height > h",
+            arg=heights[0],
         )
         pg.assert_clean()
     finally:
         pg.close()
 
 
-# ------------------------------------------------------------------ the panel: rules, compile time, courses
+# ------------------------------------------------------------------ panel: rules, compile, course
 @pytest.fixture(scope="module")
 def edited(runs, tmp_path_factory):
     """Run a with a step-0 decision of 27 s compiling + 12.5 ms planning, UAV 1 on a course of
@@ -612,7 +618,9 @@ def test_tail_control_and_layer_order(one, runs):
     one.set_step(STEPS)
     one.js("() => window.replay.setOverlay('truth', true)")
     px = one.canvas()
-    geo = one.js("() => { const c = document.getElementById('map-0'); return [c.width, c.height]; }")
+    geo = one.js(
+        "() => { const c = document.getElementById('map-0'); return [c.width, c.height]; }"
+    )
     x0, x1, y0, y1 = trace["airspace_km"]
     white = (255, 255, 255)
     for (x, y), cls in zip(trace["target_xy"][STEPS], trace["target_class"], strict=True):

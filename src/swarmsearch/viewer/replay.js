@@ -520,7 +520,7 @@
     const clipped = LOG_LO > DATA.colour.log_min;
     const uavs = RUNS[0].n_uavs;
     const keys = [
-      [svg(16, `<rect x="0" y="1" width="16" height="10" fill="url(#none)" stroke="${REGION_COLOUR}" stroke-width="1.6"/>`), "hp region"],
+      [svg(16, `<rect x="1" y="1" width="14" height="10" fill="rgba(255,159,28,0.16)" stroke="${REGION_COLOUR}" stroke-width="1.6"/>`), "hp region"],
       [svg(16, `<rect x="1" y="1" width="14" height="10" fill="none" stroke="${REGION_COLOUR}" stroke-width="1.6" stroke-dasharray="5 3"/>`), "mp region"],
       [svg(16, `<rect x="1" y="1" width="14" height="10" fill="none" stroke="${REGION_COLOUR}" stroke-width="1.6" stroke-dasharray="1.5 2.5"/>`), "lp region"],
       [svg(16, '<rect x="1" y="1" width="14" height="10" fill="none" stroke="#888"/><path d="M1 11L7 1M7 11L13 1M12 11L15 6" stroke="#ddd"/>'), "search mask"],
