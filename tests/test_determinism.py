@@ -17,7 +17,7 @@ def test_same_seed_same_trace(planner):
     a = trace_arrays(run_episode(sc, planner, seed=11, steps=40))
     b = trace_arrays(run_episode(sc, planner, seed=11, steps=40))
     for key in a:
-        if key == "plan_ms":
+        if key in ("plan_ms", "compile_ms"):  # wall-clock timings
             continue
         np.testing.assert_array_equal(a[key], b[key], err_msg=key)
 
