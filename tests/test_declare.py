@@ -28,12 +28,14 @@ from swarmsearch.planners.fleet import (
     occ_update_nb,
     occ_update_np,
 )
+from swarmsearch.planners.motion import (
+    random_motion,
+    warm_motion,
+)
 from swarmsearch.planners.pso import (
     PsoConfig,
     pso_search_nb,
     pso_search_np,
-    random_motion,
-    warm_motion,
 )
 from swarmsearch.runner import run_episode
 

@@ -30,14 +30,16 @@ from swarmsearch.planners.beam import (
 )
 from swarmsearch.planners.bee_colony import AbcConfig, abc_search_nb, abc_search_np
 from swarmsearch.planners.fleet import init_incumbents_np, occ_update_np, others_mask_np
-from swarmsearch.planners.pso import (
-    PsoConfig,
+from swarmsearch.planners.motion import (
     motion_actions_nb,
     motion_actions_np,
-    pso_search_nb,
-    pso_search_np,
     random_motion,
     warm_motion,
+)
+from swarmsearch.planners.pso import (
+    PsoConfig,
+    pso_search_nb,
+    pso_search_np,
 )
 from swarmsearch.runner import run_episode
 from tests.test_kernels import cfg, maps

@@ -27,12 +27,14 @@ from swarmsearch.planners.aco_search import (
     update_pheromone_np,
 )
 from swarmsearch.planners.bee_colony import AbcConfig, abc_search_nb, abc_search_np
+from swarmsearch.planners.motion import (
+    random_motion,
+    warm_motion,
+)
 from swarmsearch.planners.pso import (
     PsoConfig,
     pso_search_nb,
     pso_search_np,
-    random_motion,
-    warm_motion,
 )
 
 

@@ -13,7 +13,7 @@ from swarmsearch.api import build_model, build_observation
 from swarmsearch.config import UtilitySpec
 from swarmsearch.core.utility import build_context
 from swarmsearch.optimality import PURE_DETECTION, optimality_maps, plan_utility
-from swarmsearch.planners.pso import (
+from swarmsearch.planners.motion import (
     auto_size,
     motion_actions_nb,
     motion_actions_np,

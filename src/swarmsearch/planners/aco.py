@@ -32,7 +32,7 @@ from ..core.utility import Context, look_values, smooth_value, utility_floor, va
 from .aco_search import AcoConfig, AcoMaps, aco_search_nb, aco_search_np, typed_config
 from .base import register
 from .fleet import score_warm_nb, score_warm_np
-from .pso import auto_size
+from .motion import auto_size
 from .swarm import SearchResult, SwarmParams, SwarmPlanner
 
 
@@ -54,7 +54,7 @@ class MACParams(AntParams):
 
     ants: int | None = Field(default=None, ge=1, le=1000)
     """Ants per UAV sub-colony per iteration (M); default:
-    :func:`~swarmsearch.planners.pso.auto_size` of the budget (10 before issue 8)."""
+    :func:`~swarmsearch.planners.motion.auto_size` of the budget (10 before issue 8)."""
     alpha: float = Field(default=1.0, ge=0.0)
     """Weight of the pheromone in the transition."""
     beta: float = Field(default=2.0, ge=0.0)
@@ -80,7 +80,7 @@ class RIMACParams(AntParams):
 
     ants: int | None = Field(default=None, ge=1, le=1000)
     """Ants per UAV sub-colony per iteration (M); default:
-    :func:`~swarmsearch.planners.pso.auto_size` of the budget (10 before issue 8)."""
+    :func:`~swarmsearch.planners.motion.auto_size` of the budget (10 before issue 8)."""
     alpha: float = Field(default=1.0, ge=0.0)
     """Importance of the pheromone (eq 23)."""
     beta: float = Field(default=2.0, ge=0.0)

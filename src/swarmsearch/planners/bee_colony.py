@@ -47,7 +47,7 @@ from .fleet import (
     score_warm_nb,
     score_warm_np,
 )
-from .pso import (
+from .motion import (
     auto_size,
     motion_actions_nb,
     motion_actions_np,
@@ -61,7 +61,7 @@ from .swarm import SearchResult, SwarmParams, SwarmPlanner
 class ABCParams(SwarmParams):
     food_sources: int | None = Field(default=None, ge=2, le=1000)
     """Food sources (= employed bees = onlooker bees) per UAV colony (SN); default: half of
-    :func:`~swarmsearch.planners.pso.auto_size` of the budget, at least 8 (each cycle scores
+    :func:`~swarmsearch.planners.motion.auto_size` of the budget, at least 8 (each cycle scores
     2·SN candidates); 8 before issue 8."""
     limit: int = Field(default=5, ge=1)
     """Failed trials after which a source is abandoned to a scout."""
@@ -69,7 +69,7 @@ class ABCParams(SwarmParams):
     """Threshold on the standard deviation of the distribution (motion-vector units)."""
     init_turn_sd_deg: float = Field(default=30.0, ge=0.0, le=360.0)
     """Initial and scout sources: random walks whose heading turns by N(0, this) degrees per
-    step (see :func:`~swarmsearch.planners.pso.random_motion`); 0: uniform headings."""
+    step (see :func:`~swarmsearch.planners.motion.random_motion`); 0: uniform headings."""
 
 
 class AbcConfig(NamedTuple):

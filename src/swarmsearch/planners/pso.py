@@ -35,7 +35,7 @@ import numpy as np
 from numba import njit
 from pydantic import Field
 
-from ..core.paths import decode_many_nb, decode_np, to_action_nb, to_action_np
+from ..core.paths import decode_many_nb, decode_np
 from ..core.utility import Context, utility_batch_np, utility_many_nb
 from .base import register
 from .fleet import (
@@ -52,16 +52,15 @@ from .fleet import (
     score_warm_nb,
     score_warm_np,
 )
+from .motion import (
+    auto_size,
+    motion_actions_nb,
+    motion_actions_np,
+    random_motion,
+    warm_motion,
+    with_stays,
+)
 from .swarm import SearchResult, SwarmParams, SwarmPlanner
-
-
-def auto_size(budget: int, n_uavs: int, lo: int = 10, hi: int = 1000) -> int:
-    """A population that grows with the budget: sqrt(evaluations per UAV), within [lo, hi].
-
-    As many candidates per iteration as iterations: 12 at paper-s2's 600 evaluations for 4
-    UAVs, 100 at 10^4 for one (Phung & Ha run 1000 particles x 100 iterations).
-    """
-    return int(min(max(round(math.sqrt(max(1, budget) / max(1, n_uavs))), lo), hi))
 
 
 class PSOParams(SwarmParams):
@@ -91,112 +90,6 @@ class PsoConfig(NamedTuple):
     c1: float
     c2: float
     vmax: float
-
-
-STAY_R2 = 0.25
-"""With a grid's stay action: a motion vector shorter than 0.5 (squared length below this) asks
-to stay; :func:`warm_motion` writes a stay as (0, 0)."""
-
-
-def warm_motion(ctx: Context, acts: np.ndarray) -> np.ndarray:
-    """[N, 2H] plans as motion vectors: the unit vector of the heading after each step ((0, 0)
-    for a grid's stay)."""
-    acts = np.asarray(acts, dtype=np.int64)
-    hid = ctx.joff + np.cumsum(ctx.hu[acts], axis=1)
-    n, h = hid.shape
-    out = np.empty((n, 2 * h))
-    for i in range(n):
-        out[i, 0::2] = ctx.cos_t[i, hid[i]]
-        out[i, 1::2] = ctx.sin_t[i, hid[i]]
-    if ctx.stay_action >= 0:
-        hover = acts == ctx.stay_action
-        out[:, 0::2][hover] = 0.0
-        out[:, 1::2][hover] = 0.0
-    return out
-
-
-def random_motion(u: np.ndarray, z: np.ndarray | None = None, turn_sd: float = 0.0) -> np.ndarray:
-    """[..., 2H] motion vectors of random headings.
-
-    With ``turn_sd`` = 0, the heading of every step is uniform (from the uniforms u [..., H];
-    the authors' random octants).  Otherwise a correlated random walk: the first heading is
-    uniform and each later one turns by z·turn_sd (radians) from the one before (z [..., H]
-    standard normals), so a random plan goes somewhere instead of milling about its start.
-    """
-    ang = 2.0 * np.pi * u
-    if turn_sd > 0.0 and z is not None and u.shape[-1] > 1:
-        ang = ang[..., :1] + np.concatenate(
-            [np.zeros(u.shape[:-1] + (1,)), np.cumsum(turn_sd * z[..., 1:], axis=-1)], axis=-1
-        )
-    out = np.empty(u.shape[:-1] + (2 * u.shape[-1],))
-    out[..., 0::2] = np.cos(ang)
-    out[..., 1::2] = np.sin(ang)
-    return out
-
-
-def with_stays(ctx: Context, u: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """Random motion vectors [..., 2H] with a grid's stay among them: each step hovers ((0, 0))
-    with probability 1/K, the stay's share of the K actions.  Without a stay action ``u`` is
-    returned as it is and nothing is drawn (the default path keeps its random numbers)."""
-    if ctx.stay_action < 0:
-        return u
-    hover = rng.random(u.shape[:-1] + (u.shape[-1] // 2,)) < 1.0 / ctx.n_actions
-    u = u.copy()
-    u[..., 0::2][hover] = 0.0
-    u[..., 1::2][hover] = 0.0
-    return u
-
-
-@njit(cache=True)
-def motion_actions_nb(ctx, i, x, out):
-    """Requested actions out [P, H] of the motion vectors x [P, 2H] of UAV i (see the module
-    docstring); the heading is tracked along the requested turns, before any repair."""
-    n_p, h_len = out.shape
-    kk = ctx.n_actions
-    hu = ctx.hu
-    cos_r = ctx.cos_t[i]
-    sin_r = ctx.sin_t[i]
-    mt = ctx.max_turn
-    for q in range(n_p):
-        hidx = ctx.joff
-        for h in range(h_len):
-            mx = x[q, 2 * h]
-            my = x[q, 2 * h + 1]
-            c = cos_r[hidx]
-            s = sin_r[hidx]
-            d = math.atan2(c * my - s * mx, mx * c + my * s)
-            u = min(max(d / mt, -1.0), 1.0) if mt > 0.0 else 0.0
-            a = to_action_nb(u, kk)
-            if ctx.stay_action >= 0:  # -180° is the reverse move K-1; a short vector stays
-                if a == ctx.stay_action:
-                    a = kk - 1
-                if mx * mx + my * my < STAY_R2:
-                    a = ctx.stay_action
-            out[q, h] = a
-            hidx = hidx + hu[a]
-
-
-def motion_actions_np(ctx: Context, i: int, x: np.ndarray) -> np.ndarray:
-    """NumPy reference of :func:`motion_actions_nb`: [P, H] from x [P, 2H]."""
-    n_p = x.shape[0]
-    h_len = x.shape[1] // 2
-    out = np.empty((n_p, h_len), dtype=np.int64)
-    hidx = np.full(n_p, ctx.joff, dtype=np.int64)
-    for h in range(h_len):
-        mx, my = x[:, 2 * h], x[:, 2 * h + 1]
-        c, s = ctx.cos_t[i, hidx], ctx.sin_t[i, hidx]
-        d = np.arctan2(c * my - s * mx, mx * c + my * s)
-        if ctx.max_turn > 0.0:
-            u = np.minimum(np.maximum(d / ctx.max_turn, -1.0), 1.0)
-        else:
-            u = np.zeros(n_p)
-        a = to_action_np(u, ctx.n_actions)
-        if ctx.stay_action >= 0:
-            a = np.where(a == ctx.stay_action, ctx.n_actions - 1, a)
-            a = np.where(mx * mx + my * my < STAY_R2, ctx.stay_action, a)
-        out[:, h] = a
-        hidx = hidx + ctx.hu[a]
-    return out
 
 
 @njit(cache=True)

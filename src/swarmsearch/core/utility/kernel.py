@@ -1,0 +1,228 @@
+"""The compiled utility (eq 17-21) of a batch of plans: :func:`utility_many_nb`, and the cell
+and footprint helpers the planners' kernels share (:func:`cell_at`, :func:`swath_cells`)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .context import FOOT_SWATH, OBJ_DECLARE, THREAT_HINGE
+
+
+# Inner helpers take scalars only: numba reference-counts every array argument of a call, which
+# would cost more than the arithmetic here.  Arrays are read into locals once per batch.
+@njit(cache=True)
+def cell_at(x, y, cell, nx, ny):
+    """Flat cell index of a position, -1 outside the search area (the turning margin)."""
+    m = math.floor(x / cell)
+    n = math.floor(y / cell)
+    if m < 0 or m >= nx or n < 0 or n >= ny:
+        return -1
+    return m * ny + n
+
+
+@njit(cache=True)
+def cell_index(ctx, x, y):
+    """:func:`cell_at` with the grid of a context (for code outside the hot loops)."""
+    return cell_at(x, y, ctx.cell, ctx.nx, ctx.ny)
+
+
+@njit(cache=True)
+def clamped_at(x, y, cell, nx, ny):
+    """Flat index of the area cell nearest to a position (for reading the smoothed map)."""
+    m = min(max(math.floor(x / cell), 0), nx - 1)
+    n = min(max(math.floor(y / cell), 0), ny - 1)
+    return m * ny + n
+
+
+@njit(cache=True)
+def swath_cells(x, y, ux, uy, cell, nx, ny, r, half_swath, buf):
+    """Cells of the swath footprint (eq 16) at (x, y), heading (ux, uy), into ``buf``.
+
+    Same selection as :func:`swarmsearch.core.sensing.footprints`; returns how many.
+    """
+    bm = math.floor(x / cell)
+    bn = math.floor(y / cell)
+    nf = 0
+    for dm in range(-r, r + 1):
+        mm = bm + dm
+        for dn in range(-r, r + 1):
+            nn = bn + dn
+            if mm < 0 or mm >= nx or nn < 0 or nn >= ny:
+                continue
+            cx = (mm + 0.5) * cell - x
+            cy = (nn + 0.5) * cell - y
+            along = cx * ux + cy * uy
+            across = -cx * uy + cy * ux
+            if (abs(across) <= half_swath and abs(along) <= cell / 2.0) or (dm == 0 and dn == 0):
+                buf[nf] = mm * ny + nn
+                nf += 1
+    return nf
+
+
+@njit(cache=True)
+def utility_many_nb(ctx, i, pos, hid, acts, occ, opos, oon, vis, buf, out_j, out_t):
+    """Utility J_i (eq 21) of P plans of UAV i into out_j [P]; terms J_p, E_c, C_c, W_c into
+    out_t [P, 4].
+
+    Args:
+        pos: [P, H, 2] planned positions.  hid: [P, H] heading indices.  acts: [P, H] actions.
+        occ: [ncell] how many (UAV, step) entries of the other UAVs' plans fall in each cell.
+        opos: [N, H, 2] the other UAVs' planned positions; oon: [N] which of them count.
+        vis: [ncell] zeros (scratch, left zero).  buf: [F] scratch.
+    """
+    n_p, h_len = acts.shape
+    cell = ctx.cell
+    nx = ctx.nx
+    ny = ctx.ny
+    val = ctx.val
+    disc = ctx.disc_pow
+    carr = ctx.carries[i]
+    ncls = val.shape[0]
+    cos_r = ctx.cos_t[i]
+    sin_r = ctx.sin_t[i]
+    swath = ctx.foot_kind == FOOT_SWATH
+    r = ctx.foot_r
+    hs = ctx.half_swath[i]
+    phi = ctx.phi[i]
+    vnorm = ctx.vnorm[i]
+    zeta = ctx.zeta
+    turn_abs = ctx.turn_abs
+    ovmask = ctx.ovmask
+    th = ctx.threats
+    nth = th.shape[0]
+    hinge = ctx.threat_form == THREAT_HINGE
+    declare = ctx.objective == OBJ_DECLARE
+    vtab = ctx.vtab
+    nl = ctx.n_looks
+    ncell = nx * ny
+    n_oth = 0
+    for j in range(oon.shape[0]):
+        if oon[j]:
+            n_oth += 1
+    for q in range(n_p):
+        # J_p: eq 17's revenue of every sensed cell, discounted by earlier looks within the plan;
+        # declare: the change in expected declarations (and first detections) this plan's looks
+        # make on top of the other UAVs' planned looks at the same cells
+        rev = 0.0
+        for h in range(h_len):
+            x = pos[q, h, 0]
+            y = pos[q, h, 1]
+            if swath:
+                nf = swath_cells(x, y, cos_r[hid[q, h]], sin_r[hid[q, h]], cell, nx, ny, r, hs, buf)
+            else:
+                c = cell_at(x, y, cell, nx, ny)
+                nf = 0
+                if c >= 0:
+                    buf[0] = c
+                    nf = 1
+            for f in range(nf):
+                c = buf[f]
+                nlook = vis[c]
+                for k in range(ncls):
+                    if carr[k]:
+                        if declare:
+                            n0 = occ[(1 + k) * ncell + c] + nlook
+                            rev += vtab[k, c, min(n0 + 1, nl)] - vtab[k, c, min(n0, nl)]
+                        else:
+                            rev += val[k, c] * disc[k, nlook]
+                vis[c] = nlook + 1
+        for h in range(h_len):  # leave the scratch clean for the next plan
+            x = pos[q, h, 0]
+            y = pos[q, h, 1]
+            if swath:
+                nf = swath_cells(x, y, cos_r[hid[q, h]], sin_r[hid[q, h]], cell, nx, ny, r, hs, buf)
+                for f in range(nf):
+                    vis[buf[f]] = 0
+            else:
+                c = cell_at(x, y, cell, nx, ny)
+                if c >= 0:
+                    vis[c] = 0
+        tail = phi[clamped_at(pos[q, h_len - 1, 0], pos[q, h_len - 1, 1], cell, nx, ny)]
+        if declare:
+            jp = rev + tail
+        else:
+            jp = (1.0 - zeta) * rev / vnorm + zeta * tail
+        # E_c, eq 18: flight time (constant at constant speed) and turning
+        turn = 0.0
+        for h in range(h_len):
+            turn += turn_abs[acts[q, h]]
+        ec = 1.0 - ctx.turn_share
+        if ctx.max_turn > 0.0:
+            ec += ctx.turn_share * turn / (h_len * ctx.max_turn)
+        # C_c, eq 19: cells the others also plan to visit; separation / comm range (eq 15)
+        nov = 0
+        if not declare and ctx.ov_window < 0:  # declare: coordination is in J_p
+            for h in range(h_len):
+                c = cell_at(pos[q, h, 0], pos[q, h, 1], cell, nx, ny)
+                if c >= 0 and ovmask[c] and occ[c] > 0:
+                    nov += 1
+        elif not declare:
+            w = ctx.ov_window
+            for h in range(h_len):
+                c = cell_at(pos[q, h, 0], pos[q, h, 1], cell, nx, ny)
+                if c < 0 or not ovmask[c]:
+                    continue
+                hit = False
+                for j in range(opos.shape[0]):
+                    if not oon[j]:
+                        continue
+                    for h2 in range(max(0, h - w), min(opos.shape[1], h + w + 1)):
+                        if cell_at(opos[j, h2, 0], opos[j, h2, 1], cell, nx, ny) == c:
+                            hit = True
+                            break
+                    if hit:
+                        break
+                if hit:
+                    nov += 1
+        nsep = 0
+        for j in range(opos.shape[0]):
+            if not oon[j]:
+                continue
+            for h in range(h_len):
+                dx = pos[q, h, 0] - opos[j, h, 0]
+                dy = pos[q, h, 1] - opos[j, h, 1]
+                d2 = dx * dx + dy * dy
+                if d2 < ctx.sep2 or d2 > ctx.comm2:
+                    nsep += 1
+        cc = ctx.c_coll * nov / h_len + ctx.c_sep * nsep / (h_len * max(1, n_oth))
+        # W_c, eq 20: threat disks of radius L_safe = kappa·R_T
+        wsum = 0.0
+        if nth > 0:
+            for h in range(h_len):
+                s = 0.0
+                for m in range(nth):
+                    dx = pos[q, h, 0] - th[m, 0]
+                    dy = pos[q, h, 1] - th[m, 1]
+                    dist = math.sqrt(dx * dx + dy * dy)
+                    ls = th[m, 2]
+                    if hinge:
+                        if ls > 0.0 and dist < ls:
+                            s += 1.0 - dist / ls
+                    elif ls > 0.0:
+                        s = max(s, ls / (dist + ls))
+                wsum += min(s, 1.0)
+        wc = ctx.w_threat * wsum / h_len
+        out_t[q, 0] = jp
+        out_t[q, 1] = ec
+        out_t[q, 2] = cc
+        out_t[q, 3] = wc
+        if declare:
+            cost = ctx.omega2 * ec + ctx.omega3 * cc + ctx.omega4 * wc
+            out_j[q] = ctx.omega1 * jp - ctx.cost_scale * cost
+        else:
+            out_j[q] = ctx.omega1 * jp - ctx.omega2 * ec - ctx.omega3 * cc - ctx.omega4 * wc
+
+
+@njit(cache=True)
+def utility_batch_nb(ctx, i, pos, hid, acts, occ, opos, oon):
+    """Compiled twin of :func:`utility_batch_np`: ([P] J, [P, 4] terms)."""
+    p = pos.shape[0]
+    out = np.empty(p)
+    terms = np.empty((p, 4))
+    vis = np.zeros(ctx.nx * ctx.ny, dtype=np.int64)
+    buf = np.empty(max(1, ctx.foot_size), dtype=np.int64)
+    utility_many_nb(ctx, i, pos, hid, acts, occ, opos, oon, vis, buf, out, terms)
+    return out, terms
