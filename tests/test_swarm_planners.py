@@ -157,13 +157,14 @@ def test_planner_params_are_validated():
 def test_standalone_plan_on_a_hand_made_map(name):
     p = np.full((20, 20), 0.001)
     p[14:17, 14:17] = 0.3
+    seed = {"seed": 4} if "seed" in swarmsearch.api.plan_arguments(name) else {}  # beam: none
     res = swarmsearch.plan(
-        p, uav_xy=[[2.0, 2.0], [3.0, 2.5]], uav_heading_deg=[45.0, 90.0], planner=name, seed=4
+        p, uav_xy=[[2.0, 2.0], [3.0, 2.5]], uav_heading_deg=[45.0, 90.0], planner=name, **seed
     )
     assert res.actions.shape == (2,)
     assert res.paths.shape[0] == 2
     again = swarmsearch.plan(
-        p, uav_xy=[[2.0, 2.0], [3.0, 2.5]], uav_heading_deg=[45.0, 90.0], planner=name, seed=4
+        p, uav_xy=[[2.0, 2.0], [3.0, 2.5]], uav_heading_deg=[45.0, 90.0], planner=name, **seed
     )
     np.testing.assert_array_equal(res.actions, again.actions)
     nxt = swarmsearch.plan(p, res.next_xy, np.degrees(res.next_heading_rad), previous=res)
