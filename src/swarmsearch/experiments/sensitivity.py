@@ -55,8 +55,8 @@ MAX_POINTS = 5000
 """Most design points (scenarios) one sensitivity accepts."""
 
 CSV_COLUMNS = ["design", "scenario", "planner", "versus", "factor", "level", "baseline", "count",
-               "step", "n", "mean", "diff", "ci_lo", "ci_hi", "p_raw", "p", "mu_star", "sigma",
-               "mu_star_conf"]
+               "step", "n", "mean", "mean_lo", "mean_hi", "diff", "ci_lo", "ci_hi", "p_raw", "p",
+               "mu_star", "sigma", "mu_star_conf"]
 
 
 class SensitivityError(ValueError):
@@ -525,6 +525,12 @@ def _paired(a: pd.Series, b: pd.Series) -> tuple[int, float, float, float, float
     return n, m, lo, hi, p
 
 
+def _mean(y: pd.Series) -> dict[str, float]:
+    """The outcome's mean at a level with its Student-t 95% CI (columns mean, mean_lo, mean_hi)."""
+    _n, m, _s, lo, hi = mean_ci(y.to_numpy(float))
+    return {"mean": m, "mean_lo": lo, "mean_hi": hi}
+
+
 def _frame(rows: list[dict[str, Any]]) -> pd.DataFrame:
     out = pd.DataFrame(rows)
     for c in CSV_COLUMNS:
@@ -558,7 +564,7 @@ def analyse_oat(design: Design, steps: pd.DataFrame) -> pd.DataFrame:
                         rows.append({**common, "versus": rivals.get(key0, ""),
                                      "level": f"{_fmt(own)} (own)" if own is not None else
                                      "(own)", "baseline": True, "n": len(y0),
-                                     "mean": float(y0.mean()) if len(y0) else math.nan,
+                                     **_mean(y0),
                                      "diff": 0.0, "ci_lo": 0.0, "ci_hi": 0.0, "p_raw": math.nan,
                                      "p": math.nan})
                         for p in design.points:
@@ -571,7 +577,7 @@ def analyse_oat(design: Design, steps: pd.DataFrame) -> pd.DataFrame:
                             n, d, lo, hi, pv = _paired(y[key], y0)
                             r = {**common, "versus": rivals.get(key, ""),
                                  "level": _fmt(p.level), "baseline": False, "n": n,
-                                 "mean": float(y[key].mean()), "diff": d, "ci_lo": lo,
+                                 **_mean(y[key]), "diff": d, "ci_lo": lo,
                                  "ci_hi": hi, "p_raw": pv, "p": math.nan}
                             fam.append(r)
                             rows.append(r)
