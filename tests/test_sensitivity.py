@@ -150,6 +150,8 @@ def test_oat_paired_difference_ci_and_holm_against_hand_values():
     assert r2["diff"] == pytest.approx(0.25) and r2["p"] == pytest.approx(1.0)
     b = t[(t["count"] == "declared") & t["baseline"]].iloc[0]
     assert b["level"] == "0.9 (own)" and b["mean"] == pytest.approx(1.0) and b["diff"] == 0
+    # the base's own values (1, 2, 0, 1) have the same s^2 = 2/3 as the first level's differences
+    assert (b["mean_lo"], b["mean_hi"]) == (pytest.approx(1 - half), pytest.approx(1 + half))
     assert len(t) == 2 * 3  # two counts x (own + two levels)
 
 
