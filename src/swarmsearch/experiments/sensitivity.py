@@ -43,14 +43,13 @@ import pandas as pd
 from .. import resources
 from ..config import Scenario, ScenarioError
 from ..planners import validate_planner_tables
+from .reproduce import REPORTING_SEED
 from .spec import SweepSpec
 from .stats import holm, mean_ci, wilcoxon_paired
 
 DESIGNS = ("oat", "morris")
 COUNTS: dict[str, str] = {"declared": "found", "detected": "detected"}
 """The two counts and their steps-table columns."""
-REPORTING_SEED = 11
-"""Default root seed: the reporting seed (docs/experiments.md), never the tuning seed 0."""
 MAX_POINTS = 5000
 """Most design points (scenarios) one sensitivity accepts."""
 
