@@ -10,7 +10,7 @@ import pytest
 
 import swarmsearch
 from swarmsearch.api import PLAN_ARGUMENTS, plan_arguments
-from swarmsearch.planners import planner_names
+from swarmsearch.planners import get_planner_class, planner_names
 
 N = 10
 XY = [[2.75, 2.75], [2.75, 2.75]]  # two UAVs on cell (5, 5), grid8
@@ -53,7 +53,7 @@ BASE = dict(motion="grid8", budget=120)
 
 def _call(name, **kw):
     kw = {**BASE, **kw}
-    if name == "oracle":
+    if get_planner_class(name).needs_truth:
         kw.setdefault("truth", [[4.75, 4.75]])
     reads = plan_arguments(name, kw.get("params"))
     kw = {k: v for k, v in kw.items() if k not in PLAN_ARGUMENTS or k in reads}
@@ -67,7 +67,7 @@ def _call(name, **kw):
 def _tied(name, **kw):
     """An empty map: every move is worth nothing, and the planners that draw break the ties."""
     kw = {**BASE, **kw}
-    if name == "oracle":
+    if get_planner_class(name).needs_truth:
         kw.setdefault("truth", [[4.75, 4.75]])
     reads = plan_arguments(name)
     kw = {k: v for k, v in kw.items() if k not in PLAN_ARGUMENTS or k in reads}
@@ -82,7 +82,7 @@ def _tied(name, **kw):
 @pytest.mark.parametrize("arg", PLAN_ARGUMENTS)
 def test_every_argument_takes_effect_or_is_refused(name, arg):
     if arg not in plan_arguments(name):
-        base = {"truth": [[4.75, 4.75]]} if name == "oracle" and arg != "truth" else {}
+        base = {"truth": [[4.75, 4.75]]} if get_planner_class(name).needs_truth and arg != "truth" else {}
         value = VARIANTS[arg][0][1]
         with pytest.raises(ValueError, match=rf"^{arg} does not apply to planner '{name}': "):
             swarmsearch.plan(_map(), XY, None, planner=name, motion="grid8", **base,

@@ -637,8 +637,8 @@ PLAN_ARGUMENTS = ("horizon", "budget", "pd", "pf", "min_separation_km", "threats
 """The :func:`plan` arguments a planner may not read (the motion arguments, ``params`` and
 ``previous`` apply to every planner)."""
 
-_TRUTH = ("truth is the oracle bound's input (planner='oracle'); {name!r} never sees ground "
-          "truth")
+_TRUTH = ("truth is the oracle bounds' input (planner='oracle' or 'oracle-detect'); {name!r} "
+          "never sees ground truth")
 
 
 def plan_arguments(planner: str, params: Mapping[str, Any] | None = None) -> tuple[str, ...]:

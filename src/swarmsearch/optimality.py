@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from .api import plan
+from .api import plan, plan_arguments
 
 PURE_DETECTION: dict[str, Any] = {
     "omega2": 0.0,
@@ -84,8 +84,9 @@ def plan_utility(
         budget=budget,
         utility=PURE_DETECTION,
         params=params,
-        seed=seed,
     )
+    if "seed" in plan_arguments(name, params):  # beam is deterministic and refuses a seed
+        kw["seed"] = seed
     res = plan(prob, [list(start)], [heading], **kw)
     if name == "greedy":
         acts = [int(res.actions[0])]

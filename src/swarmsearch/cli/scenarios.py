@@ -59,4 +59,4 @@ def planners() -> None:
     for _, why in sorted(plugin_errors().items()):
         click.echo(f"warning: {why}", err=True)
     click.echo("note: `greedy` plans with value-to-go since 2026-12-14; the one-step greedy of "
-               "earlier scripts and stores is now `myopic` (CHANGELOG.md)")
+               "earlier scripts and stores is now `myopic` (CHANGELOG.md)", err=True)

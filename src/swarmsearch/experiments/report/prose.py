@@ -726,6 +726,11 @@ def render_markdown(
     for line in differences(spec, tables, status):
         L.append(f"- {line}")
     L.append("")
+    L.append("Which of the choices the paper leaves unstated could explain these differences, "
+             "and whether any reading reproduces its three claims, is tested claim by claim "
+             "with `swarmsearch sensitivity` in docs/reproduction.md (*Which reading reproduces "
+             "the paper*).")
+    L.append("")
 
     # ---- method
     L.append("## Definitions and statistics")
