@@ -134,7 +134,7 @@ def test_a_continued_planner_refuses_what_it_does_not_read():
     with pytest.raises(ValueError, match="threats does not apply to planner 'random'"):
         swarmsearch.plan(_map(), XY, None, previous=r, threats=[[1.0, 1.0, 0.5]])
     with pytest.raises(ValueError, match="truth does not apply to planner 'ri-mac': truth is "
-                                         "the oracle bound's input"):
+                                         "the oracle bounds' input"):
         swarmsearch.plan(_map(), XY, None, planner="ri-mac", motion="grid8", truth=[[1, 1]])
     with pytest.raises(swarmsearch.ScenarioError, match="unknown planner"):
         plan_arguments("nope")
