@@ -72,7 +72,7 @@ def main() -> None:
         print(f"\n{count}")
         for r in rivals:
             h = g[g.rival == r]
-            cells = [f"{x.at}: {x.mean_a:.2f} vs {x.mean_b:.2f}, {x['diff']:+.2f} "
+            cells = [f"{x['at']}: {x.mean_a:.2f} vs {x.mean_b:.2f}, {x['diff']:+.2f} "
                      f"[{x.ci_low:+.2f}, {x.ci_high:+.2f}]" for _, x in h.iterrows()]
             print(f"  vs {r} (n={int(h.n.min())}): " + "; ".join(cells))
     for b in bounds:
