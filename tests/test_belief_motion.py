@@ -194,9 +194,9 @@ def test_headings_prediction_stays_a_probability_and_keeps_mass(p, speed, bins, 
     bins=st.integers(1, 9), seed=st.integers(0, 2**31 - 1),
 )
 def test_compiled_headings_equal_the_reference_across_steps(nx, ny, speed, bins, seed):
-    """predict_headings_nb (blocks, offset views, shares synced only where the map changed)
-    gives the reference's bits, step after step, while Bayes-like edits, zeros, fresh mass and
-    the cap at 1 change the map between the calls."""
+    """predict_headings_nb (in place, blocks, offset views, shares synced only where the map
+    changed) gives the reference's bits, step after step, while Bayes-like edits, zeros, fresh
+    mass and the cap at 1 change the map between the calls."""
     from swarmsearch.core import step_nb as nb
 
     rng = np.random.default_rng(seed)
@@ -204,14 +204,13 @@ def test_compiled_headings_equal_the_reference_across_steps(nx, ny, speed, bins,
     p = rng.uniform(0.0, 0.05, (2, nx, ny))
     p[rng.random(p.shape) < 0.2] = 0.0
     ref_layers = np.repeat(p[:, None] / bins, bins, axis=1)
-    layers, out = ref_layers.copy(), np.empty_like(ref_layers)
+    layers = ref_layers.copy()
     usum = np.full_like(p, np.nan)
     p_ref, p_nb = p.copy(), p.copy()
     for step in range(6):
         want = predict_headings(p_ref, ref_layers, c)
         got = np.empty_like(p)
-        nb.predict_headings_nb(p_nb, layers, out, usum, c, heading_substeps(c), got)
-        layers, out = out, layers
+        nb.predict_headings_nb(p_nb, layers, usum, c, heading_substeps(c), got)
         np.testing.assert_array_equal(got, want)
         np.testing.assert_array_equal(layers, ref_layers)
         post = want.copy()
@@ -236,7 +235,7 @@ def test_zero_speed_headings_and_diffusion_leave_the_map_alone():
 def test_simulator_keeps_heading_shares_that_sum_to_the_map():
     sc = load_scenario("paper-s2")
     assert sc.tpm.prediction == "headings" and sc.tpm.update == "exclusive"
-    sim = Simulator(sc, 0, 0, record=False)
+    sim = Simulator(sc, 0, 0, record=True)  # the prediction is kept for the record
     rng = np.random.default_rng(0)
     for _ in range(30):
         sim.step(rng.integers(0, sim.model.n_actions, sim.model.n_uavs))

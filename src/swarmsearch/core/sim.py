@@ -156,14 +156,13 @@ class Simulator:
         if tp.prediction == "headings":  # the per-heading shares and their Courant numbers
             self._courant = heading_courant(speed, m.dt_s, m.cell_km, tp.heading_bins)
             self._layers = np.repeat(self.tpm[:, None] / tp.heading_bins, tp.heading_bins, axis=1)
-            self._layers_out = np.empty_like(self._layers)  # predict_headings_nb's output
-            self._usum = np.full_like(self.tpm, np.nan)  # and its record of the last sums
+            self._usum = np.full_like(self.tpm, np.nan)  # the compiled prediction's last sums
         self._foot = m.footprint_cells
         # a cell is listed at most once per UAV footprint: at most N looks per cell and step
         self._powers = likelihood_powers(m.pd, m.pf, m.n_uavs)
         self.path_km = np.zeros(m.n_uavs)
+        self._sensed_stale = False
         self.sensed_cells = np.full((m.n_uavs, self._foot, 2), -1, dtype=np.int64)
-        """[N, F, 2] the cells each UAV sensed in the last step (-1 padded)."""
         self.found_series = np.zeros(self.steps + 1, dtype=np.int64)
         self.detected_series = np.zeros(self.steps + 1, dtype=np.int64)
         self.false_series = np.zeros(self.steps + 1, dtype=np.int64)
@@ -175,11 +174,14 @@ class Simulator:
             self._alloc_recorder()
 
     def _alloc_kernel(self) -> None:
-        """The compiled step's packed parameters and scratch arrays."""
+        """The compiled step's pools (:func:`swarmsearch.core.step_nb.build_pools`): the state
+        arrays become views of them, so the step changes them in place."""
         m, sc = self.model, self.scenario
         n, c, f, k = m.n_uavs, m.n_classes, self._foot, len(self.targets.cls)
         th = sc.threats
         x0, x1, y0, y1 = m.airspace
+        headings = sc.tpm.prediction == "headings"
+        cap = n * f * c
         parf = {
             "cell": m.cell_km, "width": m.width_km, "height": m.height_km,
             "x0": x0, "x1": x1, "y0": y0, "y1": y1, "dt_h": m.dt_s / 3600.0, "q": self._q,
@@ -193,29 +195,63 @@ class Simulator:
             "swath": int(m.footprint_kind == "swath"), "foot_r": m.footprint_radius,
             "foot_f": f, "threats_on": int(th.enabled),
             "grid": kin.GRID_DIRECTIONS.get(m.motion, 0), "stay": int(m.allow_stay),
-            "excl": self._exclusion, "headings": int(sc.tpm.prediction == "headings"),
-            "hsub": heading_substeps(self._courant) if sc.tpm.prediction == "headings" else 1,
+            "excl": self._exclusion, "headings": int(headings),
+            "hsub": heading_substeps(self._courant) if headings else 1,
+            "n": n, "nact": m.n_actions, "ngroups": self.targets.ref_xy.shape[0], "ntargets": k,
+            "cap": cap, "steps": self.steps, "npow": self._powers.shape[-1],
+            "record": int(self.record),
         }
-        self._parf = np.array([parf[x] for x in nb.PAR_F], dtype=float)
-        self._pari = np.array([pari[x] for x in nb.PAR_I], dtype=np.int64)
-        self._threat_cls = np.array([name in th.classes for name in CLASSES], dtype=bool)
-        self._half_swath = np.asarray(m.swath_km, dtype=float) / 2.0
-        self._cap_new = n * f * c
-        self._handoff_buf = np.zeros((self._cap_new, 3), dtype=np.int64)
-        self._threats = np.zeros((4 * self._cap_new, 3))
-        self._pred = np.empty_like(self.tpm)
-        self._acts = np.zeros(n, dtype=np.int64)
-        self._cells = np.full((n, f, 2), -1, dtype=np.int64)
-        self._reads = np.full((n, f, c), -1, dtype=np.int8)
-        self._new_c = np.zeros((self._cap_new, 5), dtype=np.int64)
-        self._new_p = np.zeros(self._cap_new)
-        self._lost = np.zeros(n, dtype=bool)
-        self._tcell = np.zeros((k, 2), dtype=np.int64)
-        self._det = np.zeros((c, m.nx * m.ny), dtype=np.int64)
-        self._miss = np.zeros((c, m.nx * m.ny), dtype=np.int64)
-        self._feasible = np.zeros((n, m.n_actions), dtype=bool)
-        nb.feasible_nb(self.uav_xy, self.uav_heading, m.step_km, m.turns, self._parf,
-                       self._feasible, self._pari[nb.I_GRID], self._pari[nb.I_STAY])
+        tg = self.targets
+        feas = np.zeros((n, m.n_actions), dtype=bool)
+        nb.feasible_nb(self.uav_xy, self.uav_heading, m.step_km, m.turns,
+                       np.array([parf[x] for x in nb.PAR_F], dtype=float), feas,
+                       pari["grid"], pari["stay"])
+        fparts = {
+            "parf": np.array([parf[x] for x in nb.PAR_F], dtype=float), "turns": m.turns,
+            "step_km": m.step_km, "half_swath": np.asarray(m.swath_km, dtype=float) / 2.0,
+            "powers": self._powers,
+            "courant": self._courant if headings else np.zeros((0, 2)),
+            "uav_xy": self.uav_xy, "uav_h": self.uav_heading, "path_km": self.path_km,
+            "tgt_ref": tg.ref_xy, "tgt_vel": tg.vel, "tgt_off": tg.offset,
+            "min_sep": self._min_sep, "new_p": np.zeros(cap), "threat_u": self._threat_u,
+            "usum": self._usum if headings else np.zeros((0,)),
+            "pred": np.zeros_like(self.tpm),
+        }
+        iparts = {
+            "pari": np.array([pari[x] for x in nb.PAR_I], dtype=np.int64), "cnt": self._cnt,
+            "key": self._sensor_key, "tgt_group": tg.group, "tgt_cls": tg.cls,
+            "first_found": self.first_found, "first_detected": self.first_detected,
+            "handoff": np.zeros((cap, 3), dtype=np.int64),
+            "found_s": self.found_series, "det_s": self.detected_series,
+            "false_s": self.false_series, "acts": np.zeros(n, dtype=np.int64),
+            "cells": np.full((n, f, 2), -1, dtype=np.int64),
+            "new_c": np.zeros((cap, 5), dtype=np.int64), "tcell": np.zeros((k, 2), dtype=np.int64),
+            "det": np.zeros((c, m.nx * m.ny), dtype=np.int64),
+            "miss": np.zeros((c, m.nx * m.ny), dtype=np.int64),
+        }
+        bparts = {
+            "carries": m.carries, "threat_cls": np.array([x in th.classes for x in CLASSES]),
+            "alive": self.uav_alive, "search_mask": self.search_mask, "feas": feas,
+            "lost": np.zeros(n, dtype=bool), "reads": np.full((n, f, c), -1, dtype=np.int8),
+        }
+        self._fp, self._ip, self._bp, v = nb.build_pools(fparts, iparts, bparts)
+        self.uav_xy, self.uav_heading, self.path_km = v["uav_xy"], v["uav_h"], v["path_km"]
+        tg.ref_xy, tg.vel, tg.offset = v["tgt_ref"], v["tgt_vel"], v["tgt_off"]
+        tg.group, tg.cls = v["tgt_group"], v["tgt_cls"]
+        self._min_sep, self._cnt = v["min_sep"], v["cnt"]
+        self.first_found, self.first_detected = v["first_found"], v["first_detected"]
+        self.found_series, self.detected_series = v["found_s"], v["det_s"]
+        self.false_series = v["false_s"]
+        self.uav_alive, self.search_mask, self._feasible = v["alive"], v["search_mask"], v["feas"]
+        self._pred, self._acts, self._cells = v["pred"], v["acts"], v["cells"]
+        self._reads = v["reads"]
+        self._new_c, self._new_p, self._lost = v["new_c"], v["new_p"], v["lost"]
+        if headings:
+            self._usum = v["usum"]
+        else:
+            self._layers = np.zeros((1, 1, 1, 1))  # the kernel's unused shares argument
+        self._cap_new = cap
+        self._threats = np.zeros((4 * cap, 3))
         self._feasible_at = self.t
 
     # ----------------------------------------------------------------- recorder
@@ -340,46 +376,33 @@ class Simulator:
 
     def _step_numba(self, actions: np.ndarray) -> StepInfo:
         """The compiled step (:func:`swarmsearch.core.step_nb.sim_step_nb`); rules in Python."""
-        m = self.model
-        acts = np.asarray(actions)
-        if acts.dtype != np.int64:
-            acts = acts.astype(np.int64)
-        if acts.ndim != 1:
+        acts = actions
+        if type(acts) is not np.ndarray or acts.dtype != np.int64 or acts.ndim != 1:
+            acts = np.asarray(actions)
+            if acts.dtype != np.int64:
+                acts = acts.astype(np.int64)
             acts = acts.reshape(-1)
-        if acts.shape[0] != m.n_uavs:
+        if acts.shape[0] != self.model.n_uavs:
             raise self._bad_actions(actions)
-        if self._cnt[nb.C_NTH] + self._cap_new > self._threats.shape[0]:
+        t = int(self._cnt[nb.C_T])
+        post = np.empty_like(self.tpm)
+        ret = nb.sim_step_nb(acts, self.tpm, post, self._layers, self._threats,
+                             self._fp, self._ip, self._bp)
+        while ret == nb.GROW_THREATS:
             grown = np.zeros((2 * self._threats.shape[0] + self._cap_new, 3))
             grown[: self._threats.shape[0]] = self._threats
             self._threats = grown
-        t = self.t
-        tg = self.targets
-        post = np.empty_like(self.tpm)
-        if self._pari[nb.I_HEADINGS]:
-            # the kernel refuses bad actions before it changes anything; so must the prediction
-            if acts.min(initial=0) < 0 or acts.max(initial=0) >= m.turns.shape[0]:
-                raise self._bad_actions(actions)
-            nb.predict_headings_nb(self.tpm, self._layers, self._layers_out, self._usum,
-                                   self._courant, self._pari[nb.I_HSUB], self._pred)
-            self._layers, self._layers_out = self._layers_out, self._layers
-        nnew = nb.sim_step_nb(
-            acts, m.turns, m.step_km, m.carries, self._powers, self._half_swath,
-            self._threat_cls, self._sensor_key, self._parf, self._pari,
-            self.uav_xy, self.uav_heading, self.uav_alive, self.path_km,
-            tg.ref_xy, tg.vel, tg.offset, tg.group, tg.cls,
-            self.tpm, self._pred, post, self.search_mask, self._feasible,
-            self.first_found, self.first_detected, self._handoff_buf, self._threats,
-            self._threat_u, self._cnt, self._min_sep,
-            self.found_series, self.detected_series, self.false_series,
-            self._acts, self._cells, self._reads, self._new_c, self._new_p, self._lost,
-            self._tcell, self._det, self._miss,
-        )
-        if nnew < 0:
+            ret = nb.sim_step_nb(acts, self.tpm, post, self._layers, self._threats,
+                                 self._fp, self._ip, self._bp)
+        if ret < 0:
             raise self._bad_actions(actions)
         self.tpm = post
         self._feasible_at = t + 1
+        self._sensed_stale = True
         info = StepInfo()
+        nnew = ret & (nb.LOST_BIT - 1)
         if nnew:
+            m = self.model
             rules = self.scenario.association.enabled and self.scenario.association.rules
             cell = m.cell_km
             for row, p in zip(self._new_c[:nnew].tolist(), self._new_p[:nnew].tolist(),
@@ -391,9 +414,8 @@ class Simulator:
                 info.new_contacts.append(contact)
                 if rules:
                     self._apply_rules(contact, info)
-        if self._lost.any():
+        if ret >= nb.LOST_BIT:
             info.lost = np.flatnonzero(self._lost).tolist()
-        self.sensed_cells = self._cells.copy()
         if self.record:
             r = self.rec
             r["tpm_predicted"][t] = self._pred
@@ -402,8 +424,21 @@ class Simulator:
             r["rule_update"][t] = info.rule_update
             r["rule_id"][t] = info.rule
             r["action"][t] = self._acts
-            self._record_state(self.t)
+            self._record_state(t + 1)
         return info
+
+    @property
+    def sensed_cells(self) -> np.ndarray:
+        """[N, F, 2] the cells each UAV sensed in the last step (-1 padded)."""
+        if self._sensed_stale:  # the compiled step's cells, copied when first asked for
+            self._sensed = self._cells.copy()
+            self._sensed_stale = False
+        return self._sensed
+
+    @sensed_cells.setter
+    def sensed_cells(self, value: np.ndarray) -> None:
+        self._sensed = value
+        self._sensed_stale = False
 
     def _step_numpy(self, actions: np.ndarray) -> StepInfo:
         """The NumPy reference step (what :mod:`swarmsearch.core.step_nb` is tested against)."""

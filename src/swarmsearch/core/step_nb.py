@@ -3,9 +3,9 @@
 :func:`sim_step_nb` is the twin of :meth:`swarmsearch.core.sim.Simulator._step_numpy` (the
 NumPy reference, kept selectable as ``Simulator(..., backend="numpy")``).  In the reference's
 order it repairs infeasible actions, moves the UAVs (eq 15) and the formations, lists the
-footprints (eq 16), predicts the map (eq 6 or the diffusion), hands last step's contacts off,
-draws the readings from the counter-based uniforms, applies Bayes (eq 7, 11), notes first
-detections, declares contacts, checks the threat disks (eq 20), counts separations, and
+footprints (eq 16), predicts the map (eq 6, the diffusion or the heading shares), hands last
+step's contacts off, draws the readings from the counter-based uniforms, applies Bayes (eq 7,
+11), notes first detections, declares contacts, checks the threat disks (eq 20), counts separations, and
 finally computes the next state's feasible actions.  It performs the same floating-point
 operations in the same order as the reference (likelihood powers from the same table, libm's
 ``cos``/``sin``/``hypot``, which NumPy's agree with on this platform), so the two give the same
@@ -15,8 +15,11 @@ Rules stay in Python: the call returns the contacts it declared (class, cell, ta
 and the simulator applies the rules to them in order.  Declarations never read the map a rule
 writes (they use this step's posterior), so the order change is exact.
 
-Packed scalars (see :data:`PAR_F`, :data:`PAR_I`, :data:`CNT`): they keep the call to a few
-dozen arguments (numba unboxes each argument, ≈ 60 ns per array).
+The step's arrays are packed in three pools (:func:`build_pools`; scalars in the ``parf`` and
+``pari`` slots, see :data:`PAR_F`, :data:`PAR_I`, :data:`CNT`), so the call takes eight arguments
+(numba unboxes each argument, ≈ 60 ns an array).  The pieces of the belief step (the three
+predictions, :func:`hand_off_nb`, :func:`read_cells_nb`, :func:`bayes_update_nb`) are kernels of
+their own on plain arrays, for callers that keep other maps.
 """
 
 from __future__ import annotations
@@ -37,7 +40,8 @@ PAR_F = (
 )
 # int parameters
 PAR_I = ("nx", "ny", "paper_pred", "swath", "foot_r", "foot_f", "threats_on", "grid", "stay",
-         "excl", "headings", "hsub")
+         "excl", "headings", "hsub", "n", "nact", "ngroups", "ntargets", "cap", "steps", "npow",
+         "record")
 # int64 state counters
 CNT = (
     "t", "false", "duplicate", "steps_in_threat", "uavs_lost", "separation", "comm",
@@ -46,7 +50,7 @@ CNT = (
 (F_CELL, F_W, F_H, F_X0, F_X1, F_Y0, F_Y1, F_DT, F_Q, F_TAU1, F_THR, F_BG, F_MINSEP, F_COMM,
  F_MAXTURN, F_LOSS, F_THREATR) = range(len(PAR_F))
 (I_NX, I_NY, I_PAPER, I_SWATH, I_FR, I_FF, I_THREATS, I_GRID, I_STAY, I_EXCL, I_HEADINGS,
- I_HSUB) = range(len(PAR_I))
+ I_HSUB, I_N, I_NACT, I_NGRP, I_NTG, I_CAP, I_STEPS, I_NPOW, I_REC) = range(len(PAR_I))
 (C_T, C_FALSE, C_DUP, C_INTHREAT, C_LOST, C_SEP, C_COMM, C_AIR, C_NTH, C_NHO,
  C_NEW) = range(len(CNT))
 KIND_TRUE, KIND_DUPLICATE, KIND_FALSE = 0, 1, 2
@@ -207,297 +211,213 @@ def _sync_shares_nb(tpm, layers, usum):
                         flat[base + k * n + i] = v
 
 
-@njit(cache=True)
-def _advect_row_nb(src, dst, m, nx, ny, ax, bx, px, ay, by, py, row):
-    """Row m of :func:`_advect_rows_nb`, exactly as the reference: its x pass (the outflow kept
-    on the edge row) into ``row`` [ny], then its y pass (the outflow kept on the edge column)."""
-    i0 = m * ny
-    up = m - 1 if px else m + 1  # the upwind row
-    if 0 <= up < nx:
-        j0 = up * ny
-        for q in range(ny):
-            row[q] = bx * src[i0 + q] + ax * src[j0 + q]
-    else:
-        for q in range(ny):
-            row[q] = bx * src[i0 + q]
-    if (px and m == nx - 1) or (not px and m == 0):
-        for q in range(ny):
-            row[q] += ax * src[i0 + q]
-    if py:
-        dst[i0] = by * row[0]
-        for q in range(1, ny):
-            dst[i0 + q] = by * row[q] + ay * row[q - 1]
-        dst[i0 + ny - 1] += ay * row[ny - 1]
-    else:
-        for q in range(ny - 1):
-            dst[i0 + q] = by * row[q] + ay * row[q + 1]
-        dst[i0 + ny - 1] = by * row[ny - 1]
-        dst[i0] += ay * row[0]
+@njit(cache=True, inline="always")
+def _heading_block(s, t, halo, m0, m1, nx, ny, ax, bx, px, ay, by, py):
+    """Rows m0..m1-1 of one heading's share ``s`` (flat [nx·ny]) moved in place by Courant
+    numbers of magnitude (ax, ay) towards +x when ``px`` and +y when ``py`` (bx = 1 − ax,
+    by = 1 − ay): the reference's x pass (:func:`swarmsearch.core.tpm._advect` along x: the first
+    row has no upwind row, the last keeps what would flow out) into ``t`` (scratch, the block's
+    cells from 0), then its y pass from ``t`` back into the block (the edge columns likewise), the
+    same operations in the same order, so the same bits.  Each pass is one loop over the block's
+    flat range through offset views (it vectorises), the edges after it.
 
-
-@njit(cache=True)
-def _advect_rows_nb(src, dst, m0, m1, nx, ny, cx, cy, row):
-    """Rows m0..m1-1 of one heading's share ``src`` (flat [nx·ny]) moved by Courant numbers
-    (cx, cy), into the same rows of ``dst``: the reference's x pass then y pass
-    (:func:`swarmsearch.core.tpm._advect`), the same bits.  Off the area's edge a cell is
-    by·(bx·src[i] + ax·src[i+dx]) + ay·(bx·src[i+dy] + ax·src[i+dx+dy]) — the x pass's value at
-    the cell and at its upwind neighbour, combined as the y pass combines them — in one loop over
-    offset views (it vectorises; offset indices src[i - ny] do not); the edge rows
-    (:func:`_advect_row_nb`) and the edge columns, where the reference keeps the outflow, after.
-    ``row`` [ny] is scratch."""
-    n = nx * ny
-    ax = abs(cx)
-    bx = 1.0 - ax
-    px = cx > 0.0
-    ay = abs(cy)
-    by = 1.0 - ay
-    py = cy > 0.0
-    if nx < 3 or ny < 3:
-        for m in range(m0, m1):
-            _advect_row_nb(src, dst, m, nx, ny, ax, bx, px, ay, by, py, row)
-        return
-    dx = -ny if px else ny
-    dy = -1 if py else 1
-    lo = max(0, -dx, -dy, -dx - dy, m0 * ny)
-    hi = min(n - max(0, dx, dy, dx + dy), m1 * ny)
-    if hi > lo:
-        o = dst[lo:hi]
-        a0 = src[lo:hi]
-        a1 = src[lo + dx:hi + dx]
-        a2 = src[lo + dy:hi + dy]
-        a3 = src[lo + dx + dy:hi + dx + dy]
-        for i in range(hi - lo):
-            o[i] = by * (bx * a0[i] + ax * a1[i]) + ay * (bx * a2[i] + ax * a3[i])
-    if m0 == 0:
-        _advect_row_nb(src, dst, 0, nx, ny, ax, bx, px, ay, by, py, row)
-    if m1 == nx:
-        _advect_row_nb(src, dst, nx - 1, nx, ny, ax, bx, px, ay, by, py, row)
-    # the edge columns of the other rows (their x pass has an upwind row: no edge term)
+    In place: the x pass of a row reads its upwind row's values from before the move.  Blocks go
+    in increasing m, so for +x motion the upwind row m0 − 1 belongs to the block before, already
+    moved: ``halo`` [ny] holds its old values (written here for the next block); for −x motion the
+    upwind row m1 belongs to the next block, not yet moved."""
+    b0 = m0 * ny
+    nb_ = (m1 - m0) * ny
+    if px:
+        if nb_ > ny:
+            o = t[ny:nb_]
+            a0 = s[b0 + ny:b0 + nb_]
+            a1 = s[b0:b0 + nb_ - ny]
+            for i in range(nb_ - ny):
+                o[i] = bx * a0[i] + ax * a1[i]
+        if m0 == 0:
+            for q in range(ny):
+                t[q] = bx * s[q]
+        else:
+            for q in range(ny):
+                t[q] = bx * s[b0 + q] + ax * halo[q]
+        j = nb_ - ny
+        if m1 < nx:
+            for q in range(ny):
+                halo[q] = s[b0 + j + q]
+        else:
+            for q in range(ny):
+                t[j + q] += ax * s[b0 + j + q]
+    else:
+        hi = nb_ if m1 < nx else nb_ - ny
+        if hi > 0:
+            o = t[0:hi]
+            a0 = s[b0:b0 + hi]
+            a1 = s[b0 + ny:b0 + ny + hi]
+            for i in range(hi):
+                o[i] = bx * a0[i] + ax * a1[i]
+        if m1 == nx:
+            j = nb_ - ny
+            for q in range(ny):
+                t[j + q] = bx * s[b0 + j + q]
+        if m0 == 0:
+            for q in range(ny):
+                t[q] += ax * s[q]
+    o = s[b0:b0 + nb_]
     if py:
-        for m in range(max(m0, 1), min(m1, nx - 1)):
-            i = m * ny
-            dst[i] = by * (bx * src[i] + ax * src[i + dx])
+        if nb_ > 1:
+            o1 = o[1:nb_]
+            a0 = t[1:nb_]
+            a1 = t[0:nb_ - 1]
+            for i in range(nb_ - 1):
+                o1[i] = by * a0[i] + ay * a1[i]
+        for r in range(m1 - m0):
+            i = r * ny
+            o[i] = by * t[i]
             j = i + ny - 1
-            t = bx * src[j] + ax * src[j + dx]
-            dst[j] = (by * t + ay * (bx * src[j - 1] + ax * src[j - 1 + dx])) + ay * t
+            o[j] += ay * t[j]
     else:
-        for m in range(max(m0, 1), min(m1, nx - 1)):
-            j = m * ny + ny - 1
-            dst[j] = by * (bx * src[j] + ax * src[j + dx])
-            i = m * ny
-            t = bx * src[i] + ax * src[i + dx]
-            dst[i] = (by * t + ay * (bx * src[i + 1] + ax * src[i + 1 + dx])) + ay * t
+        if nb_ > 1:
+            a0 = t[0:nb_ - 1]
+            a1 = t[1:nb_]
+            for i in range(nb_ - 1):
+                o[i] = by * a0[i] + ay * a1[i]
+        for r in range(m1 - m0):
+            j = r * ny + ny - 1
+            o[j] = by * t[j]
+            i = r * ny
+            o[i] += ay * t[i]
 
 
-BLOCK_CELLS = 4096  # predict_headings_nb moves the shares in row blocks of about this many cells
+BLOCK_CELLS = 2048  # predict_headings_nb moves the shares in row blocks of about this many cells
 
 
 @njit(cache=True)
-def predict_headings_nb(tpm, layers, out, usum, courant, n_sub, pred):
+def predict_headings_nb(tpm, layers, usum, courant, n_sub, pred):
     """The compiled :func:`swarmsearch.core.tpm.predict_headings`, the same bits.
 
     The heading shares ``layers`` [C, K, nx, ny] (C-contiguous) are synced to ``tpm`` where the
     map changed (:func:`_sync_shares_nb`), then moved ``n_sub`` times by ``courant / n_sub``
-    (:func:`_advect_rows_nb`) into ``out`` (same shape: the caller swaps the two; ``layers`` is
-    scratch after).  The last move runs block of rows by block of rows, every heading of a block
-    before the next block, so a block's shares and its sums stay in cache.  ``pred`` gets the sum
-    over headings (in order) capped at 1, and ``usum`` [C, nx, ny] the uncapped sum (the next
-    call's record of which cells changed; NaN at first)."""
+    **in place** (:func:`_heading_block`), block of rows by block of rows (≈ ``BLOCK_CELLS``
+    cells), every heading of a block before the next block, so that a block's shares and its sum
+    stay in cache.  ``pred`` [C, nx, ny] gets the sum over headings (in order) capped at 1, and
+    ``usum`` [C, nx, ny] the uncapped sum (the next call's record of which cells changed; NaN
+    before the first call).  ``pred`` may be any array but ``tpm`` (the simulator passes the
+    step's new map).
+
+    Signature since issue 25: no ``out`` array (the shares move in place; before, the caller
+    passed a second set of shares and swapped the two)."""
     ncls, kn, nx, ny = layers.shape
     n = nx * ny
     _sync_shares_nb(tpm, layers, usum)
-    row = np.empty(ny)
     div = float(n_sub)
-    src = layers.reshape(ncls * kn, n)
-    dst = out.reshape(ncls * kn, n)
-    for _ in range(n_sub - 1):
-        for j in range(ncls * kn):
-            k = j % kn
-            _advect_rows_nb(src[j], dst[j], 0, nx, nx, ny, courant[k, 0] / div,
-                            courant[k, 1] / div, row)
-            s_j = src[j]
-            d_j = dst[j]
-            for i in range(n):
-                s_j[i] = d_j[i]
+    flat = layers.reshape(ncls * kn, n)
     rows = max(1, BLOCK_CELLS // ny)
-    for c in range(ncls):
-        acc = usum[c].reshape(n)
-        p_c = pred[c].reshape(n)
-        for m0 in range(0, nx, rows):
-            m1 = min(nx, m0 + rows)
-            i0 = m0 * ny
-            i1 = m1 * ny
-            a_b = acc[i0:i1]  # views, not offset indices: the loops vectorise
-            for k in range(kn):
-                d_k = dst[c * kn + k]
-                _advect_rows_nb(src[c * kn + k], d_k, m0, m1, nx, ny, courant[k, 0] / div,
-                                courant[k, 1] / div, row)
-                d_b = d_k[i0:i1]
-                if k == 0:
+    t = np.empty(min(rows, nx) * ny)
+    halo = np.empty((kn, ny))
+    for sub in range(n_sub):
+        last = sub == n_sub - 1
+        for c in range(ncls):
+            acc = usum[c].reshape(n)
+            p_c = pred[c].reshape(n)
+            for m0 in range(0, nx, rows):
+                m1 = min(nx, m0 + rows)
+                i0 = m0 * ny
+                i1 = m1 * ny
+                a_b = acc[i0:i1]  # views, not offset indices: the loops vectorise
+                for k in range(kn):
+                    cx = courant[k, 0] / div
+                    cy = courant[k, 1] / div
+                    ax = abs(cx)
+                    ay = abs(cy)
+                    s = flat[c * kn + k]
+                    _heading_block(s, t, halo[k], m0, m1, nx, ny, ax, 1.0 - ax, cx > 0.0,
+                                   ay, 1.0 - ay, cy > 0.0)
+                    if last:
+                        s_b = s[i0:i1]
+                        if k == 0:
+                            for i in range(i1 - i0):
+                                a_b[i] = s_b[i]
+                        else:
+                            for i in range(i1 - i0):
+                                a_b[i] += s_b[i]
+                if last:
+                    p_b = p_c[i0:i1]
                     for i in range(i1 - i0):
-                        a_b[i] = d_b[i]
-                else:
-                    for i in range(i1 - i0):
-                        a_b[i] += d_b[i]
-            p_b = p_c[i0:i1]
-            for i in range(i1 - i0):
-                v = a_b[i]
-                p_b[i] = 1.0 if v > 1.0 else v  # np.minimum(v, 1.0) of a number
+                        v = a_b[i]
+                        p_b[i] = 1.0 if v > 1.0 else v  # np.minimum(v, 1.0) of a number
+
+
+# ------------------------------------------------------------------ the step's pieces
+# Each takes the arrays it works on as arguments (no simulator state), so a caller that keeps
+# other maps (one per UAV, say) can run them on its own arrays.
 
 
 @njit(cache=True)
-def sim_step_nb(
-    acts_in, turns, step_km, carries, powers, half_swath, threat_cls, key, parf, pari,
-    uav_xy, uav_h, alive, path_km, tgt_ref, tgt_vel, tgt_off, tgt_group, tgt_cls,
-    tpm, pred, post, search_mask, feas, first_found, first_detected,
-    handoff, threats, threat_u, cnt, min_sep, found_s, det_s, false_s,
-    acts, cells, reads, new_c, new_p, lost, tcell, det, miss,
-):
-    """One simulator step in place; returns the number of contacts declared (rows of new_c),
-    or -1 (and changes nothing) when an action is out of range.
-
-    Args (state arrays are updated in place; shapes as in :class:`~swarmsearch.core.sim.Simulator`):
-        acts_in: [N] requested actions (validated).  turns [K], step_km [N], carries [N, C],
-            powers [C, 4, L] (:func:`~swarmsearch.core.sensing.likelihood_powers`),
-            half_swath [N], threat_cls [C] bool, key [2] uint64, parf / pari (PAR_F / PAR_I).
-        tpm: [C, nx, ny] the map before the step (read).  pred, post: outputs [C, nx, ny].
-        handoff: [H, 3] cells of last step's contacts (count cnt[C_NHO]), replaced by this
-            step's.  threats: [M, 3] disks (count cnt[C_NTH]), room for this step's.
-        threat_u: [T, N] the threat stream's uniforms.  min_sep: [1].
-        found_s, det_s, false_s: [T + 1] series.  acts: [N] flown actions (out).
-        cells [N, F, 2], reads [N, F, C] (out).  new_c [H, 5] (class, m, n, target, kind),
-        new_p [H] (out).  lost: [N] bool (out).  tcell: [K, 2] scratch.
-        det, miss: [C, nx·ny] int64 scratch, zero on entry and on return.
-        With ``tpm.prediction = "headings"`` (``pari[I_HEADINGS]``) ``pred`` must hold the
-        prediction on entry: the caller runs :func:`predict_headings_nb` first (a kernel of its
-        own, so this one stays small to compile; the prediction reads only ``tpm``).
-    """
-    n = uav_xy.shape[0]
+def predict_paper_nb(tpm, cells, carries, tau1, pred):
+    """Eq 6 into ``pred``: every cell decays by τ₁ but the cells sensed this step (``cells``
+    [N, F, 2], -1 padded, for the classes their UAV carries, ``carries`` [N, C]) keep ``tpm``."""
     ncls, nx, ny = tpm.shape
-    ff = cells.shape[1]
-    cell = parf[F_CELL]
-    t = cnt[C_T]
-    step = t + 1
-    for i in range(n):
-        if acts_in[i] < 0 or acts_in[i] >= turns.shape[0]:
-            return -1  # nothing changed; the caller raises
-
-    # --- repair infeasible actions (feas holds the current state's mask)
-    for i in range(n):
-        a = acts_in[i]
-        if not feas[i, a]:
-            best, arg = -1, -1
-            for b in range(turns.shape[0]):
-                if feas[i, b]:
-                    d = abs(b - a)
-                    if arg < 0 or d < best:
-                        best, arg = d, b
-            if arg < 0:
-                arg = fallback_nb(uav_xy[i, 0], uav_xy[i, 1], uav_h[i], step_km[i], turns, parf,
-                                  pari[I_GRID], pari[I_STAY])
-            a = arg
-        acts[i] = a
-
-    # --- pose (eq 15), airspace and path
-    for i in range(n):
-        turn = turns[acts[i]] if alive[i] else 0.0
-        dist = step_km[i] if alive[i] else 0.0
-        hover = False  # a grid's stay keeps the heading bit for bit (no wrap)
-        if pari[I_GRID] > 0:
-            ga = acts[i] if alive[i] else turns.shape[0] // 2
-            hover = pari[I_STAY] > 0 and ga == 0
-            x, y, h = grid_move_nb(uav_xy[i, 0], uav_xy[i, 1], uav_h[i], ga, dist,
-                                   pari[I_GRID], pari[I_STAY])
-        else:
-            h = uav_h[i] + turn
-            x = uav_xy[i, 0] + dist * math.cos(h)
-            y = uav_xy[i, 1] + dist * math.sin(h)
-        ins = (x >= parf[F_X0]) and (x <= parf[F_X1]) and (y >= parf[F_Y0]) and (y <= parf[F_Y1])
-        if alive[i] and not ins:
-            cnt[C_AIR] += 1
-        path_km[i] += math.hypot(x - uav_xy[i, 0], y - uav_xy[i, 1])
-        uav_xy[i, 0] = x
-        uav_xy[i, 1] = y
-        uav_h[i] = h if hover else wrap(h)
-
-    # --- formations move, reflecting at the edges
-    eps = 1e-9
-    dt_h = parf[F_DT]
-    for g in range(tgt_ref.shape[0]):
-        for ax in range(2):
-            hi = parf[F_W] if ax == 0 else parf[F_H]
-            base = tgt_ref[g, ax] + tgt_vel[g, ax] * dt_h
-            flip = False
-            for k in range(tgt_off.shape[0]):
-                if tgt_group[k] == g:
-                    v = base + tgt_off[k, ax]
-                    if v < 0.0 or v >= hi - eps:
-                        flip = True
-            if flip:
-                tgt_vel[g, ax] = -tgt_vel[g, ax]
-        for ax in range(2):
-            tgt_ref[g, ax] += tgt_vel[g, ax] * dt_h
-    for k in range(tgt_off.shape[0]):
-        for ax in range(2):
-            lim = nx - 1 if ax == 0 else ny - 1
-            v = np.int64(math.floor((tgt_ref[tgt_group[k], ax] + tgt_off[k, ax]) / cell))
-            tcell[k, ax] = min(max(v, 0), lim)
-
-    # --- footprints (eq 16)
-    for i in range(n):
-        footprint_nb(uav_xy[i, 0], uav_xy[i, 1], uav_h[i], alive[i], half_swath[i], pari, parf,
-                     cells[i])
-
-    # --- prediction (eq 6 or the diffusion), then the hand-off of last step's contacts
-    if pari[I_PAPER] == 1:
-        tau1 = parf[F_TAU1]
-        for k in range(ncls):
-            for m in range(nx):
-                for q in range(ny):
-                    pred[k, m, q] = tau1 * tpm[k, m, q]
-        for i in range(n):
-            for f in range(ff):
-                m = cells[i, f, 0]
-                if m < 0:
-                    continue
-                for k in range(ncls):
-                    if carries[i, k]:
-                        pred[k, m, cells[i, f, 1]] = tpm[k, m, cells[i, f, 1]]
-    elif pari[I_HEADINGS] == 1:
-        pass  # pred is already the headings prediction (predict_headings_nb, called before)
-    else:
-        qq = parf[F_Q]
-        if qq <= 0.0:
-            pred[:] = tpm
-        else:
-            a1 = 1.0 - qq
-            a2 = 0.25 * qq
+    for k in range(ncls):
+        for m in range(nx):
+            for q in range(ny):
+                pred[k, m, q] = tau1 * tpm[k, m, q]
+    for i in range(cells.shape[0]):
+        for f in range(cells.shape[1]):
+            m = cells[i, f, 0]
+            if m < 0:
+                continue
             for k in range(ncls):
-                for m in range(nx):
-                    for q in range(ny):
-                        p = tpm[k, m, q]
-                        v = 4.0 * p
-                        if m > 0:
-                            v += tpm[k, m - 1, q] - p
-                        if m < nx - 1:
-                            v += tpm[k, m + 1, q] - p
-                        if q > 0:
-                            v += tpm[k, m, q - 1] - p
-                        if q < ny - 1:
-                            v += tpm[k, m, q + 1] - p
-                        pred[k, m, q] = max(a1 * p + a2 * v, 0.0)
-    bg = parf[F_BG]
-    for h_ in range(cnt[C_NHO]):
+                if carries[i, k]:
+                    pred[k, m, cells[i, f, 1]] = tpm[k, m, cells[i, f, 1]]
+
+
+@njit(cache=True)
+def predict_diffusion_nb(tpm, qq, pred):
+    """:func:`swarmsearch.core.tpm.predict_diffusion` into ``pred``, the same bits."""
+    ncls, nx, ny = tpm.shape
+    if qq <= 0.0:
+        pred[:] = tpm
+        return
+    a1 = 1.0 - qq
+    a2 = 0.25 * qq
+    for k in range(ncls):
+        for m in range(nx):
+            for q in range(ny):
+                p = tpm[k, m, q]
+                v = 4.0 * p
+                if m > 0:
+                    v += tpm[k, m - 1, q] - p
+                if m < nx - 1:
+                    v += tpm[k, m + 1, q] - p
+                if q > 0:
+                    v += tpm[k, m, q - 1] - p
+                if q < ny - 1:
+                    v += tpm[k, m, q + 1] - p
+                pred[k, m, q] = max(a1 * p + a2 * v, 0.0)
+
+
+@njit(cache=True)
+def hand_off_nb(pred, handoff, nho, bg):
+    """The hand-off of last step's contacts (``handoff`` [H, 3] rows (class, m, n), ``nho`` of
+    them): their cell and its 8 neighbours drop to at most the background ``bg``."""
+    ncls, nx, ny = pred.shape
+    for h_ in range(nho):
         k, ci, cj = handoff[h_, 0], handoff[h_, 1], handoff[h_, 2]
         for m in range(max(0, ci - 1), min(nx, ci + 2)):
             for q in range(max(0, cj - 1), min(ny, cj + 2)):
                 pred[k, m, q] = min(pred[k, m, q], bg)
-    cnt[C_NHO] = 0
 
-    # --- readings from the counter-based uniforms, then Bayes (eq 7, 11) into post
+
+@njit(cache=True)
+def read_cells_nb(cells, carries, tcell, tgt_cls, powers, key, step, ny, reads):
+    """The readings [N, F, C] (1 detection, 0 none, -1 not sensed for the class) of the sensed
+    ``cells`` from the counter-based uniforms (:mod:`swarmsearch.core.counter_rng`): a reading
+    is 1 with probability pd (``powers[k, 0, 1]``) on a cell that holds a target of the class
+    (``tcell`` [T, 2] the targets' cells, ``tgt_cls`` [T] their classes), pf otherwise."""
+    ncls = reads.shape[2]
     sk = step_key(key, step)
-    for i in range(n):
-        for f in range(ff):
+    for i in range(cells.shape[0]):
+        for f in range(cells.shape[1]):
             m = cells[i, f, 0]
             for k in range(ncls):
                 reads[i, f, k] = -1
@@ -515,7 +435,19 @@ def sim_step_nb(
                 prob = powers[k, 0, 1] if occ else powers[k, 2, 1]
                 u = cell_uniform(sk, i, k, m * ny + q)
                 reads[i, f, k] = 1 if u < prob else 0
-    post[:] = pred
+
+
+@njit(cache=True)
+def bayes_update_nb(post, cells, reads, powers, det, miss, excl):
+    """The step's Bayes update (eq 7, 11) of ``post`` [C, nx, ny] in place (it holds the
+    prediction on entry), the compiled :func:`swarmsearch.core.sensing.bayes_update_sparse`:
+    a cell's readings of a class in one step multiply their likelihoods (``powers``
+    [C, 4, L], :func:`~swarmsearch.core.sensing.likelihood_powers`); with ``excl`` = r > 0 the
+    exclusive update over the (2r + 1)² block, the read cells taken in increasing m·ny + n
+    order.  ``det``, ``miss`` [C, nx·ny] int64 scratch, zero on entry and on return."""
+    ncls, nx, ny = post.shape
+    n = cells.shape[0]
+    ff = cells.shape[1]
     for i in range(n):
         for f in range(ff):
             m = cells[i, f, 0]
@@ -528,16 +460,19 @@ def sim_step_nb(
                     det[k, lin] += 1
                 elif r == 0:
                     miss[k, lin] += 1
-    excl = pari[I_EXCL]
     if excl > 0:  # tpm.update = "exclusive": sequential, in m * ny + n order (sensing.py)
         seen = np.empty(n * ff, dtype=np.int64)  # the read cells, sorted: no pass over the map
         ns = 0
         for i in range(n):
             for f in range(ff):
                 if cells[i, f, 0] >= 0:
-                    seen[ns] = cells[i, f, 0] * ny + cells[i, f, 1]
+                    lin = cells[i, f, 0] * ny + cells[i, f, 1]
+                    z_ = ns  # insertion sort (a few cells)
+                    while z_ > 0 and seen[z_ - 1] > lin:
+                        seen[z_] = seen[z_ - 1]
+                        z_ -= 1
+                    seen[z_] = lin
                     ns += 1
-        seen = np.sort(seen[:ns])
         for k in range(ncls):
             for z_ in range(ns):
                 lin = seen[z_]
@@ -562,6 +497,7 @@ def sim_step_nb(
                     for qq_ in range(max(0, q - excl), min(ny, q + excl + 1)):
                         post[k, mm, qq_] = min(post[k, mm, qq_] * fz, cap)
                 post[k, m, q] = own
+        return
     for i in range(n):
         for f in range(ff):
             m = cells[i, f, 0]
@@ -573,8 +509,8 @@ def sim_step_nb(
                 d = det[k, lin]
                 ms = miss[k, lin]
                 if d == 0 and ms == 0:
-                    continue  # not sensed for this class, already updated, or exclusive
-                pk = pred[k, m, q]
+                    continue  # not sensed for this class, or already updated
+                pk = post[k, m, q]  # still the prediction: each cell is updated once
                 l1 = powers[k, 0, d] * powers[k, 1, ms]
                 l0 = powers[k, 2, d] * powers[k, 3, ms]
                 num = pk * l1
@@ -584,8 +520,228 @@ def sim_step_nb(
                 det[k, lin] = 0
                 miss[k, lin] = 0
 
+
+# ------------------------------------------------------------------ the packed state
+# The step's arrays live in three pools (float64, int64, int8; the booleans are bool views of the
+# int8 pool), so the call has eight arguments instead of 45 (numba unboxes every argument,
+# ≈ 60 ns an array).  The int pool opens with the table of slot offsets: slot j of a pool is
+# pool[ip[base + j]:ip[base + j + 1]].  The simulator's public arrays (uav_xy, search_mask, the
+# series, ...) are views of the pools, so nothing is copied per step.
+F_SLOTS = ("parf", "turns", "step_km", "half_swath", "powers", "courant", "uav_xy", "uav_h",
+           "path_km", "tgt_ref", "tgt_vel", "tgt_off", "min_sep", "new_p", "threat_u", "usum",
+           "pred")
+I_SLOTS = ("pari", "cnt", "key", "tgt_group", "tgt_cls", "first_found", "first_detected",
+           "handoff", "found_s", "det_s", "false_s", "acts", "cells", "new_c", "tcell", "det",
+           "miss")
+B_SLOTS = ("carries", "threat_cls", "alive", "search_mask", "feas", "lost", "reads")
+(S_PARF, S_TURNS, S_STEPKM, S_HALFSW, S_POWERS, S_COURANT, S_UAVXY, S_UAVH, S_PATH, S_TREF,
+ S_TVEL, S_TOFF, S_MINSEP, S_NEWP, S_THREATU, S_USUM, S_PRED) = range(len(F_SLOTS))
+(S_PARI, S_CNT, S_KEY, S_TGROUP, S_TCLS, S_FFOUND, S_FDET, S_HANDOFF, S_FOUNDS, S_DETS,
+ S_FALSES, S_ACTS, S_CELLS, S_NEWC, S_TCELL, S_DET, S_MISS) = range(len(I_SLOTS))
+(S_CARRIES, S_THREATCLS, S_ALIVE, S_SMASK, S_FEAS, S_LOST, S_READS) = range(len(B_SLOTS))
+OFF_F = 0
+OFF_I = OFF_F + len(F_SLOTS) + 1
+OFF_B = OFF_I + len(I_SLOTS) + 1
+N_OFF = OFF_B + len(B_SLOTS) + 1
+BAD_ACTIONS, GROW_THREATS = -1, -2
+LOST_BIT = 1 << 32  # set in sim_step_nb's return value when a UAV was lost this step
+
+
+def build_pools(
+    f_parts: dict, i_parts: dict, b_parts: dict
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
+    """The three pools holding ``*_parts`` (name -> array, every slot of ``F_SLOTS``,
+    ``I_SLOTS``, ``B_SLOTS``), and a view of each slot shaped (and typed: bool for a bool part)
+    as its part, holding its values."""
+    sizes = [int(np.asarray(f_parts[k]).size) for k in F_SLOTS]
+    isz = [int(np.asarray(i_parts[k]).size) for k in I_SLOTS]
+    bsz = [int(np.asarray(b_parts[k]).size) for k in B_SLOTS]
+    offs = np.zeros(N_OFF, dtype=np.int64)
+    offs[OFF_F:OFF_F + len(F_SLOTS) + 1] = np.concatenate([[0], np.cumsum(sizes)])
+    offs[OFF_I:OFF_I + len(I_SLOTS) + 1] = N_OFF + np.concatenate([[0], np.cumsum(isz)])
+    offs[OFF_B:OFF_B + len(B_SLOTS) + 1] = np.concatenate([[0], np.cumsum(bsz)])
+    fp = np.zeros(int(offs[OFF_F + len(F_SLOTS)]))
+    ip = np.zeros(int(offs[OFF_I + len(I_SLOTS)]), dtype=np.int64)
+    bp = np.zeros(int(offs[OFF_B + len(B_SLOTS)]), dtype=np.int8)
+    ip[:N_OFF] = offs
+    views: dict = {}
+    for base, names, pool, parts in ((OFF_F, F_SLOTS, fp, f_parts), (OFF_I, I_SLOTS, ip, i_parts),
+                                     (OFF_B, B_SLOTS, bp, b_parts)):
+        for j, name in enumerate(names):
+            a = np.asarray(parts[name])
+            v: np.ndarray = pool[offs[base + j]:offs[base + j + 1]]
+            if a.dtype in (np.bool_, np.uint64):
+                v = v.view(a.dtype)
+            v = v.reshape(a.shape)
+            v[...] = a
+            views[name] = v
+    return fp, ip, bp, views
+
+
+@njit(cache=True, inline="always")
+def _slot(pool, ip, j):
+    return pool[ip[j]:ip[j + 1]]
+
+
+@njit(cache=True)
+def sim_step_nb(acts_in, tpm, post, layers, threats, fp, ip, bp):
+    """One simulator step in place (the twin of the NumPy reference step).
+
+    Returns the number of contacts declared (rows of the ``new_c`` slot), plus ``LOST_BIT`` when
+    a UAV was lost this step; or, changing nothing, ``BAD_ACTIONS`` when an action is out of
+    range and ``GROW_THREATS`` when ``threats`` may lack room for this step's disks.
+
+    Args:
+        acts_in: [N] requested actions.  tpm: [C, nx, ny] the map before the step (read).
+        post: [C, nx, ny] out, the new map.  layers: [C, K, nx, ny] the heading shares (moved in
+            place; any 4-d float array when ``tpm.prediction`` is not ``headings``).
+        threats: [M, 3] the threat disks (count cnt[C_NTH]), with room for this step's.
+        fp, ip, bp: the pools of :func:`build_pools` (slots ``F_SLOTS``, ``I_SLOTS``,
+            ``B_SLOTS``; shapes as in :class:`~swarmsearch.core.sim.Simulator`).  The ``pred``
+            slot gets the prediction (after the hand-off) when ``pari[I_REC]``.
+
+    Signature since issue 25: the pools replace the 45 separate arrays, and the headings
+    prediction runs inside (before, the caller ran :func:`predict_headings_nb` first)."""
+    pari = _slot(ip, ip, OFF_I + S_PARI)
+    n = pari[I_N]
+    nact = pari[I_NACT]
+    ncls, nx, ny = tpm.shape
+    ff = pari[I_FF]
+    ntg = pari[I_NTG]
+    cap = pari[I_CAP]
+    for i in range(n):
+        if acts_in[i] < 0 or acts_in[i] >= nact:
+            return BAD_ACTIONS  # nothing changed; the caller raises
+    cnt = _slot(ip, ip, OFF_I + S_CNT)
+    if cnt[C_NTH] + cap > threats.shape[0]:
+        return GROW_THREATS
+    parf = _slot(fp, ip, OFF_F + S_PARF)
+    turns = _slot(fp, ip, OFF_F + S_TURNS)
+    step_km = _slot(fp, ip, OFF_F + S_STEPKM)
+    half_swath = _slot(fp, ip, OFF_F + S_HALFSW)
+    powers = _slot(fp, ip, OFF_F + S_POWERS).reshape((ncls, 4, pari[I_NPOW]))
+    uav_xy = _slot(fp, ip, OFF_F + S_UAVXY).reshape((n, 2))
+    uav_h = _slot(fp, ip, OFF_F + S_UAVH)
+    path_km = _slot(fp, ip, OFF_F + S_PATH)
+    tgt_ref = _slot(fp, ip, OFF_F + S_TREF).reshape((pari[I_NGRP], 2))
+    tgt_vel = _slot(fp, ip, OFF_F + S_TVEL).reshape((pari[I_NGRP], 2))
+    tgt_off = _slot(fp, ip, OFF_F + S_TOFF).reshape((ntg, 2))
+    min_sep = _slot(fp, ip, OFF_F + S_MINSEP)
+    new_p = _slot(fp, ip, OFF_F + S_NEWP)
+    threat_u = _slot(fp, ip, OFF_F + S_THREATU).reshape((pari[I_STEPS], n))
+    key = _slot(ip, ip, OFF_I + S_KEY).view(np.uint64)
+    tgt_group = _slot(ip, ip, OFF_I + S_TGROUP)
+    tgt_cls = _slot(ip, ip, OFF_I + S_TCLS)
+    first_found = _slot(ip, ip, OFF_I + S_FFOUND)
+    first_detected = _slot(ip, ip, OFF_I + S_FDET)
+    handoff = _slot(ip, ip, OFF_I + S_HANDOFF).reshape((cap, 3))
+    found_s = _slot(ip, ip, OFF_I + S_FOUNDS)
+    det_s = _slot(ip, ip, OFF_I + S_DETS)
+    false_s = _slot(ip, ip, OFF_I + S_FALSES)
+    acts = _slot(ip, ip, OFF_I + S_ACTS)
+    cells = _slot(ip, ip, OFF_I + S_CELLS).reshape((n, ff, 2))
+    new_c = _slot(ip, ip, OFF_I + S_NEWC).reshape((cap, 5))
+    tcell = _slot(ip, ip, OFF_I + S_TCELL).reshape((ntg, 2))
+    det = _slot(ip, ip, OFF_I + S_DET).reshape((ncls, nx * ny))
+    miss = _slot(ip, ip, OFF_I + S_MISS).reshape((ncls, nx * ny))
+    carries = _slot(bp, ip, OFF_B + S_CARRIES).view(np.bool_).reshape((n, ncls))
+    threat_cls = _slot(bp, ip, OFF_B + S_THREATCLS).view(np.bool_)
+    alive = _slot(bp, ip, OFF_B + S_ALIVE).view(np.bool_)
+    search_mask = _slot(bp, ip, OFF_B + S_SMASK).view(np.bool_).reshape((ncls, nx, ny))
+    feas = _slot(bp, ip, OFF_B + S_FEAS).view(np.bool_).reshape((n, nact))
+    lost = _slot(bp, ip, OFF_B + S_LOST).view(np.bool_)
+    reads = _slot(bp, ip, OFF_B + S_READS).reshape((n, ff, ncls))
+    cell = parf[F_CELL]
+    t = cnt[C_T]
+    step = t + 1
+
+    # --- repair infeasible actions (feas holds the current state's mask)
+    for i in range(n):
+        a = acts_in[i]
+        if not feas[i, a]:
+            best, arg = -1, -1
+            for b in range(nact):
+                if feas[i, b]:
+                    d = abs(b - a)
+                    if arg < 0 or d < best:
+                        best, arg = d, b
+            if arg < 0:
+                arg = fallback_nb(uav_xy[i, 0], uav_xy[i, 1], uav_h[i], step_km[i], turns, parf,
+                                  pari[I_GRID], pari[I_STAY])
+            a = arg
+        acts[i] = a
+
+    # --- pose (eq 15), airspace and path
+    for i in range(n):
+        turn = turns[acts[i]] if alive[i] else 0.0
+        dist = step_km[i] if alive[i] else 0.0
+        hover = False  # a grid's stay keeps the heading bit for bit (no wrap)
+        if pari[I_GRID] > 0:
+            ga = acts[i] if alive[i] else nact // 2
+            hover = pari[I_STAY] > 0 and ga == 0
+            x, y, h = grid_move_nb(uav_xy[i, 0], uav_xy[i, 1], uav_h[i], ga, dist,
+                                   pari[I_GRID], pari[I_STAY])
+        else:
+            h = uav_h[i] + turn
+            x = uav_xy[i, 0] + dist * math.cos(h)
+            y = uav_xy[i, 1] + dist * math.sin(h)
+        ins = (x >= parf[F_X0]) and (x <= parf[F_X1]) and (y >= parf[F_Y0]) and (y <= parf[F_Y1])
+        if alive[i] and not ins:
+            cnt[C_AIR] += 1
+        path_km[i] += math.hypot(x - uav_xy[i, 0], y - uav_xy[i, 1])
+        uav_xy[i, 0] = x
+        uav_xy[i, 1] = y
+        uav_h[i] = h if hover else wrap(h)
+
+    # --- formations move, reflecting at the edges
+    eps = 1e-9
+    dt_h = parf[F_DT]
+    for g in range(tgt_ref.shape[0]):
+        for ax in range(2):
+            hi = parf[F_W] if ax == 0 else parf[F_H]
+            base = tgt_ref[g, ax] + tgt_vel[g, ax] * dt_h
+            flip = False
+            for k in range(ntg):
+                if tgt_group[k] == g:
+                    v = base + tgt_off[k, ax]
+                    if v < 0.0 or v >= hi - eps:
+                        flip = True
+            if flip:
+                tgt_vel[g, ax] = -tgt_vel[g, ax]
+        for ax in range(2):
+            tgt_ref[g, ax] += tgt_vel[g, ax] * dt_h
+    for k in range(ntg):
+        for ax in range(2):
+            lim = nx - 1 if ax == 0 else ny - 1
+            v = np.int64(math.floor((tgt_ref[tgt_group[k], ax] + tgt_off[k, ax]) / cell))
+            tcell[k, ax] = min(max(v, 0), lim)
+
+    # --- footprints (eq 16)
+    for i in range(n):
+        footprint_nb(uav_xy[i, 0], uav_xy[i, 1], uav_h[i], alive[i], half_swath[i], pari, parf,
+                     cells[i])
+
+    # --- prediction (eq 6, the diffusion or the headings) into post, then the hand-off
+    if pari[I_PAPER] == 1:
+        predict_paper_nb(tpm, cells, carries, parf[F_TAU1], post)
+    elif pari[I_HEADINGS] == 1:
+        courant = _slot(fp, ip, OFF_F + S_COURANT).reshape((layers.shape[1], 2))
+        usum = _slot(fp, ip, OFF_F + S_USUM).reshape((ncls, nx, ny))
+        predict_headings_nb(tpm, layers, usum, courant, pari[I_HSUB], post)
+    else:
+        predict_diffusion_nb(tpm, parf[F_Q], post)
+    hand_off_nb(post, handoff, cnt[C_NHO], parf[F_BG])
+    cnt[C_NHO] = 0
+    if pari[I_REC] == 1:
+        pred = _slot(fp, ip, OFF_F + S_PRED).reshape((ncls, nx, ny))
+        pred[:] = post
+
+    # --- readings from the counter-based uniforms, then Bayes (eq 7, 11) in post
+    read_cells_nb(cells, carries, tcell, tgt_cls, powers, key, step, ny, reads)
+    bayes_update_nb(post, cells, reads, powers, det, miss, pari[I_EXCL])
+
     # --- first true detections: a detection of the target's class on its cell
-    for j in range(tgt_cls.shape[0]):
+    for j in range(ntg):
         if first_detected[j] >= 0:
             continue
         k = tgt_cls[j]
@@ -606,13 +762,17 @@ def sim_step_nb(
             q = cells[i, f, 1]
             for k in range(ncls):
                 if carries[i, k] and post[k, m, q] >= thr and search_mask[k, m, q]:
-                    new_c[ncand, 0] = (k * nx + m) * ny + q
+                    lin = (k * nx + m) * ny + q
+                    z_ = ncand  # insertion sort (a few candidates)
+                    while z_ > 0 and new_c[z_ - 1, 0] > lin:
+                        new_c[z_, 0] = new_c[z_ - 1, 0]
+                        z_ -= 1
+                    new_c[z_, 0] = lin
                     ncand += 1
-    order = np.sort(new_c[:ncand, 0].copy())
     nnew = 0
     last = -1
     for z in range(ncand):
-        lin = order[z]
+        lin = new_c[z, 0]  # rows before z are rewritten below, rows from z on still sorted
         if lin == last:
             continue
         last = lin
@@ -626,7 +786,7 @@ def sim_step_nb(
         target, kind = -1, KIND_FALSE
         anysame = False
         bestd = np.inf
-        for j in range(tgt_cls.shape[0]):
+        for j in range(ntg):
             if tgt_cls[j] == k and abs(tcell[j, 0] - m) <= 1 and abs(tcell[j, 1] - q) <= 1:
                 anysame = True
                 if first_found[j] < 0:
@@ -669,6 +829,7 @@ def sim_step_nb(
     cnt[C_NEW] = nnew
 
     # --- threats (eq 20): steps inside, optional loss
+    anylost = False
     for i in range(n):
         lost[i] = False
     if pari[I_THREATS] == 1 and cnt[C_NTH] > 0:
@@ -686,6 +847,7 @@ def sim_step_nb(
                 if threat_u[t, i] < parf[F_LOSS]:
                     alive[i] = False
                     lost[i] = True
+                    anylost = True
                     cnt[C_LOST] += 1
 
     # --- separation and communication range between live UAVs (squared distances)
@@ -717,7 +879,7 @@ def sim_step_nb(
     cnt[C_T] = step
     nf = 0
     nd = 0
-    for j in range(first_found.shape[0]):
+    for j in range(ntg):
         if first_found[j] >= 0:
             nf += 1
         if first_detected[j] >= 0:
@@ -726,4 +888,4 @@ def sim_step_nb(
     det_s[step] = nd
     false_s[step] = cnt[C_FALSE]
     feasible_nb(uav_xy, uav_h, step_km, turns, parf, feas, pari[I_GRID], pari[I_STAY])
-    return nnew
+    return nnew + (LOST_BIT if anylost else 0)
