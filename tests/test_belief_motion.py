@@ -192,8 +192,9 @@ def test_headings_prediction_stays_a_probability_and_keeps_mass(p, speed, bins, 
 @given(
     nx=st.integers(1, 9), ny=st.integers(1, 9), speed=st.floats(0.0, 400.0),
     bins=st.integers(1, 9), seed=st.integers(0, 2**31 - 1),
+    dtype=st.sampled_from([np.float64, np.float32]),
 )
-def test_compiled_headings_equal_the_reference_across_steps(nx, ny, speed, bins, seed):
+def test_compiled_headings_equal_the_reference_across_steps(nx, ny, speed, bins, seed, dtype):
     """predict_headings_nb (in place, blocks, offset views, shares synced only where the map
     changed) gives the reference's bits, step after step, while Bayes-like edits, zeros, fresh
     mass and the cap at 1 change the map between the calls."""
@@ -203,9 +204,9 @@ def test_compiled_headings_equal_the_reference_across_steps(nx, ny, speed, bins,
     c = heading_courant(speed, 18.0, 0.5, bins)
     p = rng.uniform(0.0, 0.05, (2, nx, ny))
     p[rng.random(p.shape) < 0.2] = 0.0
-    ref_layers = np.repeat(p[:, None] / bins, bins, axis=1)
+    ref_layers = np.repeat(p[:, None] / bins, bins, axis=1).astype(dtype)
     layers = ref_layers.copy()
-    usum = np.full_like(p, np.nan)
+    usum = np.full(p.shape, np.nan, dtype=dtype)
     p_ref, p_nb = p.copy(), p.copy()
     for step in range(6):
         want = predict_headings(p_ref, ref_layers, c)

@@ -73,6 +73,8 @@ def test_compiled_step_equals_reference_variants():
         {"tpm.prediction": "diffusion", "tpm.update": "independent"},  # before issue 8's belief
         # fast targets (several substeps), a wide exclusion block, 5 headings
         {"tpm.diffusion_speed_kmh": 150.0, "tpm.exclusion_cells": 2, "tpm.heading_bins": 5},
+        {"tpm.shares": "float32"},  # the float32 shares, also with substeps
+        {"tpm.shares": "float32", "tpm.diffusion_speed_kmh": 150.0},
     ]
     kinds: set[str] = set()
     lost = 0

@@ -155,8 +155,11 @@ class Simulator:
         self._exclusion = tp.exclusion_cells if tp.update == "exclusive" else 0
         if tp.prediction == "headings":  # the per-heading shares and their Courant numbers
             self._courant = heading_courant(speed, m.dt_s, m.cell_km, tp.heading_bins)
-            self._layers = np.repeat(self.tpm[:, None] / tp.heading_bins, tp.heading_bins, axis=1)
-            self._usum = np.full_like(self.tpm, np.nan)  # the compiled prediction's last sums
+            dtype = np.float32 if tp.shares == "float32" else np.float64
+            self._layers = np.repeat(self.tpm[:, None] / tp.heading_bins, tp.heading_bins,
+                                     axis=1).astype(dtype)
+            # the compiled prediction's last sums (NaN: every cell is synced at the first step)
+            self._usum = np.full(self.tpm.shape, np.nan, dtype=dtype)
         self._foot = m.footprint_cells
         # a cell is listed at most once per UAV footprint: at most N looks per cell and step
         self._powers = likelihood_powers(m.pd, m.pf, m.n_uavs)
@@ -214,7 +217,6 @@ class Simulator:
             "uav_xy": self.uav_xy, "uav_h": self.uav_heading, "path_km": self.path_km,
             "tgt_ref": tg.ref_xy, "tgt_vel": tg.vel, "tgt_off": tg.offset,
             "min_sep": self._min_sep, "new_p": np.zeros(cap), "threat_u": self._threat_u,
-            "usum": self._usum if headings else np.zeros((0,)),
             "pred": np.zeros_like(self.tpm),
         }
         iparts = {
@@ -246,10 +248,8 @@ class Simulator:
         self._pred, self._acts, self._cells = v["pred"], v["acts"], v["cells"]
         self._reads = v["reads"]
         self._new_c, self._new_p, self._lost = v["new_c"], v["new_p"], v["lost"]
-        if headings:
-            self._usum = v["usum"]
-        else:
-            self._layers = np.zeros((1, 1, 1, 1))  # the kernel's unused shares argument
+        if not headings:  # the kernel's unused shares arguments
+            self._layers, self._usum = np.zeros((1, 1, 1, 1)), np.zeros((1, 1, 1))
         self._cap_new = cap
         self._threats = np.zeros((4 * cap, 3))
         self._feasible_at = self.t
@@ -386,13 +386,13 @@ class Simulator:
             raise self._bad_actions(actions)
         t = int(self._cnt[nb.C_T])
         post = np.empty_like(self.tpm)
-        ret = nb.sim_step_nb(acts, self.tpm, post, self._layers, self._threats,
+        ret = nb.sim_step_nb(acts, self.tpm, post, self._layers, self._usum, self._threats,
                              self._fp, self._ip, self._bp)
         while ret == nb.GROW_THREATS:
             grown = np.zeros((2 * self._threats.shape[0] + self._cap_new, 3))
             grown[: self._threats.shape[0]] = self._threats
             self._threats = grown
-            ret = nb.sim_step_nb(acts, self.tpm, post, self._layers, self._threats,
+            ret = nb.sim_step_nb(acts, self.tpm, post, self._layers, self._usum, self._threats,
                                  self._fp, self._ip, self._bp)
         if ret < 0:
             raise self._bad_actions(actions)

@@ -16,7 +16,7 @@ and the simulator applies the rules to them in order.  Declarations never read t
 writes (they use this step's posterior), so the order change is exact.
 
 The step's arrays are packed in three pools (:func:`build_pools`; scalars in the ``parf`` and
-``pari`` slots, see :data:`PAR_F`, :data:`PAR_I`, :data:`CNT`), so the call takes eight arguments
+``pari`` slots, see :data:`PAR_F`, :data:`PAR_I`, :data:`CNT`), so the call takes nine arguments
 (numba unboxes each argument, ≈ 60 ns an array).  The pieces of the belief step (the three
 predictions, :func:`hand_off_nb`, :func:`read_cells_nb`, :func:`bayes_update_nb`) are kernels of
 their own on plain arrays, for callers that keep other maps.
@@ -304,6 +304,11 @@ def predict_headings_nb(tpm, layers, usum, courant, n_sub, pred):
     before the first call).  ``pred`` may be any array but ``tpm`` (the simulator passes the
     step's new map).
 
+    The shares and ``usum`` may be float64 or float32 (``tpm.shares``): the moves and the sums
+    then run in that type (the coefficients |c| and 1 − |c| rounded to it), the sync's ratio
+    p / sum in float64, rounded to the shares' type when stored — as the reference does with
+    NumPy's float32 arithmetic.
+
     Signature since issue 25: no ``out`` array (the shares move in place; before, the caller
     passed a second set of shares and swapped the two)."""
     ncls, kn, nx, ny = layers.shape
@@ -312,8 +317,16 @@ def predict_headings_nb(tpm, layers, usum, courant, n_sub, pred):
     div = float(n_sub)
     flat = layers.reshape(ncls * kn, n)
     rows = max(1, BLOCK_CELLS // ny)
-    t = np.empty(min(rows, nx) * ny)
-    halo = np.empty((kn, ny))
+    t = np.empty(min(rows, nx) * ny, dtype=layers.dtype)
+    halo = np.empty((kn, ny), dtype=layers.dtype)
+    coef = np.empty((kn, 4), dtype=layers.dtype)  # |c|, 1 - |c| per axis, in the shares' type
+    for k in range(kn):
+        ax = abs(courant[k, 0] / div)
+        ay = abs(courant[k, 1] / div)
+        coef[k, 0] = ax
+        coef[k, 1] = 1.0 - ax
+        coef[k, 2] = ay
+        coef[k, 3] = 1.0 - ay
     for sub in range(n_sub):
         last = sub == n_sub - 1
         for c in range(ncls):
@@ -325,13 +338,10 @@ def predict_headings_nb(tpm, layers, usum, courant, n_sub, pred):
                 i1 = m1 * ny
                 a_b = acc[i0:i1]  # views, not offset indices: the loops vectorise
                 for k in range(kn):
-                    cx = courant[k, 0] / div
-                    cy = courant[k, 1] / div
-                    ax = abs(cx)
-                    ay = abs(cy)
                     s = flat[c * kn + k]
-                    _heading_block(s, t, halo[k], m0, m1, nx, ny, ax, 1.0 - ax, cx > 0.0,
-                                   ay, 1.0 - ay, cy > 0.0)
+                    _heading_block(s, t, halo[k], m0, m1, nx, ny, coef[k, 0], coef[k, 1],
+                                   courant[k, 0] > 0.0, coef[k, 2], coef[k, 3],
+                                   courant[k, 1] > 0.0)
                     if last:
                         s_b = s[i0:i1]
                         if k == 0:
@@ -523,19 +533,18 @@ def bayes_update_nb(post, cells, reads, powers, det, miss, excl):
 
 # ------------------------------------------------------------------ the packed state
 # The step's arrays live in three pools (float64, int64, int8; the booleans are bool views of the
-# int8 pool), so the call has eight arguments instead of 45 (numba unboxes every argument,
+# int8 pool), so the call has nine arguments instead of 45 (numba unboxes every argument,
 # ≈ 60 ns an array).  The int pool opens with the table of slot offsets: slot j of a pool is
 # pool[ip[base + j]:ip[base + j + 1]].  The simulator's public arrays (uav_xy, search_mask, the
 # series, ...) are views of the pools, so nothing is copied per step.
 F_SLOTS = ("parf", "turns", "step_km", "half_swath", "powers", "courant", "uav_xy", "uav_h",
-           "path_km", "tgt_ref", "tgt_vel", "tgt_off", "min_sep", "new_p", "threat_u", "usum",
-           "pred")
+           "path_km", "tgt_ref", "tgt_vel", "tgt_off", "min_sep", "new_p", "threat_u", "pred")
 I_SLOTS = ("pari", "cnt", "key", "tgt_group", "tgt_cls", "first_found", "first_detected",
            "handoff", "found_s", "det_s", "false_s", "acts", "cells", "new_c", "tcell", "det",
            "miss")
 B_SLOTS = ("carries", "threat_cls", "alive", "search_mask", "feas", "lost", "reads")
 (S_PARF, S_TURNS, S_STEPKM, S_HALFSW, S_POWERS, S_COURANT, S_UAVXY, S_UAVH, S_PATH, S_TREF,
- S_TVEL, S_TOFF, S_MINSEP, S_NEWP, S_THREATU, S_USUM, S_PRED) = range(len(F_SLOTS))
+ S_TVEL, S_TOFF, S_MINSEP, S_NEWP, S_THREATU, S_PRED) = range(len(F_SLOTS))
 (S_PARI, S_CNT, S_KEY, S_TGROUP, S_TCLS, S_FFOUND, S_FDET, S_HANDOFF, S_FOUNDS, S_DETS,
  S_FALSES, S_ACTS, S_CELLS, S_NEWC, S_TCELL, S_DET, S_MISS) = range(len(I_SLOTS))
 (S_CARRIES, S_THREATCLS, S_ALIVE, S_SMASK, S_FEAS, S_LOST, S_READS) = range(len(B_SLOTS))
@@ -584,7 +593,7 @@ def _slot(pool, ip, j):
 
 
 @njit(cache=True)
-def sim_step_nb(acts_in, tpm, post, layers, threats, fp, ip, bp):
+def sim_step_nb(acts_in, tpm, post, layers, usum, threats, fp, ip, bp):
     """One simulator step in place (the twin of the NumPy reference step).
 
     Returns the number of contacts declared (rows of the ``new_c`` slot), plus ``LOST_BIT`` when
@@ -594,7 +603,8 @@ def sim_step_nb(acts_in, tpm, post, layers, threats, fp, ip, bp):
     Args:
         acts_in: [N] requested actions.  tpm: [C, nx, ny] the map before the step (read).
         post: [C, nx, ny] out, the new map.  layers: [C, K, nx, ny] the heading shares (moved in
-            place; any 4-d float array when ``tpm.prediction`` is not ``headings``).
+            place) and usum [C, nx, ny] their last sums (:func:`predict_headings_nb`), float64
+            or float32; any 4-d and 3-d arrays when ``tpm.prediction`` is not ``headings``.
         threats: [M, 3] the threat disks (count cnt[C_NTH]), with room for this step's.
         fp, ip, bp: the pools of :func:`build_pools` (slots ``F_SLOTS``, ``I_SLOTS``,
             ``B_SLOTS``; shapes as in :class:`~swarmsearch.core.sim.Simulator`).  The ``pred``
@@ -726,7 +736,6 @@ def sim_step_nb(acts_in, tpm, post, layers, threats, fp, ip, bp):
         predict_paper_nb(tpm, cells, carries, parf[F_TAU1], post)
     elif pari[I_HEADINGS] == 1:
         courant = _slot(fp, ip, OFF_F + S_COURANT).reshape((layers.shape[1], 2))
-        usum = _slot(fp, ip, OFF_F + S_USUM).reshape((ncls, nx, ny))
         predict_headings_nb(tpm, layers, usum, courant, pari[I_HSUB], post)
     else:
         predict_diffusion_nb(tpm, parf[F_Q], post)

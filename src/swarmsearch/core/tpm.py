@@ -96,6 +96,10 @@ def predict_headings(p: np.ndarray, layers: np.ndarray, courant: np.ndarray) -> 
     layer k is moved by its Courant numbers ``courant[k]`` (x, then y, in
     :func:`heading_substeps` substeps); the map is the sum of the layers.  Sums run over k in
     order, as in the compiled step.
+
+    ``layers`` may be float32 (``tpm.shares = "float32"``): the sums and the moves then run in
+    float32 (NumPy's arithmetic of a float32 array with a Python float), the ratio p / sum in
+    float64 and rounded to float32 when stored; the map returned has ``p``'s type.
     """
     k_n = layers.shape[1]
     s = layers[:, 0].copy()
@@ -109,7 +113,9 @@ def predict_headings(p: np.ndarray, layers: np.ndarray, courant: np.ndarray) -> 
         layers[:, k] = np.where(fresh, share, layers[:, k] * ratio)
     n_sub = heading_substeps(courant)
     for k in range(k_n):
-        cx, cy = courant[k, 0] / n_sub, courant[k, 1] / n_sub
+        # Python floats: with float32 shares the moves then run in float32 (NumPy's rule for a
+        # Python scalar), as in the compiled step
+        cx, cy = float(courant[k, 0] / n_sub), float(courant[k, 1] / n_sub)
         lay = layers[:, k]
         for _ in range(n_sub):
             lay = _advect(_advect(lay, cx, 1), cy, 2)
@@ -117,7 +123,7 @@ def predict_headings(p: np.ndarray, layers: np.ndarray, courant: np.ndarray) -> 
     out = layers[:, 0].copy()
     for k in range(1, k_n):
         out += layers[:, k]
-    return np.minimum(out, 1.0)
+    return np.minimum(out, 1.0).astype(p.dtype, copy=False)
 
 
 def drift_cells(vx_kmh: float, vy_kmh: float, dt_s: float, cell_km: float) -> tuple[float, float]:
