@@ -56,6 +56,7 @@ def test_bench_simulator_section_json():
     assert sim["scenario"] == "paper-s2" and sim["uavs"] == 4 and sim["grid"] == [40, 40]
     assert sim["us_per_step"] > 0 and sim["steps_per_s"] > 0
     assert sim["numpy_reference_us_per_step"] > 0 and sim["speedup_vs_reference"] > 0
+    assert sim["float32_shares_us_per_step"] > 0  # paper-s2 predicts with the heading shares
     env = rep["env"]
     assert env["parallel_env_steps_per_s"] > 0 and env["gym_env_steps_per_s"] > 0
 
@@ -69,8 +70,10 @@ def test_bench_scaling_rows_and_table():
     rows = bench_scaling(grids=(40, 80), uavs=(1, 3), steps=3, repeats=1)
     assert [(r["grid"], r["uavs"]) for r in rows] == [(40, 1), (40, 3), (80, 1), (80, 3)]
     assert all(r["us_per_step"] > 0 and r["ns_per_cell"] > 0 for r in rows)
+    assert all(r["float32_shares_us_per_step"] > 0 for r in rows)
     text = format_report({"machine": machine(), "results": [], "scaling": rows})
     assert "80²" in text and "grid (rows) × UAVs (columns)" in text
+    assert "µs per step, float32 shares: grid (rows)" in text
 
 
 def test_bench_optimality_reports_fractions_of_the_beam_reference():

@@ -133,18 +133,27 @@ def bench_simulator(
     reference_repeats: int = 3,
 ) -> dict[str, Any]:
     """``Simulator.step`` per step, compiled and NumPy reference (medians of interleaved
-    repeats, each a fresh episode of ``steps`` steps with random actions)."""
+    repeats, each a fresh episode of ``steps`` steps with random actions); with the
+    ``headings`` prediction also the compiled step with ``tpm.shares = "float32"``."""
     sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
+    sc32 = None
+    if sc.tpm.prediction == "headings" and sc.tpm.shares == "float64":
+        sc32 = sc.with_updates(**{"tpm.shares": "float32"})
     acts = _actions(sc, steps, 0)
     _step_cost(sc, "numba", 2, 0, acts[:2])  # load the compiled kernels
-    fast, ref = [], []
+    if sc32 is not None:
+        _step_cost(sc32, "numba", 2, 0, acts[:2])
+    fast, ref, f32 = [], [], []
     for r in range(max(repeats, reference_repeats)):
         if r < repeats:
             fast.append(_step_cost(sc, "numba", steps, r, acts))
+            if sc32 is not None:
+                f32.append(_step_cost(sc32, "numba", steps, r, acts))
         if r < reference_repeats:
             ref.append(_step_cost(sc, "numpy", steps, r, acts))
     us = float(np.median(fast)) * 1e6
     us_ref = float(np.median(ref)) * 1e6 if ref else None
+    us32 = float(np.median(f32)) * 1e6 if f32 else None
     return {
         "scenario": sc.name,
         "uavs": len(sc.uavs),
@@ -153,6 +162,7 @@ def bench_simulator(
         "steps_per_s": round(1e6 / us),
         "numpy_reference_us_per_step": None if us_ref is None else round(us_ref, 1),
         "speedup_vs_reference": None if us_ref is None else round(us_ref / us, 1),
+        "float32_shares_us_per_step": None if us32 is None else round(us32, 2),
     }
 
 
@@ -224,21 +234,32 @@ def bench_scaling(
     steps: int = 40,
     repeats: int = 3,
 ) -> list[dict[str, Any]]:
-    """µs per compiled step for every grid × fleet size (median of ``repeats`` episodes)."""
+    """µs per compiled step for every grid × fleet size (median of ``repeats`` episodes), and
+    with the ``headings`` prediction also with ``tpm.shares = "float32"`` (interleaved)."""
     rows = []
     for g in grids:
         for n in uavs:
             sc = scaled_scenario(base, g, n)
+            variants = [sc]
+            if sc.tpm.prediction == "headings" and sc.tpm.shares == "float64":
+                variants.append(sc.with_updates(**{"tpm.shares": "float32"}))
             acts = _actions(sc, steps, 2)
-            _step_cost(sc, "numba", 1, 0, acts[:1])
-            t = [_step_cost(sc, "numba", steps, r, acts) for r in range(repeats)]
-            us = float(np.median(t)) * 1e6
-            rows.append({
+            for v in variants:
+                _step_cost(v, "numba", 1, 0, acts[:1])
+            t: list[list[float]] = [[] for _ in variants]
+            for r in range(repeats):
+                for j, v in enumerate(variants):
+                    t[j].append(_step_cost(v, "numba", steps, r, acts))
+            us = float(np.median(t[0])) * 1e6
+            row = {
                 "grid": g,
                 "uavs": n,
                 "us_per_step": round(us, 1),
                 "ns_per_cell": round(us * 1e3 / (2 * g * g), 3),
-            })
+            }
+            if len(variants) > 1:
+                row["float32_shares_us_per_step"] = round(float(np.median(t[1])) * 1e6, 1)
+            rows.append(row)
     return rows
 
 
@@ -325,6 +346,8 @@ def format_report(rep: dict[str, Any]) -> str:
             f"{sim['grid'][0]}x{sim['grid'][1]}, record off): {sim['us_per_step']:.1f} µs "
             f"({sim['steps_per_s']} steps/s)"
             + (f"; NumPy reference {ref:.0f} µs ({sim['speedup_vs_reference']}x)" if ref else "")
+            + (f"; float32 shares {sim['float32_shares_us_per_step']:.1f} µs"
+               if sim.get("float32_shares_us_per_step") else "")
         )
     env = rep.get("env")
     if env:
@@ -336,11 +359,15 @@ def format_report(rep: dict[str, Any]) -> str:
     if rows:
         grids = sorted({r["grid"] for r in rows})
         fleets = sorted({r["uavs"] for r in rows})
-        cell = {(r["grid"], r["uavs"]): r["us_per_step"] for r in rows}
-        lines.append("µs per step: grid (rows) × UAVs (columns)")
-        lines.append(f"{'grid':>6s}" + "".join(f"{n:>9d}" for n in fleets))
-        for g in grids:
-            lines.append(f"{g:>4d}²" + " " + "".join(f"{cell[(g, n)]:9.1f}" for n in fleets))
+        for key, title in (("us_per_step", ""), ("float32_shares_us_per_step",
+                                                  ", float32 shares")):
+            cell = {(r["grid"], r["uavs"]): r.get(key) for r in rows}
+            if any(v is None for v in cell.values()):
+                continue
+            lines.append(f"µs per step{title}: grid (rows) × UAVs (columns)")
+            lines.append(f"{'grid':>6s}" + "".join(f"{n:>9d}" for n in fleets))
+            for g in grids:
+                lines.append(f"{g:>4d}²" + " " + "".join(f"{cell[(g, n)]:9.1f}" for n in fleets))
     cold = rep.get("cold_start")
     if cold:
         lines.append(

@@ -5,11 +5,11 @@ NumPy reference, kept selectable as ``Simulator(..., backend="numpy")``).  In th
 order it repairs infeasible actions, moves the UAVs (eq 15) and the formations, lists the
 footprints (eq 16), predicts the map (eq 6, the diffusion or the heading shares), hands last
 step's contacts off, draws the readings from the counter-based uniforms, applies Bayes (eq 7,
-11), notes first detections, declares contacts, checks the threat disks (eq 20), counts separations, and
-finally computes the next state's feasible actions.  It performs the same floating-point
-operations in the same order as the reference (likelihood powers from the same table, libm's
-``cos``/``sin``/``hypot``, which NumPy's agree with on this platform), so the two give the same
-bits; tests/test_step_kernel.py checks whole episodes.
+11), notes first detections, declares contacts, checks the threat disks (eq 20), counts
+separations, and finally computes the next state's feasible actions.  It performs the same
+floating-point operations in the same order as the reference (likelihood powers from the same
+table, libm's ``cos``/``sin``/``hypot``, which NumPy's agree with on this platform), so the two
+give the same bits; tests/test_step_kernel.py checks whole episodes.
 
 Rules stay in Python: the call returns the contacts it declared (class, cell, target, kind, p)
 and the simulator applies the rules to them in order.  Declarations never read the map a rule
@@ -338,19 +338,33 @@ def predict_headings_nb(tpm, layers, usum, courant, n_sub, pred):
                 i1 = m1 * ny
                 a_b = acc[i0:i1]  # views, not offset indices: the loops vectorise
                 for k in range(kn):
-                    s = flat[c * kn + k]
-                    _heading_block(s, t, halo[k], m0, m1, nx, ny, coef[k, 0], coef[k, 1],
-                                   courant[k, 0] > 0.0, coef[k, 2], coef[k, 3],
+                    _heading_block(flat[c * kn + k], t, halo[k], m0, m1, nx, ny, coef[k, 0],
+                                   coef[k, 1], courant[k, 0] > 0.0, coef[k, 2], coef[k, 3],
                                    courant[k, 1] > 0.0)
-                    if last:
-                        s_b = s[i0:i1]
-                        if k == 0:
-                            for i in range(i1 - i0):
-                                a_b[i] = s_b[i]
-                        else:
-                            for i in range(i1 - i0):
-                                a_b[i] += s_b[i]
                 if last:
+                    # the sum over headings in order, four headings a loop (a store per four)
+                    k = 0
+                    while k < kn:
+                        s0 = flat[c * kn + k][i0:i1]
+                        if k + 4 <= kn:
+                            s1 = flat[c * kn + k + 1][i0:i1]
+                            s2 = flat[c * kn + k + 2][i0:i1]
+                            s3 = flat[c * kn + k + 3][i0:i1]
+                            if k == 0:
+                                for i in range(i1 - i0):
+                                    a_b[i] = ((s0[i] + s1[i]) + s2[i]) + s3[i]
+                            else:
+                                for i in range(i1 - i0):
+                                    a_b[i] = (((a_b[i] + s0[i]) + s1[i]) + s2[i]) + s3[i]
+                            k += 4
+                        else:
+                            if k == 0:
+                                for i in range(i1 - i0):
+                                    a_b[i] = s0[i]
+                            else:
+                                for i in range(i1 - i0):
+                                    a_b[i] += s0[i]
+                            k += 1
                     p_b = p_c[i0:i1]
                     for i in range(i1 - i0):
                         v = a_b[i]
