@@ -137,7 +137,7 @@ def bench_simulator(
     ``headings`` prediction also the compiled step with ``tpm.shares = "float32"``."""
     sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
     sc32 = None
-    if sc.tpm.prediction == "headings" and sc.tpm.shares == "float64":
+    if sc.tpm.prediction == "headings" and sc.tpm.shares != "float32":
         sc32 = sc.with_updates(**{"tpm.shares": "float32"})
     acts = _actions(sc, steps, 0)
     _step_cost(sc, "numba", 2, 0, acts[:2])  # load the compiled kernels
@@ -241,7 +241,7 @@ def bench_scaling(
         for n in uavs:
             sc = scaled_scenario(base, g, n)
             variants = [sc]
-            if sc.tpm.prediction == "headings" and sc.tpm.shares == "float64":
+            if sc.tpm.prediction == "headings" and sc.tpm.shares != "float32":
                 variants.append(sc.with_updates(**{"tpm.shares": "float32"}))
             acts = _actions(sc, steps, 2)
             for v in variants:

@@ -380,10 +380,11 @@ class TPMSpec(_Frozen):
     speed (see docs/model.md)."""
     heading_bins: Annotated[int, Field(ge=2, le=64)] = 8
     """Headings of the ``headings`` prediction (uniform on the circle)."""
-    shares: Literal["float64", "float32"] = "float64"
-    """The number type of the ``headings`` prediction's shares (the map stays float64):
-    ``float32`` halves their memory traffic, so the step is faster, at a relative rounding of
-    6e-8 a step instead of 1e-16 (docs/model.md, docs/performance.md)."""
+    shares: Literal["float64", "float32"] | None = None
+    """The number type of the ``headings`` prediction's shares (the map stays float64); unset is
+    float64 (and omitted from the scenario's data, so existing scenarios and stores keep their
+    hash).  ``float32`` halves the shares' memory traffic, so large grids step faster, at a
+    relative rounding of 6e-8 a step instead of 1e-16 (docs/model.md, docs/performance.md)."""
     tau1: Prob = 0.999
     confirm_threshold: Annotated[float, finite(gt=0.0, lt=1.0)] = 0.9
     diffusion_speed_kmh: Annotated[float, finite(ge=0.0, le=1000.0, unit="km/h")] | None = None
