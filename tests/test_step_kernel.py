@@ -266,3 +266,27 @@ def test_compiled_step_equals_reference_on_random_worlds(nx, ny, n, seed, thr, s
         a.step(acts)
         b.step(acts)
     assert_same_episode(a, b)
+
+
+def test_a_pickled_simulator_steps_on_as_the_original():
+    """The compiled step's state arrays are views of its pools; a pickle (or deepcopy) copies
+    them apart, and the restored simulator must point them back, or it would step its pools
+    while reporting frozen positions, counters and series."""
+    import copy
+    import pickle
+
+    sc = load_scenario("paper-s2")
+    a = Simulator(sc, 4, 0, steps=60)
+    rng = np.random.default_rng(4)
+    acts = rng.integers(0, a.model.n_actions, (60, a.model.n_uavs))
+    for x in acts[:20]:
+        a.step(x)
+    b = pickle.loads(pickle.dumps(a))
+    c = copy.deepcopy(a)
+    for x in acts[20:]:
+        for s in (a, b, c):
+            s.step(x)
+    for s in (b, c):
+        assert_same_episode(a, s)
+        np.testing.assert_array_equal(s.uav_xy, a.rec["uav_xy"][-1])
+        assert s.t == 60 and s.found_series[60] == a.found_series[60]

@@ -236,7 +236,17 @@ class Simulator:
             "alive": self.uav_alive, "search_mask": self.search_mask, "feas": feas,
             "lost": np.zeros(n, dtype=bool), "reads": np.full((n, f, c), -1, dtype=np.int8),
         }
-        self._fp, self._ip, self._bp, v = nb.build_pools(fparts, iparts, bparts)
+        self._fp, self._ip, self._bp, v, self._pool_kinds = nb.build_pools(fparts, iparts, bparts)
+        self._bind_pools(v)
+        if not headings:  # the kernel's unused shares arguments
+            self._layers, self._usum = np.zeros((1, 1, 1, 1)), np.zeros((1, 1, 1))
+        self._cap_new = cap
+        self._threats = np.zeros((4 * cap, 3))
+        self._feasible_at = self.t
+
+    def _bind_pools(self, v: dict) -> None:
+        """Point the state arrays at the pools' views ``v`` (the compiled step updates them)."""
+        tg = self.targets
         self.uav_xy, self.uav_heading, self.path_km = v["uav_xy"], v["uav_h"], v["path_km"]
         tg.ref_xy, tg.vel, tg.offset = v["tgt_ref"], v["tgt_vel"], v["tgt_off"]
         tg.group, tg.cls = v["tgt_group"], v["tgt_cls"]
@@ -248,11 +258,12 @@ class Simulator:
         self._pred, self._acts, self._cells = v["pred"], v["acts"], v["cells"]
         self._reads = v["reads"]
         self._new_c, self._new_p, self._lost = v["new_c"], v["new_p"], v["lost"]
-        if not headings:  # the kernel's unused shares arguments
-            self._layers, self._usum = np.zeros((1, 1, 1, 1)), np.zeros((1, 1, 1))
-        self._cap_new = cap
-        self._threats = np.zeros((4 * cap, 3))
-        self._feasible_at = self.t
+
+    def __setstate__(self, state: dict) -> None:
+        # a pickle (or deepcopy) copies the views apart from their pools: point them back
+        self.__dict__.update(state)
+        if self.backend == "numba":
+            self._bind_pools(nb.pool_views(self._fp, self._ip, self._bp, self._pool_kinds))
 
     # ----------------------------------------------------------------- recorder
     def _alloc_recorder(self) -> None:

@@ -570,12 +570,27 @@ BAD_ACTIONS, GROW_THREATS = -1, -2
 LOST_BIT = 1 << 32  # set in sim_step_nb's return value when a UAV was lost this step
 
 
+def pool_views(fp: np.ndarray, ip: np.ndarray, bp: np.ndarray, kinds: dict) -> dict:
+    """A view of every slot of the pools, shaped and typed as ``kinds`` says (name ->
+    (shape, dtype), from :func:`build_pools`): how a simulator restored from a pickle (which
+    copies views apart from their pool) points its arrays at its pools again."""
+    views = {}
+    for base, names, pool in ((OFF_F, F_SLOTS, fp), (OFF_I, I_SLOTS, ip), (OFF_B, B_SLOTS, bp)):
+        for j, name in enumerate(names):
+            shape, dtype = kinds[name]
+            v: np.ndarray = pool[ip[base + j]:ip[base + j + 1]]
+            if dtype != pool.dtype:
+                v = v.view(dtype)
+            views[name] = v.reshape(shape)
+    return views
+
+
 def build_pools(
     f_parts: dict, i_parts: dict, b_parts: dict
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict, dict]:
     """The three pools holding ``*_parts`` (name -> array, every slot of ``F_SLOTS``,
-    ``I_SLOTS``, ``B_SLOTS``), and a view of each slot shaped (and typed: bool for a bool part)
-    as its part, holding its values."""
+    ``I_SLOTS``, ``B_SLOTS``), a view of each slot shaped (and typed: bool for a bool part)
+    as its part, holding its values, and the slots' (shape, dtype) for :func:`pool_views`."""
     sizes = [int(np.asarray(f_parts[k]).size) for k in F_SLOTS]
     isz = [int(np.asarray(i_parts[k]).size) for k in I_SLOTS]
     bsz = [int(np.asarray(b_parts[k]).size) for k in B_SLOTS]
@@ -587,18 +602,17 @@ def build_pools(
     ip = np.zeros(int(offs[OFF_I + len(I_SLOTS)]), dtype=np.int64)
     bp = np.zeros(int(offs[OFF_B + len(B_SLOTS)]), dtype=np.int8)
     ip[:N_OFF] = offs
-    views: dict = {}
-    for base, names, pool, parts in ((OFF_F, F_SLOTS, fp, f_parts), (OFF_I, I_SLOTS, ip, i_parts),
-                                     (OFF_B, B_SLOTS, bp, b_parts)):
-        for j, name in enumerate(names):
+    kinds = {}
+    for names, pool, parts in ((F_SLOTS, fp, f_parts), (I_SLOTS, ip, i_parts),
+                               (B_SLOTS, bp, b_parts)):
+        for name in names:
             a = np.asarray(parts[name])
-            v: np.ndarray = pool[offs[base + j]:offs[base + j + 1]]
-            if a.dtype in (np.bool_, np.uint64):
-                v = v.view(a.dtype)
-            v = v.reshape(a.shape)
-            v[...] = a
-            views[name] = v
-    return fp, ip, bp, views
+            kinds[name] = (a.shape, a.dtype if a.dtype in (np.bool_, np.uint64) else pool.dtype)
+    views = pool_views(fp, ip, bp, kinds)
+    for parts in (f_parts, i_parts, b_parts):
+        for name, a in parts.items():
+            views[name][...] = a
+    return fp, ip, bp, views, kinds
 
 
 @njit(cache=True, inline="always")
