@@ -224,6 +224,34 @@ def test_compiled_headings_equal_the_reference_across_steps(nx, ny, speed, bins,
         p_ref, p_nb = post.copy(), post.copy()
 
 
+@pytest.mark.parametrize("shape", [(150, 30), (50, 60), (4500, 1), (3, 2100)])
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_compiled_headings_equal_the_reference_over_several_blocks(shape, dtype):
+    """Grids of more than ``BLOCK_CELLS`` cells move their shares block of rows by block of rows,
+    in place, the headings towards +x reading the row before from the halo: the reference's bits
+    there too (three and two blocks, a one-column grid of three blocks, one row a block), at 3 and
+    at 400 km/h (four substeps), with 8 and 5 headings."""
+    from swarmsearch.core import step_nb as nb
+
+    nx, ny = shape
+    assert nx * ny > nb.BLOCK_CELLS
+    rng = np.random.default_rng(nx * ny)
+    for speed, bins in ((3.0, 8), (400.0, 5)):
+        c = heading_courant(speed, 18.0, 0.5, bins)
+        p = rng.uniform(0.0, 0.05, (2, nx, ny))
+        ref_layers = np.repeat(p[:, None] / bins, bins, axis=1).astype(dtype)
+        layers = ref_layers.copy()
+        usum = np.full(p.shape, np.nan, dtype=dtype)
+        for _ in range(3):
+            want = predict_headings(p, ref_layers, c)
+            got = np.empty_like(p)
+            nb.predict_headings_nb(p, layers, usum, c, heading_substeps(c), got)
+            np.testing.assert_array_equal(got, want)
+            np.testing.assert_array_equal(layers, ref_layers)
+            p = want.copy()
+            p[0, rng.integers(nx), rng.integers(ny)] *= 0.3
+
+
 def test_zero_speed_headings_and_diffusion_leave_the_map_alone():
     p = np.random.default_rng(0).uniform(0, 0.2, (2, 6, 6))
     layers = np.repeat(p[:, None] / 8, 8, axis=1)
