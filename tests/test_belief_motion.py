@@ -192,26 +192,26 @@ def test_headings_prediction_stays_a_probability_and_keeps_mass(p, speed, bins, 
 @given(
     nx=st.integers(1, 9), ny=st.integers(1, 9), speed=st.floats(0.0, 400.0),
     bins=st.integers(1, 9), seed=st.integers(0, 2**31 - 1),
+    dtype=st.sampled_from([np.float64, np.float32]),
 )
-def test_compiled_headings_equal_the_reference_across_steps(nx, ny, speed, bins, seed):
-    """predict_headings_nb (blocks, offset views, shares synced only where the map changed)
-    gives the reference's bits, step after step, while Bayes-like edits, zeros, fresh mass and
-    the cap at 1 change the map between the calls."""
+def test_compiled_headings_equal_the_reference_across_steps(nx, ny, speed, bins, seed, dtype):
+    """predict_headings_nb (in place, blocks, offset views, shares synced only where the map
+    changed) gives the reference's bits, step after step, while Bayes-like edits, zeros, fresh
+    mass and the cap at 1 change the map between the calls."""
     from swarmsearch.core import step_nb as nb
 
     rng = np.random.default_rng(seed)
     c = heading_courant(speed, 18.0, 0.5, bins)
     p = rng.uniform(0.0, 0.05, (2, nx, ny))
     p[rng.random(p.shape) < 0.2] = 0.0
-    ref_layers = np.repeat(p[:, None] / bins, bins, axis=1)
-    layers, out = ref_layers.copy(), np.empty_like(ref_layers)
-    usum = np.full_like(p, np.nan)
+    ref_layers = np.repeat(p[:, None] / bins, bins, axis=1).astype(dtype)
+    layers = ref_layers.copy()
+    usum = np.full(p.shape, np.nan, dtype=dtype)
     p_ref, p_nb = p.copy(), p.copy()
     for step in range(6):
         want = predict_headings(p_ref, ref_layers, c)
         got = np.empty_like(p)
-        nb.predict_headings_nb(p_nb, layers, out, usum, c, heading_substeps(c), got)
-        layers, out = out, layers
+        nb.predict_headings_nb(p_nb, layers, usum, c, heading_substeps(c), got)
         np.testing.assert_array_equal(got, want)
         np.testing.assert_array_equal(layers, ref_layers)
         post = want.copy()
@@ -222,6 +222,34 @@ def test_compiled_headings_equal_the_reference_across_steps(nx, ny, speed, bins,
         if step == 2:
             post[:] = rng.uniform(0.0, 0.5, post.shape)  # a rule rewrites the map
         p_ref, p_nb = post.copy(), post.copy()
+
+
+@pytest.mark.parametrize("shape", [(150, 30), (50, 60), (4500, 1), (3, 2100)])
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_compiled_headings_equal_the_reference_over_several_blocks(shape, dtype):
+    """Grids of more than ``BLOCK_CELLS`` cells move their shares block of rows by block of rows,
+    in place, the headings towards +x reading the row before from the halo: the reference's bits
+    there too (three and two blocks, a one-column grid of three blocks, one row a block), at 3 and
+    at 400 km/h (four substeps), with 8 and 5 headings."""
+    from swarmsearch.core import step_nb as nb
+
+    nx, ny = shape
+    assert nx * ny > nb.BLOCK_CELLS
+    rng = np.random.default_rng(nx * ny)
+    for speed, bins in ((3.0, 8), (400.0, 5)):
+        c = heading_courant(speed, 18.0, 0.5, bins)
+        p = rng.uniform(0.0, 0.05, (2, nx, ny))
+        ref_layers = np.repeat(p[:, None] / bins, bins, axis=1).astype(dtype)
+        layers = ref_layers.copy()
+        usum = np.full(p.shape, np.nan, dtype=dtype)
+        for _ in range(3):
+            want = predict_headings(p, ref_layers, c)
+            got = np.empty_like(p)
+            nb.predict_headings_nb(p, layers, usum, c, heading_substeps(c), got)
+            np.testing.assert_array_equal(got, want)
+            np.testing.assert_array_equal(layers, ref_layers)
+            p = want.copy()
+            p[0, rng.integers(nx), rng.integers(ny)] *= 0.3
 
 
 def test_zero_speed_headings_and_diffusion_leave_the_map_alone():
@@ -236,7 +264,7 @@ def test_zero_speed_headings_and_diffusion_leave_the_map_alone():
 def test_simulator_keeps_heading_shares_that_sum_to_the_map():
     sc = load_scenario("paper-s2")
     assert sc.tpm.prediction == "headings" and sc.tpm.update == "exclusive"
-    sim = Simulator(sc, 0, 0, record=False)
+    sim = Simulator(sc, 0, 0, record=True)  # the prediction is kept for the record
     rng = np.random.default_rng(0)
     for _ in range(30):
         sim.step(rng.integers(0, sim.model.n_actions, sim.model.n_uavs))
