@@ -275,6 +275,32 @@ def test_myopic_takes_the_best_p_pd_and_discounts_claimed_cells_by_1_minus_pd():
     assert land[1][dec.actions[1]] == b_only
 
 
+def test_myopic_plans_on_a_single_class_model():
+    """A model with one sensor class (one pd, carries [N, 1], a one-layer map): myopic scores
+    that class only.  (It looped over the model's two class names and read carries[i, 1]:
+    an IndexError.)  Same two UAVs as above: UAV 0 takes the hot cell A, UAV 1 the cell B,
+    because (1 - pd)·p_A = 0.15 < p_B = 0.2."""
+    model = build_model(NX, NY, 2, cell_km=CELL, speed_kmh=100.0, pd=(PD,), pf=(PF,))
+    assert np.asarray(model.carries).shape == (2, 1)
+    xy = np.array([[2.5, 2.5], [2.5, 3.5]])
+    heading = np.array([0.0, 0.0])
+    p = np.full((1, NX, NY), 0.001)
+    from swarmsearch.planners.classical import candidate_moves
+
+    new_xy, _ = candidate_moves(model, build_observation(model, p, xy, heading))
+    land = [[cell_of(*new_xy[i, a]) for a in range(model.n_actions)] for i in range(2)]
+    a_shared = next(c for c in land[0] if c in land[1])
+    b_only = next(c for c in land[1] if c not in land[0])
+    pm = p.reshape(1, -1).copy()
+    pm[0, a_shared] = 0.5
+    pm[0, b_only] = 0.2
+    obs = build_observation(model, pm.reshape(1, NX, NY), xy, heading)
+    planner = get_planner_class("myopic")(model, {}, PlanningSpec(), np.random.default_rng(0))
+    dec = planner.plan(obs)
+    assert land[0][dec.actions[0]] == a_shared
+    assert land[1][dec.actions[1]] == b_only
+
+
 def test_greedy_chooses_the_continuation_whose_hand_computed_utility_is_best():
     """One UAV: greedy's chosen path has the best eq 21 value, by hand, of all its candidate
     continuations (each first move, then straight or the same turn held)."""

@@ -227,6 +227,7 @@ class MyopicPlanner(Planner):
         n, k = new_h.shape
         value = np.asarray(obs.tpm) * np.asarray(obs.search_mask)
         claimed = np.ones_like(value)
+        ncls = value.shape[0]  # the map's layers (one for a single-sensor model), not CLASSES
         acts = np.full(n, m.straight_action, dtype=np.int64)
         alive = np.ones(n * k, dtype=bool)
         rows = np.repeat(np.arange(n), k)
@@ -243,7 +244,7 @@ class MyopicPlanner(Planner):
                 cc = cells[i, a]
                 cc = cc[cc[:, 0] >= 0]
                 g = 0.0
-                for c in range(m.n_classes):
+                for c in range(ncls):
                     if m.carries[i, c] and len(cc):
                         g += m.pd[c] * float(
                             (value[c, cc[:, 0], cc[:, 1]] * claimed[c, cc[:, 0], cc[:, 1]]).sum()
@@ -254,7 +255,7 @@ class MyopicPlanner(Planner):
             acts[i] = a
             cc = cells[i, a]
             cc = cc[cc[:, 0] >= 0]
-            for c in range(m.n_classes):
+            for c in range(ncls):
                 if m.carries[i, c] and len(cc):
                     claimed[c, cc[:, 0], cc[:, 1]] *= 1.0 - m.pd[c]
         return Decision(acts)

@@ -102,24 +102,43 @@ def utility_many_nb(ctx, i, pos, hid, acts, occ, opos, oon, vis, buf, out_j, out
     for j in range(oon.shape[0]):
         if oon[j]:
             n_oth += 1
+    # once per batch, what the other UAVs' plans imply for the time-aware overlap: the cell of
+    # each of their planned steps (-1 outside the area, or not counted)
+    w = ctx.ov_window
+    timed = not declare and w >= 0
+    n_o = opos.shape[0]
+    o_len = opos.shape[1]
+    ocell = np.full((n_o if timed else 0, o_len), -1, dtype=np.int64)
+    if timed:
+        for j in range(n_o):
+            if oon[j]:
+                for h2 in range(o_len):
+                    ocell[j, h2] = cell_at(opos[j, h2, 0], opos[j, h2, 1], cell, nx, ny)
+    fs = buf.shape[0]
+    seen = np.empty(h_len * fs, dtype=np.int64)  # the cells this plan looked at, to clean vis
+    pcell = np.empty(h_len, dtype=np.int64)  # the plan's cell at each step
     for q in range(n_p):
         # J_p: eq 17's revenue of every sensed cell, discounted by earlier looks within the plan;
         # declare: the change in expected declarations (and first detections) this plan's looks
         # make on top of the other UAVs' planned looks at the same cells
         rev = 0.0
+        n_seen = 0
         for h in range(h_len):
             x = pos[q, h, 0]
             y = pos[q, h, 1]
+            pc = cell_at(x, y, cell, nx, ny)
+            pcell[h] = pc
             if swath:
                 nf = swath_cells(x, y, cos_r[hid[q, h]], sin_r[hid[q, h]], cell, nx, ny, r, hs, buf)
             else:
-                c = cell_at(x, y, cell, nx, ny)
                 nf = 0
-                if c >= 0:
-                    buf[0] = c
+                if pc >= 0:
+                    buf[0] = pc
                     nf = 1
             for f in range(nf):
                 c = buf[f]
+                seen[n_seen] = c
+                n_seen += 1
                 nlook = vis[c]
                 for k in range(ncls):
                     if carr[k]:
@@ -129,17 +148,8 @@ def utility_many_nb(ctx, i, pos, hid, acts, occ, opos, oon, vis, buf, out_j, out
                         else:
                             rev += val[k, c] * disc[k, nlook]
                 vis[c] = nlook + 1
-        for h in range(h_len):  # leave the scratch clean for the next plan
-            x = pos[q, h, 0]
-            y = pos[q, h, 1]
-            if swath:
-                nf = swath_cells(x, y, cos_r[hid[q, h]], sin_r[hid[q, h]], cell, nx, ny, r, hs, buf)
-                for f in range(nf):
-                    vis[buf[f]] = 0
-            else:
-                c = cell_at(x, y, cell, nx, ny)
-                if c >= 0:
-                    vis[c] = 0
+        for e in range(n_seen):  # leave the scratch clean for the next plan
+            vis[seen[e]] = 0
         tail = phi[clamped_at(pos[q, h_len - 1, 0], pos[q, h_len - 1, 1], cell, nx, ny)]
         if declare:
             jp = rev + tail
@@ -154,23 +164,22 @@ def utility_many_nb(ctx, i, pos, hid, acts, occ, opos, oon, vis, buf, out_j, out
             ec += ctx.turn_share * turn / (h_len * ctx.max_turn)
         # C_c, eq 19: cells the others also plan to visit; separation / comm range (eq 15)
         nov = 0
-        if not declare and ctx.ov_window < 0:  # declare: coordination is in J_p
+        if not declare and w < 0:  # declare: coordination is in J_p
             for h in range(h_len):
-                c = cell_at(pos[q, h, 0], pos[q, h, 1], cell, nx, ny)
+                c = pcell[h]
                 if c >= 0 and ovmask[c] and occ[c] > 0:
                     nov += 1
-        elif not declare:
-            w = ctx.ov_window
+        elif timed:
             for h in range(h_len):
-                c = cell_at(pos[q, h, 0], pos[q, h, 1], cell, nx, ny)
+                c = pcell[h]
                 if c < 0 or not ovmask[c]:
                     continue
                 hit = False
-                for j in range(opos.shape[0]):
-                    if not oon[j]:
-                        continue
-                    for h2 in range(max(0, h - w), min(opos.shape[1], h + w + 1)):
-                        if cell_at(opos[j, h2, 0], opos[j, h2, 1], cell, nx, ny) == c:
+                lo = max(0, h - w)
+                hi = min(o_len, h + w + 1)
+                for j in range(n_o):
+                    for h2 in range(lo, hi):
+                        if ocell[j, h2] == c:
                             hit = True
                             break
                     if hit:
