@@ -14,7 +14,7 @@ import swarmsearch
 from swarmsearch.api import build_model, build_observation
 from swarmsearch.config import PlanningSpec, UtilitySpec
 from swarmsearch.core.paths import decode_np
-from swarmsearch.core.utility import build_context, utility_batch_np
+from swarmsearch.core.utility import build_context, utility_batch_np, utility_scratch
 from swarmsearch.planners.beam import (
     BeamPlanner,
     beam_cost,
@@ -83,7 +83,7 @@ def test_exhaustive_width_is_the_brute_force_optimum(seed, n, h, k, wide):
     rng, model, obs, ctx = context(seed, n, h, k, 180.0 if wide else 45.0)
     warm = rng.integers(0, k, (n, h))
     best, occ, pos = brute_force(ctx, 0, warm)
-    vis = np.zeros(ctx.nx * ctx.ny, dtype=np.int64)
+    vis = utility_scratch(ctx)
     buf = np.empty(max(1, ctx.foot_size), dtype=np.int64)
     w = exhaustive_width(h, k)
     big = 10**9

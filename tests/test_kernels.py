@@ -149,8 +149,12 @@ def test_eq23_transition_one_ant_one_step():
             a_nb,
             np.empty((1, 2, 2)),
             np.empty((1, 2), np.int64),
+            np.empty((1, 2), np.int64),
             np.zeros(ncell, np.int64),
             np.empty(3),
+            np.empty((3, ncell)),
+            np.zeros(ncell, np.int64),
+            1,
         )
         assert a_np[0, 0] == expect == a_nb[0, 0]
 

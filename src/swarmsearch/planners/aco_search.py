@@ -36,16 +36,24 @@ import numpy as np
 from numba import njit
 
 from ..core.paths import deepest_action, inside_box, inside_np, later_ok, later_ok_np
-from ..core.utility import Context, cell_at, cells_np, utility_batch_np, utility_many_nb
+from ..core.utility import (
+    Context,
+    cell_at,
+    cells_np,
+    utility_batch_np,
+    utility_many_nb,
+    utility_scratch,
+)
 from .fleet import (
     final_pass_nb,
     final_pass_np,
     init_incumbents_nb,
     init_incumbents_np,
-    occ_update_nb,
+    is_stale,
+    occ_add_nb,
     occ_update_np,
-    others_mask_nb,
     others_mask_np,
+    others_masks_nb,
     rescore_nb,
     score_one_np,
 )
@@ -140,9 +148,19 @@ next_rho_nb = njit(cache=True)(next_rho)
 
 
 # --------------------------------------------------------------------------- compiled kernel
-@njit(cache=True)
-def construct_ants_nb(ctx, cfg, maps, tau, i, u, acts, pos, hid, vis, wts):
-    """The M ants of colony i build their plans with the uniforms u [M, H] (roulette, eq 23)."""
+@njit(cache=True, _nrt=False)  # allocates nothing: no reference counts
+def construct_ants_nb(ctx, cfg, maps, tau, i, u, acts, pos, hid, cells, vis, wts, wcache, stamp,
+                      token):
+    """The M ants of colony i build their plans with the uniforms u [M, H] (roulette, eq 23);
+    ``cells`` [M, H] receives their cells (-1 in the turning margin).
+
+    A cell's weight depends on the pheromone (fixed while the ants run) and on how often the
+    ant has been there, so its parts are computed once per call at the first ant that looks at
+    it: ``wcache`` [3, ncell] holds tau^alpha·eta^beta, the inhibition factor and the weight of
+    an unvisited cell, valid where ``stamp`` [ncell] == ``token`` (a number the caller never
+    repeats within a decision).  The weight is the same product in the same order as before,
+    ((tau^alpha·eta^beta·disc(n))·phi^-gamma)·lambda^sigma, so the ants make the same choices.
+    """
     n_ants, h_len = u.shape
     kk = ctx.n_actions
     hu = ctx.hu
@@ -162,6 +180,17 @@ def construct_ants_nb(ctx, cfg, maps, tau, i, u, acts, pos, hid, vis, wts):
     rr = ctx.loop_r[i]
     rc = ctx.loop_rc[i]
     km = ctx.kmax
+    n_o = 0
+    for j in range(n_col):
+        if j != i and alive[j]:
+            n_o += 1
+    inhibit = cfg.inhibit and n_o > 0
+    use_lam = cfg.use_lambda
+    alpha = cfg.alpha
+    gamma = cfg.gamma
+    base = wcache[0]
+    inh = wcache[1]
+    w0 = wcache[2]
     for a in range(n_ants):
         x = ctx.xy0[i, 0]
         y = ctx.xy0[i, 1]
@@ -187,20 +216,33 @@ def construct_ants_nb(ctx, cfg, maps, tau, i, u, acts, pos, hid, vis, wts):
                         if c < 0:
                             wk = margin_w
                         else:
-                            t = tau[i, c]
-                            wk = pw(t, cfg.alpha) * eta_b[c] * disc[vis[c]]
-                            if cfg.inhibit:
-                                s = 0.0
-                                n_o = 0
-                                for j in range(n_col):
-                                    if j != i and alive[j]:
-                                        s += tau[j, c]
-                                        n_o += 1
-                                if n_o > 0:
-                                    phi = min(max(s / (n_o * t), cfg.phi_min), cfg.phi_max)
-                                    wk = wk * pw(phi, -cfg.gamma)
-                            if cfg.use_lambda:
-                                wk = wk * lam_s[c]
+                            if stamp[c] != token:  # this cell's parts, once per call
+                                stamp[c] = token
+                                t = tau[i, c]
+                                b0 = pw(t, alpha) * eta_b[c]
+                                base[c] = b0
+                                wv = b0 * disc[0]
+                                if inhibit:
+                                    sj = 0.0
+                                    for j in range(n_col):
+                                        if j != i and alive[j]:
+                                            sj += tau[j, c]
+                                    phi = min(max(sj / (n_o * t), cfg.phi_min), cfg.phi_max)
+                                    f = pw(phi, -gamma)
+                                    inh[c] = f
+                                    wv = wv * f
+                                if use_lam:
+                                    wv = wv * lam_s[c]
+                                w0[c] = wv
+                            nv = vis[c]
+                            if nv == 0:
+                                wk = w0[c]
+                            else:
+                                wk = base[c] * disc[nv]
+                                if inhibit:
+                                    wk = wk * inh[c]
+                                if use_lam:
+                                    wk = wk * lam_s[c]
                     wts[k] = wk
                     wsum += wk
             chosen = -1
@@ -227,15 +269,16 @@ def construct_ants_nb(ctx, cfg, maps, tau, i, u, acts, pos, hid, vis, wts):
             pos[a, h, 1] = y
             hid[a, h] = hidx
             c = cell_at(x, y, cell, nx, ny)
+            cells[a, h] = c
             if c >= 0:
                 vis[c] += 1
         for h in range(h_len):
-            c = cell_at(pos[a, h, 0], pos[a, h, 1], cell, nx, ny)
+            c = cells[a, h]
             if c >= 0:
                 vis[c] = 0
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)  # allocates nothing: no reference counts
 def update_pheromone_nb(ctx, cfg, maps, tau, i, ant_cells, ant_j, rho, j_best, inc_cells):
     """Eq 25-30 for colony i after its ants (cells -1 mark margin positions); ``j_best`` is
     the colony's incumbent utility (the deposit's unit with ``scale_deposit``) and
@@ -307,10 +350,12 @@ def aco_search_nb(ctx, cfg, maps, tau, warm, unif):
     m = cfg.ants
     acts, pos, hid, occ = init_incumbents_nb(ctx, warm)
     inc_j = np.full(n, -np.inf)
-    vis = np.zeros(ctx.nx * ctx.ny, dtype=np.int64)
+    vis = utility_scratch(ctx)
     seen = np.zeros(ctx.nx * ctx.ny, dtype=np.int64)
     buf = np.empty(max(1, ctx.foot_size), dtype=np.int64)
     wts = np.empty(ctx.n_actions)
+    wcache = np.empty((3, ctx.nx * ctx.ny))
+    stamp = np.zeros(ctx.nx * ctx.ny, dtype=np.int64)
     one_j = np.empty(1)
     one_t = np.empty((1, 4))
     a_acts = np.empty((m, h_len), dtype=np.int64)
@@ -327,23 +372,26 @@ def aco_search_nb(ctx, cfg, maps, tau, warm, unif):
     for i in range(n):
         if ctx.alive[i]:
             n_alive += 1
+    oon = others_masks_nb(ctx.alive)
+    tick = 0
+    changed = np.zeros(n, dtype=np.int64)
+    scored = np.full(n, -1, dtype=np.int64)
     for t in range(cfg.iters):
         for i in range(n):
             if not ctx.alive[i]:
                 continue
-            inc_j[i] = rescore_nb(ctx, i, acts, pos, hid, occ, vis, buf, one_j, one_t)
+            if is_stale(changed, scored, i):
+                inc_j[i] = rescore_nb(ctx, i, acts, pos, hid, occ, oon[i], vis, buf, one_j, one_t)
+                scored[i] = tick
+            else:  # the others' plans are those it was scored against: the same number
+                occ_add_nb(ctx, occ, pos, hid, i, -1, buf)
             evals += 1
-            construct_ants_nb(ctx, cfg, maps, tau, i, unif[t, i], a_acts, a_pos, a_hid, vis, wts)
-            utility_many_nb(
-                ctx, i, a_pos, a_hid, a_acts, occ, pos, others_mask_nb(ctx, i), vis, buf, a_j, a_t
-            )
+            construct_ants_nb(ctx, cfg, maps, tau, i, unif[t, i], a_acts, a_pos, a_hid, a_cells,
+                              vis, wts, wcache, stamp, t * n + i + 1)
+            utility_many_nb(ctx, i, a_pos, a_hid, a_acts, occ, pos, oon[i], vis, buf, a_j, a_t)
             evals += m
             best = -1
             for a in range(m):
-                for h in range(h_len):
-                    a_cells[a, h] = cell_at(
-                        a_pos[a, h, 0], a_pos[a, h, 1], ctx.cell, ctx.nx, ctx.ny
-                    )
                 if a_j[a] > inc_j[i] and (best < 0 or a_j[a] > a_j[best]):
                     best = a
             if best >= 0:
@@ -351,7 +399,10 @@ def aco_search_nb(ctx, cfg, maps, tau, warm, unif):
                 acts[i, :] = a_acts[best]
                 pos[i, :, :] = a_pos[best]
                 hid[i, :] = a_hid[best]
-            occ_update_nb(ctx, occ, pos, hid, i, 1)
+                tick += 1
+                changed[i] = tick
+                scored[i] = tick
+            occ_add_nb(ctx, occ, pos, hid, i, 1, buf)
             for h in range(h_len):
                 inc_cells[h] = cell_at(pos[i, h, 0], pos[i, h, 1], ctx.cell, ctx.nx, ctx.ny)
             update_pheromone_nb(

@@ -50,6 +50,7 @@ from ..core.utility import (
     clamped_at,
     utility_batch_np,
     utility_many_nb,
+    utility_scratch,
 )
 from .base import PlannerParams, register
 from .fleet import (
@@ -57,10 +58,11 @@ from .fleet import (
     final_pass_np,
     init_incumbents_nb,
     init_incumbents_np,
-    occ_update_nb,
+    occ_add_nb,
     occ_update_np,
     others_mask_nb,
     others_mask_np,
+    others_masks_nb,
     rescore_nb,
     score_one_np,
     score_warm_nb,
@@ -311,7 +313,7 @@ def beam_search_nb(ctx, cap, budget, warm):
     """
     n, h_len = warm.shape
     acts, pos, hid, occ = init_incumbents_nb(ctx, warm)
-    vis = np.zeros(ctx.nx * ctx.ny, dtype=np.int64)
+    vis = utility_scratch(ctx)
     buf = np.empty(max(1, ctx.foot_size), dtype=np.int64)
     one_j = np.empty(1)
     one_t = np.empty((1, 4))
@@ -322,12 +324,13 @@ def beam_search_nb(ctx, cap, budget, warm):
             n_alive += 1
     left = n_alive
     tot = 0.0
+    oon = others_masks_nb(ctx.alive)
     for i in range(n):
         if not ctx.alive[i]:
             continue
         mine = (budget - n_alive - evals) // left - 1  # the final pass, then the incumbent
         left -= 1
-        inc_j = rescore_nb(ctx, i, acts, pos, hid, occ, vis, buf, one_j, one_t)
+        inc_j = rescore_nb(ctx, i, acts, pos, hid, occ, oon[i], vis, buf, one_j, one_t)
         evals += 1
         b_acts, b_pos, b_hid, bj, ev = beam_one_nb(
             ctx, i, cap, mine, h_len, occ, pos, vis, buf
@@ -340,7 +343,7 @@ def beam_search_nb(ctx, cap, budget, warm):
             tot += bj
         else:
             tot += inc_j
-        occ_update_nb(ctx, occ, pos, hid, i, 1)
+        occ_add_nb(ctx, occ, pos, hid, i, 1, buf)
     conv = np.full(1, tot / max(1, n_alive))
     util, terms = final_pass_nb(ctx, acts, pos, hid, occ, vis, buf)
     evals += n_alive

@@ -31,17 +31,24 @@ from numba import njit
 from pydantic import Field
 
 from ..core.paths import decode_many_nb, decode_np
-from ..core.utility import Context, utility_batch_np, utility_floor, utility_many_nb
+from ..core.utility import (
+    Context,
+    utility_batch_np,
+    utility_floor,
+    utility_many_nb,
+    utility_scratch,
+)
 from .base import register
 from .fleet import (
     final_pass_nb,
     final_pass_np,
     init_incumbents_nb,
     init_incumbents_np,
-    occ_update_nb,
+    is_stale,
+    occ_add_nb,
     occ_update_np,
-    others_mask_nb,
     others_mask_np,
+    others_masks_nb,
     rescore_nb,
     score_one_np,
     score_warm_nb,
@@ -105,7 +112,7 @@ def abc_search_nb(ctx, cfg, warm_u, init_u, emp_u, emp_z, onl_u, onl_z, scout_u,
     dim = 2 * h_len
     sn = cfg.sources
     acts, pos, hid, occ = init_incumbents_nb(ctx, warm)
-    vis = np.zeros(ctx.nx * ctx.ny, dtype=np.int64)
+    vis = utility_scratch(ctx)
     buf = np.empty(max(1, ctx.foot_size), dtype=np.int64)
     one_j = np.empty(1)
     one_t = np.empty((1, 4))
@@ -125,6 +132,10 @@ def abc_search_nb(ctx, cfg, warm_u, init_u, emp_u, emp_z, onl_u, onl_z, scout_u,
     other2 = np.empty(2)
     conv = np.zeros(cfg.iters)
     evals = 0
+    oon = others_masks_nb(ctx.alive)
+    tick = 0
+    changed = np.zeros(n, dtype=np.int64)
+    scored = np.full(n, -1, dtype=np.int64)
     n_alive = 0
     for i in range(n):
         if not ctx.alive[i]:
@@ -134,10 +145,10 @@ def abc_search_nb(ctx, cfg, warm_u, init_u, emp_u, emp_z, onl_u, onl_z, scout_u,
             for d in range(dim):
                 x[i, s, d] = warm_u[i, d] if s == 0 else init_u[i, s, d]
         motion_actions_nb(ctx, i, x[i], c_in)
-        occ_update_nb(ctx, occ, pos, hid, i, -1)
+        occ_add_nb(ctx, occ, pos, hid, i, -1, buf)
         decode_many_nb(ctx, i, c_in, c_acts, c_pos, c_hid)
         utility_many_nb(
-            ctx, i, c_pos, c_hid, c_acts, occ, pos, others_mask_nb(ctx, i), vis, buf, cj, ct
+            ctx, i, c_pos, c_hid, c_acts, occ, pos, oon[i], vis, buf, cj, ct
         )
         evals += sn
         best = 0
@@ -150,14 +161,21 @@ def abc_search_nb(ctx, cfg, warm_u, init_u, emp_u, emp_z, onl_u, onl_z, scout_u,
         acts[i, :] = c_acts[best]
         pos[i, :, :] = c_pos[best]
         hid[i, :] = c_hid[best]
-        occ_update_nb(ctx, occ, pos, hid, i, 1)
+        tick += 1
+        changed[i] = tick
+        scored[i] = tick
+        occ_add_nb(ctx, occ, pos, hid, i, 1, buf)
     for t in range(cfg.iters):
         for i in range(n):
             if not ctx.alive[i]:
                 continue
-            gj[i] = rescore_nb(ctx, i, acts, pos, hid, occ, vis, buf, one_j, one_t)
+            if is_stale(changed, scored, i):
+                gj[i] = rescore_nb(ctx, i, acts, pos, hid, occ, oon[i], vis, buf, one_j, one_t)
+                scored[i] = tick
+            else:  # the others' plans are those it was scored against: the same number
+                occ_add_nb(ctx, occ, pos, hid, i, -1, buf)
             evals += 1
-            oon = others_mask_nb(ctx, i)
+            oon_i = oon[i]
             for phase in range(2):
                 for s in range(sn):
                     if phase == 0:  # employed bee of source s with a random partner
@@ -194,7 +212,7 @@ def abc_search_nb(ctx, cfg, warm_u, init_u, emp_u, emp_z, onl_u, onl_z, scout_u,
                         cand[s, 2 * j + c] = min(max(mu + sd * z, -1.0), 1.0)
                 motion_actions_nb(ctx, i, cand, c_in)
                 decode_many_nb(ctx, i, c_in, c_acts, c_pos, c_hid)
-                utility_many_nb(ctx, i, c_pos, c_hid, c_acts, occ, pos, oon, vis, buf, cj, ct)
+                utility_many_nb(ctx, i, c_pos, c_hid, c_acts, occ, pos, oon_i, vis, buf, cj, ct)
                 evals += sn
                 best = -1
                 for s in range(sn):
@@ -207,6 +225,9 @@ def abc_search_nb(ctx, cfg, warm_u, init_u, emp_u, emp_z, onl_u, onl_z, scout_u,
                     acts[i, :] = c_acts[best]
                     pos[i, :, :] = c_pos[best]
                     hid[i, :] = c_hid[best]
+                    tick += 1
+                    changed[i] = tick
+                    scored[i] = tick
             worst = 0
             for s in range(1, sn):
                 if trials[i, s] > trials[i, worst]:
@@ -224,7 +245,7 @@ def abc_search_nb(ctx, cfg, warm_u, init_u, emp_u, emp_z, onl_u, onl_z, scout_u,
                     c_acts[:1],
                     occ,
                     pos,
-                    oon,
+                    oon_i,
                     vis,
                     buf,
                     cj[:1],
@@ -239,7 +260,10 @@ def abc_search_nb(ctx, cfg, warm_u, init_u, emp_u, emp_z, onl_u, onl_z, scout_u,
                     acts[i, :] = c_acts[0]
                     pos[i, :, :] = c_pos[0]
                     hid[i, :] = c_hid[0]
-            occ_update_nb(ctx, occ, pos, hid, i, 1)
+                    tick += 1
+                    changed[i] = tick
+                    scored[i] = tick
+            occ_add_nb(ctx, occ, pos, hid, i, 1, buf)
         tot = 0.0
         for i in range(n):
             if ctx.alive[i]:

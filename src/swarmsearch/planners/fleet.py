@@ -22,6 +22,7 @@ from ..core.utility import (
     swath_cells,
     utility_batch_np,
     utility_many_nb,
+    utility_scratch,
 )
 
 
@@ -31,10 +32,16 @@ def occ_update_nb(ctx, occ, pos, hid, i, sign):
 
     ``occ[:ncell]`` counts the plan's cells (eq 19's overlap); for the declare objective
     ``occ[(1 + k)·ncell + c]`` counts the looks at cell c for class k (every footprint cell, for
-    the classes UAV i carries)."""
+    the classes UAV i carries).  The search loops call :func:`occ_add_nb` with their scratch."""
+    occ_add_nb(ctx, occ, pos, hid, i, sign, np.empty(max(1, ctx.foot_size), dtype=np.int64))
+
+
+@njit(cache=True, _nrt=False)
+def occ_add_nb(ctx, occ, pos, hid, i, sign, buf):
+    """:func:`occ_update_nb` with a footprint scratch ``buf`` [F]: it allocates nothing, so it
+    is compiled without reference counting (see :data:`swarmsearch.core.utility.kernel`)."""
     ncell = ctx.nx * ctx.ny
     declare = ctx.objective == OBJ_DECLARE
-    buf = np.empty(max(1, ctx.foot_size), dtype=np.int64)
     for h in range(pos.shape[1]):
         x = pos[i, h, 0]
         y = pos[i, h, 1]
@@ -86,21 +93,39 @@ def others_mask_nb(ctx, i):
 
 
 @njit(cache=True)
-def rescore_nb(ctx, i, acts, pos, hid, occ, vis, buf, one_j, one_t):
-    """Take UAV i's incumbent out of ``occ`` and score it against the others (caller re-adds)."""
-    occ_update_nb(ctx, occ, pos, hid, i, -1)
+def others_masks_nb(alive):
+    """[N, N]: row i the mask of the living UAVs other than i (:func:`others_mask_nb` for
+    every UAV at once, so the search loops make no call for it)."""
+    n = alive.shape[0]
+    out = np.zeros((n, n), dtype=np.bool_)
+    for i in range(n):
+        for j in range(n):
+            out[i, j] = alive[j] and j != i
+    return out
+
+
+@njit(cache=True)
+def is_stale(changed, scored, i):
+    """True when UAV i's incumbent score must be recomputed: never computed (``scored[i]`` < 0)
+    or another UAV's plan changed since (``changed[j]`` > ``scored[i]``; both are values of a
+    counter the search bumps at every change of plan).  Otherwise re-scoring it would
+    recompute the same number from the same plans: the searches skip it (and still count it,
+    so the budget and the schedule are unchanged)."""
+    if scored[i] < 0:
+        return True
+    for j in range(changed.shape[0]):
+        if j != i and changed[j] > scored[i]:
+            return True
+    return False
+
+
+@njit(cache=True, _nrt=False)
+def rescore_nb(ctx, i, acts, pos, hid, occ, oon, vis, buf, one_j, one_t):
+    """Take UAV i's incumbent out of ``occ`` and score it against the others ``oon`` [N] (the
+    caller re-adds it)."""
+    occ_add_nb(ctx, occ, pos, hid, i, -1, buf)
     utility_many_nb(
-        ctx,
-        i,
-        pos[i : i + 1],
-        hid[i : i + 1],
-        acts[i : i + 1],
-        occ,
-        pos,
-        others_mask_nb(ctx, i),
-        vis,
-        buf,
-        one_j,
+        ctx, i, pos[i : i + 1], hid[i : i + 1], acts[i : i + 1], occ, pos, oon, vis, buf, one_j,
         one_t,
     )
     return one_j[0]
@@ -114,12 +139,13 @@ def final_pass_nb(ctx, acts, pos, hid, occ, vis, buf):
     terms = np.zeros((n, 4))
     one_j = np.empty(1)
     one_t = np.empty((1, 4))
+    oon = others_masks_nb(ctx.alive)
     for i in range(n):
         if not ctx.alive[i]:
             continue
-        util[i] = rescore_nb(ctx, i, acts, pos, hid, occ, vis, buf, one_j, one_t)
+        util[i] = rescore_nb(ctx, i, acts, pos, hid, occ, oon[i], vis, buf, one_j, one_t)
         terms[i, :] = one_t[0]
-        occ_update_nb(ctx, occ, pos, hid, i, 1)
+        occ_add_nb(ctx, occ, pos, hid, i, 1, buf)
     return util, terms
 
 
@@ -127,7 +153,7 @@ def final_pass_nb(ctx, acts, pos, hid, occ, vis, buf):
 def score_warm_nb(ctx, warm, final):
     """No optimisation (budget too small): decode the warm start, score it if ``final``."""
     acts, pos, hid, occ = init_incumbents_nb(ctx, warm)
-    vis = np.zeros(ctx.nx * ctx.ny, dtype=np.int64)
+    vis = utility_scratch(ctx)
     buf = np.empty(max(1, ctx.foot_size), dtype=np.int64)
     if final:
         util, terms = final_pass_nb(ctx, acts, pos, hid, occ, vis, buf)

@@ -85,7 +85,7 @@ def with_stays(ctx: Context, u: np.ndarray, rng: np.random.Generator) -> np.ndar
     return u
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)  # allocates nothing: no reference counts (utility.kernel)
 def motion_actions_nb(ctx, i, x, out):
     """Requested actions out [P, H] of the motion vectors x [P, 2H] of UAV i (see the module
     docstring); the heading is tracked along the requested turns, before any repair."""

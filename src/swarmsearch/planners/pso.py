@@ -36,17 +36,18 @@ from numba import njit
 from pydantic import Field
 
 from ..core.paths import decode_many_nb, decode_np
-from ..core.utility import Context, utility_batch_np, utility_many_nb
+from ..core.utility import Context, utility_batch_np, utility_many_nb, utility_scratch
 from .base import register
 from .fleet import (
     final_pass_nb,
     final_pass_np,
     init_incumbents_nb,
     init_incumbents_np,
-    occ_update_nb,
+    is_stale,
+    occ_add_nb,
     occ_update_np,
-    others_mask_nb,
     others_mask_np,
+    others_masks_nb,
     rescore_nb,
     score_one_np,
     score_warm_nb,
@@ -104,7 +105,7 @@ def pso_search_nb(ctx, cfg, warm_u, init_u, r1, r2, warm):
     s_n = cfg.particles
     dim = 2 * h_len
     acts, pos, hid, occ = init_incumbents_nb(ctx, warm)
-    vis = np.zeros(ctx.nx * ctx.ny, dtype=np.int64)
+    vis = utility_scratch(ctx)
     buf = np.empty(max(1, ctx.foot_size), dtype=np.int64)
     one_j = np.empty(1)
     one_t = np.empty((1, 4))
@@ -122,6 +123,10 @@ def pso_search_nb(ctx, cfg, warm_u, init_u, r1, r2, warm):
     ct = np.empty((s_n, 4))
     conv = np.zeros(cfg.iters)
     evals = 0
+    oon = others_masks_nb(ctx.alive)
+    tick = 0
+    changed = np.zeros(n, dtype=np.int64)
+    scored = np.full(n, -1, dtype=np.int64)
     n_alive = 0
     for i in range(n):
         if not ctx.alive[i]:
@@ -131,10 +136,10 @@ def pso_search_nb(ctx, cfg, warm_u, init_u, r1, r2, warm):
             for d in range(dim):
                 x[i, s, d] = warm_u[i, d] if s == 0 else init_u[i, s, d]
         motion_actions_nb(ctx, i, x[i], c_in)
-        occ_update_nb(ctx, occ, pos, hid, i, -1)
+        occ_add_nb(ctx, occ, pos, hid, i, -1, buf)
         decode_many_nb(ctx, i, c_in, c_acts, c_pos, c_hid)
         utility_many_nb(
-            ctx, i, c_pos, c_hid, c_acts, occ, pos, others_mask_nb(ctx, i), vis, buf, cj, ct
+            ctx, i, c_pos, c_hid, c_acts, occ, pos, oon[i], vis, buf, cj, ct
         )
         evals += s_n
         best = 0
@@ -148,13 +153,20 @@ def pso_search_nb(ctx, cfg, warm_u, init_u, r1, r2, warm):
         acts[i, :] = c_acts[best]
         pos[i, :, :] = c_pos[best]
         hid[i, :] = c_hid[best]
-        occ_update_nb(ctx, occ, pos, hid, i, 1)
+        tick += 1
+        changed[i] = tick
+        scored[i] = tick
+        occ_add_nb(ctx, occ, pos, hid, i, 1, buf)
     w = cfg.w
     for t in range(cfg.iters):
         for i in range(n):
             if not ctx.alive[i]:
                 continue
-            gj[i] = rescore_nb(ctx, i, acts, pos, hid, occ, vis, buf, one_j, one_t)
+            if is_stale(changed, scored, i):
+                gj[i] = rescore_nb(ctx, i, acts, pos, hid, occ, oon[i], vis, buf, one_j, one_t)
+                scored[i] = tick
+            else:  # the others' plans are those it was scored against: the same number
+                occ_add_nb(ctx, occ, pos, hid, i, -1, buf)
             evals += 1
             for s in range(s_n):
                 for d in range(dim):
@@ -169,7 +181,7 @@ def pso_search_nb(ctx, cfg, warm_u, init_u, r1, r2, warm):
             motion_actions_nb(ctx, i, x[i], c_in)
             decode_many_nb(ctx, i, c_in, c_acts, c_pos, c_hid)
             utility_many_nb(
-                ctx, i, c_pos, c_hid, c_acts, occ, pos, others_mask_nb(ctx, i), vis, buf, cj, ct
+                ctx, i, c_pos, c_hid, c_acts, occ, pos, oon[i], vis, buf, cj, ct
             )
             evals += s_n
             best = -1
@@ -185,7 +197,10 @@ def pso_search_nb(ctx, cfg, warm_u, init_u, r1, r2, warm):
                 acts[i, :] = c_acts[best]
                 pos[i, :, :] = c_pos[best]
                 hid[i, :] = c_hid[best]
-            occ_update_nb(ctx, occ, pos, hid, i, 1)
+                tick += 1
+                changed[i] = tick
+                scored[i] = tick
+            occ_add_nb(ctx, occ, pos, hid, i, 1, buf)
         w = w * cfg.w_damp
         tot = 0.0
         for i in range(n):

@@ -64,6 +64,7 @@ from .kernel import (
     swath_cells,
     utility_batch_nb,
     utility_many_nb,
+    utility_scratch,
 )
 from .reference import (
     cells_np,
@@ -119,5 +120,6 @@ __all__ = [
     "utility_batch_np",
     "utility_floor",
     "utility_many_nb",
+    "utility_scratch",
     "value_to_go",
 ]

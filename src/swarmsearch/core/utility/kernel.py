@@ -63,6 +63,20 @@ def swath_cells(x, y, ux, uy, cell, nx, ny, r, half_swath, buf):
 
 
 @njit(cache=True)
+def utility_scratch(ctx, h_len=-1):
+    """The zeroed scratch :func:`utility_many_nb` needs (its ``vis``) for plans of ``h_len``
+    steps (default ``ctx.horizon``): per cell the looks of the plan being scored, then per cell
+    the other UAVs' planned steps as bits, then room for the plan's cells and the others'."""
+    h = ctx.horizon if h_len < 0 else h_len
+    ncell = ctx.nx * ctx.ny
+    return np.zeros(2 * ncell + h * (max(1, ctx.foot_size) + 1) + ctx.n_uavs * h, dtype=np.int64)
+
+
+# Compiled without NRT (``_nrt=False``: no reference counting): a call that passes the Context
+# (24 arrays) costs ~80 cycles instead of ~2 000 for their reference counts, which was a
+# third of a swarm decision (measured, docs/performance.md).  Such a kernel must not allocate
+# and must not keep an array beyond the call; its callers own every array it touches.
+@njit(cache=True, _nrt=False)
 def utility_many_nb(ctx, i, pos, hid, acts, occ, opos, oon, vis, buf, out_j, out_t):
     """Utility J_i (eq 21) of P plans of UAV i into out_j [P]; terms J_p, E_c, C_c, W_c into
     out_t [P, 4].
@@ -71,7 +85,7 @@ def utility_many_nb(ctx, i, pos, hid, acts, occ, opos, oon, vis, buf, out_j, out
         pos: [P, H, 2] planned positions.  hid: [P, H] heading indices.  acts: [P, H] actions.
         occ: [ncell] how many (UAV, step) entries of the other UAVs' plans fall in each cell.
         opos: [N, H, 2] the other UAVs' planned positions; oon: [N] which of them count.
-        vis: [ncell] zeros (scratch, left zero).  buf: [F] scratch.
+        vis: [2·ncell] zeros (scratch, left zero: :func:`utility_scratch`).  buf: [F] scratch.
     """
     n_p, h_len = acts.shape
     cell = ctx.cell
@@ -102,21 +116,31 @@ def utility_many_nb(ctx, i, pos, hid, acts, occ, opos, oon, vis, buf, out_j, out
     for j in range(oon.shape[0]):
         if oon[j]:
             n_oth += 1
-    # once per batch, what the other UAVs' plans imply for the time-aware overlap: the cell of
-    # each of their planned steps (-1 outside the area, or not counted)
+    # once per batch, what the other UAVs' plans imply for the time-aware overlap: for each cell
+    # the steps at which one of them is there, as bits (vis[ncell + c]; cleared at the end)
     w = ctx.ov_window
     timed = not declare and w >= 0
     n_o = opos.shape[0]
     o_len = opos.shape[1]
-    ocell = np.full((n_o if timed else 0, o_len), -1, dtype=np.int64)
+    if timed and o_len > 62:
+        raise ValueError("utility_many_nb: the time-aware overlap needs plans of <= 62 steps")
+    fs = buf.shape[0]
+    n_tmp = h_len * fs + h_len + n_o * o_len
+    if vis.shape[0] < 2 * ncell + n_tmp:
+        raise ValueError("utility_many_nb: vis too short for these plans (utility_scratch)")
+    tmp = vis[2 * ncell : 2 * ncell + n_tmp]
+    seen = tmp[: h_len * fs]  # the cells the plan being scored looked at, to clean vis
+    pcell = tmp[h_len * fs : h_len * fs + h_len]  # its cell at each step
+    ocl = tmp[h_len * fs + h_len :]  # the others' cells at each step (-1: off the area)
     if timed:
         for j in range(n_o):
-            if oon[j]:
-                for h2 in range(o_len):
-                    ocell[j, h2] = cell_at(opos[j, h2, 0], opos[j, h2, 1], cell, nx, ny)
-    fs = buf.shape[0]
-    seen = np.empty(h_len * fs, dtype=np.int64)  # the cells this plan looked at, to clean vis
-    pcell = np.empty(h_len, dtype=np.int64)  # the plan's cell at each step
+            for h2 in range(o_len):
+                oc = -1
+                if oon[j]:
+                    oc = cell_at(opos[j, h2, 0], opos[j, h2, 1], cell, nx, ny)
+                ocl[j * o_len + h2] = oc
+                if oc >= 0:
+                    vis[ncell + oc] |= np.int64(1) << h2
     for q in range(n_p):
         # J_p: eq 17's revenue of every sensed cell, discounted by earlier looks within the plan;
         # declare: the change in expected declarations (and first detections) this plan's looks
@@ -174,17 +198,9 @@ def utility_many_nb(ctx, i, pos, hid, acts, occ, opos, oon, vis, buf, out_j, out
                 c = pcell[h]
                 if c < 0 or not ovmask[c]:
                     continue
-                hit = False
                 lo = max(0, h - w)
                 hi = min(o_len, h + w + 1)
-                for j in range(n_o):
-                    for h2 in range(lo, hi):
-                        if ocell[j, h2] == c:
-                            hit = True
-                            break
-                    if hit:
-                        break
-                if hit:
+                if hi > lo and (vis[ncell + c] >> lo) & ((np.int64(1) << (hi - lo)) - 1) != 0:
                     nov += 1
         nsep = 0
         for j in range(opos.shape[0]):
@@ -223,6 +239,10 @@ def utility_many_nb(ctx, i, pos, hid, acts, occ, opos, oon, vis, buf, out_j, out
             out_j[q] = ctx.omega1 * jp - ctx.cost_scale * cost
         else:
             out_j[q] = ctx.omega1 * jp - ctx.omega2 * ec - ctx.omega3 * cc - ctx.omega4 * wc
+    if timed:  # leave the scratch clean
+        for e in range(n_o * o_len):
+            if ocl[e] >= 0:
+                vis[ncell + ocl[e]] = 0
 
 
 @njit(cache=True)
@@ -231,7 +251,7 @@ def utility_batch_nb(ctx, i, pos, hid, acts, occ, opos, oon):
     p = pos.shape[0]
     out = np.empty(p)
     terms = np.empty((p, 4))
-    vis = np.zeros(ctx.nx * ctx.ny, dtype=np.int64)
+    vis = utility_scratch(ctx, max(pos.shape[1], opos.shape[1]))
     buf = np.empty(max(1, ctx.foot_size), dtype=np.int64)
     utility_many_nb(ctx, i, pos, hid, acts, occ, opos, oon, vis, buf, out, terms)
     return out, terms
