@@ -215,3 +215,29 @@ def test_recursive_smoothing_equals_the_kernel_matrices(nx, ny, scale, kernel, s
         smooth_value(v, 0.5, scale, kernel), smooth_value_dense(v, 0.5, scale, kernel),
         rtol=1e-10, atol=1e-13,
     )  # fmt: skip
+
+
+def test_exact_inverse_only_for_powers_of_two():
+    from swarmsearch.core.utility import exact_inverse
+
+    assert exact_inverse(0.5) == 2.0 and exact_inverse(1.0) == 1.0 and exact_inverse(0.25) == 4.0
+    for cell in (0.4, 0.3, 3.0, 0.7, 1.5):
+        assert exact_inverse(cell) == 0.0
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    x=st.floats(-3.0, 30.0, allow_nan=False),
+    y=st.floats(-3.0, 30.0, allow_nan=False),
+    cell=st.sampled_from([0.5, 0.25, 1.0, 2.0, 0.4, 0.3, 0.7, 1.5]),
+)
+def test_cell_of_is_cell_at(x, y, cell):
+    """The multiplying cell lookup gives the dividing one's cell for every position, grid
+    steps that are powers of two (multiplied) and others (divided)."""
+    from swarmsearch.core.utility import cell_at, cell_of, exact_inverse
+
+    assert cell_of(x, y, cell, exact_inverse(cell), 40, 40) == cell_at(x, y, cell, 40, 40)
+    # on the cell edges too, where a rounded reciprocal would flip the floor
+    k = int(abs(x) / cell)
+    xe = k * cell
+    assert cell_of(xe, y, cell, exact_inverse(cell), 40, 40) == cell_at(xe, y, cell, 40, 40)

@@ -39,6 +39,7 @@ from ..core.paths import deepest_action, inside_box, inside_np, later_ok, later_
 from ..core.utility import (
     Context,
     cell_at,
+    cell_of,
     cells_np,
     utility_batch_np,
     utility_many_nb,
@@ -171,6 +172,7 @@ def construct_ants_nb(ctx, cfg, maps, tau, i, u, acts, pos, hid, cells, vis, wts
     sa = ctx.step_a[i]
     x0, x1, y0, y1 = ctx.x0, ctx.x1, ctx.y0, ctx.y1
     cell, nx, ny = ctx.cell, ctx.nx, ctx.ny
+    inv = ctx.cell_inv
     eta_b = maps.eta_b[i]
     lam_s = maps.lam_s[i]
     disc = maps.disc_eta
@@ -212,7 +214,7 @@ def construct_ants_nb(ctx, cfg, maps, tau, i, u, acts, pos, hid, cells, vis, wts
                     else:
                         ok = inside_box(cx, cy, x0, x1, y0, y1)
                     if ok:
-                        c = cell_at(cx, cy, cell, nx, ny)
+                        c = cell_of(cx, cy, cell, inv, nx, ny)
                         if c < 0:
                             wk = margin_w
                         else:
@@ -268,7 +270,7 @@ def construct_ants_nb(ctx, cfg, maps, tau, i, u, acts, pos, hid, cells, vis, wts
             pos[a, h, 0] = x
             pos[a, h, 1] = y
             hid[a, h] = hidx
-            c = cell_at(x, y, cell, nx, ny)
+            c = cell_of(x, y, cell, inv, nx, ny)
             cells[a, h] = c
             if c >= 0:
                 vis[c] += 1

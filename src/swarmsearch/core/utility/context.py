@@ -32,6 +32,7 @@ class Context(NamedTuple):
     nx: int
     ny: int
     cell: float
+    cell_inv: float  # 1 / cell when cell is a power of two (x·cell_inv == x / cell exactly), else 0
     x0: float
     x1: float
     y0: float
@@ -97,6 +98,12 @@ def heading_tables(
     half = max_turn / (n_actions - 1)
     ang = heading[:, None] + (np.arange(2 * joff + 1) - joff)[None, :] * half
     return np.cos(ang), np.sin(ang), joff
+
+
+def exact_inverse(cell: float) -> float:
+    """1 / cell when cell is a power of two, so that x · (1 / cell) is x / cell exactly for every
+    x (a power of two scales without rounding); else 0 (the kernels then divide)."""
+    return 1.0 / cell if cell > 0.0 and math.frexp(cell)[0] == 0.5 else 0.0
 
 
 def evenly_spaced(v: np.ndarray) -> bool:
@@ -264,6 +271,7 @@ def build_context(
         nx=nx,
         ny=ny,
         cell=float(model.cell_km),
+        cell_inv=exact_inverse(float(model.cell_km)),
         x0=float(x0),
         x1=float(x1),
         y0=float(y0),

@@ -24,6 +24,22 @@ def cell_at(x, y, cell, nx, ny):
 
 
 @njit(cache=True)
+def cell_of(x, y, cell, inv, nx, ny):
+    """:func:`cell_at` multiplying by ``inv`` = 1 / cell when that is exact (``Context.cell_inv``
+    > 0: cell a power of two, e.g. 0.5 km), else dividing: the same cell, without two
+    divisions."""
+    if inv > 0.0:
+        m = math.floor(x * inv)
+        n = math.floor(y * inv)
+    else:
+        m = math.floor(x / cell)
+        n = math.floor(y / cell)
+    if m < 0 or m >= nx or n < 0 or n >= ny:
+        return -1
+    return m * ny + n
+
+
+@njit(cache=True)
 def cell_index(ctx, x, y):
     """:func:`cell_at` with the grid of a context (for code outside the hot loops)."""
     return cell_at(x, y, ctx.cell, ctx.nx, ctx.ny)
@@ -89,6 +105,7 @@ def utility_many_nb(ctx, i, pos, hid, acts, occ, opos, oon, vis, buf, out_j, out
     """
     n_p, h_len = acts.shape
     cell = ctx.cell
+    inv = ctx.cell_inv
     nx = ctx.nx
     ny = ctx.ny
     val = ctx.val
@@ -137,7 +154,7 @@ def utility_many_nb(ctx, i, pos, hid, acts, occ, opos, oon, vis, buf, out_j, out
             for h2 in range(o_len):
                 oc = -1
                 if oon[j]:
-                    oc = cell_at(opos[j, h2, 0], opos[j, h2, 1], cell, nx, ny)
+                    oc = cell_of(opos[j, h2, 0], opos[j, h2, 1], cell, inv, nx, ny)
                 ocl[j * o_len + h2] = oc
                 if oc >= 0:
                     vis[ncell + oc] |= np.int64(1) << h2
@@ -150,7 +167,7 @@ def utility_many_nb(ctx, i, pos, hid, acts, occ, opos, oon, vis, buf, out_j, out
         for h in range(h_len):
             x = pos[q, h, 0]
             y = pos[q, h, 1]
-            pc = cell_at(x, y, cell, nx, ny)
+            pc = cell_of(x, y, cell, inv, nx, ny)
             pcell[h] = pc
             if swath:
                 nf = swath_cells(x, y, cos_r[hid[q, h]], sin_r[hid[q, h]], cell, nx, ny, r, hs, buf)
