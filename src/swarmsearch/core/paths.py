@@ -21,7 +21,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .utility import Context
+from .utility import Context, njit_norc
 
 
 # Helpers take scalars only (numba reference-counts array arguments at every call).
@@ -76,7 +76,7 @@ def deepest_action(x, y, sa, hidx, hu, cos_r, sin_r, x0, x1, y0, y1):
     return chosen
 
 
-@njit(cache=True, _nrt=False)  # allocates nothing: no reference counts (utility.kernel)
+@njit_norc  # allocates nothing: no reference counts
 def decode_many_nb(ctx, i, acts_in, acts_out, pos, hid):
     """Fly P plans [P, H] of UAV i out, repairing as needed, into acts_out, pos [P, H, 2], hid.
 

@@ -41,6 +41,7 @@ from ..core.utility import (
     cell_at,
     cell_of,
     cells_np,
+    njit_norc,
     utility_batch_np,
     utility_many_nb,
     utility_scratch,
@@ -149,7 +150,7 @@ next_rho_nb = njit(cache=True)(next_rho)
 
 
 # --------------------------------------------------------------------------- compiled kernel
-@njit(cache=True, _nrt=False)  # allocates nothing: no reference counts
+@njit_norc  # allocates nothing: no reference counts
 def construct_ants_nb(ctx, cfg, maps, tau, i, u, acts, pos, hid, cells, vis, wts, wcache, stamp,
                       token):
     """The M ants of colony i build their plans with the uniforms u [M, H] (roulette, eq 23);
@@ -280,7 +281,7 @@ def construct_ants_nb(ctx, cfg, maps, tau, i, u, acts, pos, hid, cells, vis, wts
                 vis[c] = 0
 
 
-@njit(cache=True, _nrt=False)  # allocates nothing: no reference counts
+@njit_norc  # allocates nothing: no reference counts
 def update_pheromone_nb(ctx, cfg, maps, tau, i, ant_cells, ant_j, rho, j_best, inc_cells):
     """Eq 25-30 for colony i after its ants (cells -1 mark margin positions); ``j_best`` is
     the colony's incumbent utility (the deposit's unit with ``scale_deposit``) and

@@ -19,6 +19,7 @@ from ..core.utility import (
     cell_at,
     cells_np,
     footprints_np,
+    njit_norc,
     swath_cells,
     utility_batch_np,
     utility_many_nb,
@@ -36,7 +37,7 @@ def occ_update_nb(ctx, occ, pos, hid, i, sign):
     occ_add_nb(ctx, occ, pos, hid, i, sign, np.empty(max(1, ctx.foot_size), dtype=np.int64))
 
 
-@njit(cache=True, _nrt=False)
+@njit_norc  # allocates nothing: no reference counts
 def occ_add_nb(ctx, occ, pos, hid, i, sign, buf):
     """:func:`occ_update_nb` with a footprint scratch ``buf`` [F]: it allocates nothing, so it
     is compiled without reference counting (see :data:`swarmsearch.core.utility.kernel`)."""
@@ -119,7 +120,7 @@ def is_stale(changed, scored, i):
     return False
 
 
-@njit(cache=True, _nrt=False)
+@njit_norc  # allocates nothing: no reference counts
 def rescore_nb(ctx, i, acts, pos, hid, occ, oon, vis, buf, one_j, one_t):
     """Take UAV i's incumbent out of ``occ`` and score it against the others ``oon`` [N] (the
     caller re-adds it)."""

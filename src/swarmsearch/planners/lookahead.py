@@ -64,6 +64,7 @@ from ..core.utility import (
     cell_at,
     declare_table_nb,
     explained_cells,
+    njit_norc,
     region_weights,
     smooth_l1_nb,
     smooth_value,
@@ -141,7 +142,7 @@ class LookaheadParams(PlannerParams):
 
 
 # --------------------------------------------------------------------------- compiled kernels
-@njit(cache=True, _nrt=False)  # allocates nothing: no reference counts (utility.kernel)
+@njit_norc  # allocates nothing: no reference counts
 def looks_at_nb(ctx, i, x, y, nh, buf):
     """Cells UAV i senses at (x, y) with heading index nh into ``buf``; returns how many."""
     if ctx.foot_kind == FOOT_SWATH:
@@ -159,7 +160,7 @@ def looks_at_nb(ctx, i, x, y, nh, buf):
 SLOTS = 4  # others' looks remembered per cell and class: (1 - pd)^4 of a later one is ~1e-4
 
 
-@njit(cache=True, _nrt=False)  # allocates nothing: no reference counts (utility.kernel)
+@njit_norc  # allocates nothing: no reference counts
 def add_looks_nb(ctx, occ_n, occ_t, i, cells, times, n_cells, sign):
     """Add (sign +1) or remove (-1) UAV i's looks ``cells[:n_cells]`` (made at steps ``times``)
     to the others' record: per class and cell the number of looks and the steps of the first
@@ -192,7 +193,7 @@ def add_looks_nb(ctx, occ_n, occ_t, i, cells, times, n_cells, sign):
 NEVER = 1 << 30
 
 
-@njit(cache=True, _nrt=False)  # allocates nothing: no reference counts (utility.kernel)
+@njit_norc  # allocates nothing: no reference counts
 def looks_before_nb(occ_t, k, c, n_self, t):
     """Looks of class k at cell c before a look at step t: the plan's own earlier ``n_self`` and
     the other UAVs' recorded looks at steps <= t (``occ_t`` slots are sorted)."""
@@ -205,7 +206,7 @@ def looks_before_nb(occ_t, k, c, n_self, t):
     return n
 
 
-@njit(cache=True, _nrt=False)  # allocates nothing: no reference counts (utility.kernel)
+@njit_norc  # allocates nothing: no reference counts
 def look_gain_nb(ctx, i, val, dpow, occ_t, c, n_self, t):
     """Value of UAV i's look at cell c at step t: sum over carried classes of
     p·pd·(1 - pd)^(looks before it), the chance it is the first to detect a target there; the
@@ -218,7 +219,7 @@ def look_gain_nb(ctx, i, val, dpow, occ_t, c, n_self, t):
     return g
 
 
-@njit(cache=True, _nrt=False)  # allocates nothing: no reference counts (utility.kernel)
+@njit_norc  # allocates nothing: no reference counts
 def decl_gain_nb(ctx, i, dtab, occ_t, c, n_self, t):
     """The declarations UAV i's look at cell c at step t adds: sum over carried classes of
     ``dtab[k, c, n]`` (:func:`declare_marginals`) with n the looks before it, counted as in
@@ -231,7 +232,7 @@ def decl_gain_nb(ctx, i, dtab, occ_t, c, n_self, t):
     return g
 
 
-@njit(cache=True, _nrt=False)  # allocates nothing: no reference counts (utility.kernel)
+@njit_norc  # allocates nothing: no reference counts
 def own_tail_nb(cells, gains, n, ce, ny, ktab):
     """The part of the tail map at cell ``ce`` that the plan's own looks have taken:
     sum over its looks e of gains[e]·exp(-L1(ce, c_e) / L) (``ktab`` [d] = exp(-d·cell / L))."""

@@ -16,10 +16,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 from ..core.paths import to_action_nb, to_action_np
-from ..core.utility import Context
+from ..core.utility import Context, njit_norc
 
 
 def auto_size(budget: int, n_uavs: int, lo: int = 10, hi: int = 1000) -> int:
@@ -85,7 +84,7 @@ def with_stays(ctx: Context, u: np.ndarray, rng: np.random.Generator) -> np.ndar
     return u
 
 
-@njit(cache=True, _nrt=False)  # allocates nothing: no reference counts (utility.kernel)
+@njit_norc  # allocates nothing: no reference counts
 def motion_actions_nb(ctx, i, x, out):
     """Requested actions out [P, H] of the motion vectors x [P, 2H] of UAV i (see the module
     docstring); the heading is tracked along the requested turns, before any repair."""

@@ -4,11 +4,24 @@ and footprint helpers the planners' kernels share (:func:`cell_at`, :func:`swath
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from numba import njit
 
 from .context import FOOT_SWATH, OBJ_DECLARE, THREAT_HINGE
+
+NO_REFCOUNT: dict[str, Any] = {"_nrt": False}
+"""numba's option for a kernel compiled without NRT, i.e. without reference counting (see
+:func:`njit_norc`)."""
+
+
+def njit_norc(fn: Any) -> Any:
+    """``njit(cache=True)`` without reference counting, for a kernel that allocates nothing and
+    keeps no array beyond the call (its callers own every array it touches).  A call that passes
+    the Context (24 arrays) then costs ~80 cycles instead of ~2 000 for their reference counts,
+    which was a third of a swarm decision (measured, docs/performance.md)."""
+    return njit(cache=True, **NO_REFCOUNT)(fn)
 
 
 # Inner helpers take scalars only: numba reference-counts every array argument of a call, which
@@ -88,11 +101,7 @@ def utility_scratch(ctx, h_len=-1):
     return np.zeros(2 * ncell + h * (max(1, ctx.foot_size) + 1) + ctx.n_uavs * h, dtype=np.int64)
 
 
-# Compiled without NRT (``_nrt=False``: no reference counting): a call that passes the Context
-# (24 arrays) costs ~80 cycles instead of ~2 000 for their reference counts, which was a
-# third of a swarm decision (measured, docs/performance.md).  Such a kernel must not allocate
-# and must not keep an array beyond the call; its callers own every array it touches.
-@njit(cache=True, _nrt=False)
+@njit_norc  # no reference counts: it allocates nothing
 def utility_many_nb(ctx, i, pos, hid, acts, occ, opos, oon, vis, buf, out_j, out_t):
     """Utility J_i (eq 21) of P plans of UAV i into out_j [P]; terms J_p, E_c, C_c, W_c into
     out_t [P, 4].
