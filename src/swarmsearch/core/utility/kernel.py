@@ -4,11 +4,24 @@ and footprint helpers the planners' kernels share (:func:`cell_at`, :func:`swath
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from numba import njit
 
 from .context import FOOT_SWATH, OBJ_DECLARE, THREAT_HINGE
+
+NO_REFCOUNT: dict[str, Any] = {"_nrt": False}
+"""numba's option for a kernel compiled without NRT, i.e. without reference counting (see
+:func:`njit_norc`)."""
+
+
+def njit_norc(fn: Any) -> Any:
+    """``njit(cache=True)`` without reference counting, for a kernel that allocates nothing and
+    keeps no array beyond the call (its callers own every array it touches).  A call that passes
+    the Context (24 arrays) then costs ~80 cycles instead of ~2 000 for their reference counts,
+    which was a third of a swarm decision (measured, docs/performance.md)."""
+    return njit(cache=True, **NO_REFCOUNT)(fn)
 
 
 # Inner helpers take scalars only: numba reference-counts every array argument of a call, which
@@ -18,6 +31,22 @@ def cell_at(x, y, cell, nx, ny):
     """Flat cell index of a position, -1 outside the search area (the turning margin)."""
     m = math.floor(x / cell)
     n = math.floor(y / cell)
+    if m < 0 or m >= nx or n < 0 or n >= ny:
+        return -1
+    return m * ny + n
+
+
+@njit(cache=True)
+def cell_of(x, y, cell, inv, nx, ny):
+    """:func:`cell_at` multiplying by ``inv`` = 1 / cell when that is exact (``Context.cell_inv``
+    > 0: cell a power of two, e.g. 0.5 km), else dividing: the same cell, without two
+    divisions."""
+    if inv > 0.0:
+        m = math.floor(x * inv)
+        n = math.floor(y * inv)
+    else:
+        m = math.floor(x / cell)
+        n = math.floor(y / cell)
     if m < 0 or m >= nx or n < 0 or n >= ny:
         return -1
     return m * ny + n
@@ -63,6 +92,16 @@ def swath_cells(x, y, ux, uy, cell, nx, ny, r, half_swath, buf):
 
 
 @njit(cache=True)
+def utility_scratch(ctx, h_len=-1):
+    """The zeroed scratch :func:`utility_many_nb` needs (its ``vis``) for plans of ``h_len``
+    steps (default ``ctx.horizon``): per cell the looks of the plan being scored, then per cell
+    the other UAVs' planned steps as bits, then room for the plan's cells and the others'."""
+    h = ctx.horizon if h_len < 0 else h_len
+    ncell = ctx.nx * ctx.ny
+    return np.zeros(2 * ncell + h * (max(1, ctx.foot_size) + 1) + ctx.n_uavs * h, dtype=np.int64)
+
+
+@njit_norc  # no reference counts: it allocates nothing
 def utility_many_nb(ctx, i, pos, hid, acts, occ, opos, oon, vis, buf, out_j, out_t):
     """Utility J_i (eq 21) of P plans of UAV i into out_j [P]; terms J_p, E_c, C_c, W_c into
     out_t [P, 4].
@@ -71,10 +110,11 @@ def utility_many_nb(ctx, i, pos, hid, acts, occ, opos, oon, vis, buf, out_j, out
         pos: [P, H, 2] planned positions.  hid: [P, H] heading indices.  acts: [P, H] actions.
         occ: [ncell] how many (UAV, step) entries of the other UAVs' plans fall in each cell.
         opos: [N, H, 2] the other UAVs' planned positions; oon: [N] which of them count.
-        vis: [ncell] zeros (scratch, left zero).  buf: [F] scratch.
+        vis: [2·ncell] zeros (scratch, left zero: :func:`utility_scratch`).  buf: [F] scratch.
     """
     n_p, h_len = acts.shape
     cell = ctx.cell
+    inv = ctx.cell_inv
     nx = ctx.nx
     ny = ctx.ny
     val = ctx.val
@@ -102,24 +142,53 @@ def utility_many_nb(ctx, i, pos, hid, acts, occ, opos, oon, vis, buf, out_j, out
     for j in range(oon.shape[0]):
         if oon[j]:
             n_oth += 1
+    # once per batch, what the other UAVs' plans imply for the time-aware overlap: for each cell
+    # the steps at which one of them is there, as bits (vis[ncell + c]; cleared at the end)
+    w = ctx.ov_window
+    timed = not declare and w >= 0
+    n_o = opos.shape[0]
+    o_len = opos.shape[1]
+    if timed and o_len > 62:
+        raise ValueError("utility_many_nb: the time-aware overlap needs plans of <= 62 steps")
+    fs = buf.shape[0]
+    n_tmp = h_len * fs + h_len + n_o * o_len
+    if vis.shape[0] < 2 * ncell + n_tmp:
+        raise ValueError("utility_many_nb: vis too short for these plans (utility_scratch)")
+    tmp = vis[2 * ncell : 2 * ncell + n_tmp]
+    seen = tmp[: h_len * fs]  # the cells the plan being scored looked at, to clean vis
+    pcell = tmp[h_len * fs : h_len * fs + h_len]  # its cell at each step
+    ocl = tmp[h_len * fs + h_len :]  # the others' cells at each step (-1: off the area)
+    if timed:
+        for j in range(n_o):
+            for h2 in range(o_len):
+                oc = -1
+                if oon[j]:
+                    oc = cell_of(opos[j, h2, 0], opos[j, h2, 1], cell, inv, nx, ny)
+                ocl[j * o_len + h2] = oc
+                if oc >= 0:
+                    vis[ncell + oc] |= np.int64(1) << h2
     for q in range(n_p):
         # J_p: eq 17's revenue of every sensed cell, discounted by earlier looks within the plan;
         # declare: the change in expected declarations (and first detections) this plan's looks
         # make on top of the other UAVs' planned looks at the same cells
         rev = 0.0
+        n_seen = 0
         for h in range(h_len):
             x = pos[q, h, 0]
             y = pos[q, h, 1]
+            pc = cell_of(x, y, cell, inv, nx, ny)
+            pcell[h] = pc
             if swath:
                 nf = swath_cells(x, y, cos_r[hid[q, h]], sin_r[hid[q, h]], cell, nx, ny, r, hs, buf)
             else:
-                c = cell_at(x, y, cell, nx, ny)
                 nf = 0
-                if c >= 0:
-                    buf[0] = c
+                if pc >= 0:
+                    buf[0] = pc
                     nf = 1
             for f in range(nf):
                 c = buf[f]
+                seen[n_seen] = c
+                n_seen += 1
                 nlook = vis[c]
                 for k in range(ncls):
                     if carr[k]:
@@ -129,17 +198,8 @@ def utility_many_nb(ctx, i, pos, hid, acts, occ, opos, oon, vis, buf, out_j, out
                         else:
                             rev += val[k, c] * disc[k, nlook]
                 vis[c] = nlook + 1
-        for h in range(h_len):  # leave the scratch clean for the next plan
-            x = pos[q, h, 0]
-            y = pos[q, h, 1]
-            if swath:
-                nf = swath_cells(x, y, cos_r[hid[q, h]], sin_r[hid[q, h]], cell, nx, ny, r, hs, buf)
-                for f in range(nf):
-                    vis[buf[f]] = 0
-            else:
-                c = cell_at(x, y, cell, nx, ny)
-                if c >= 0:
-                    vis[c] = 0
+        for e in range(n_seen):  # leave the scratch clean for the next plan
+            vis[seen[e]] = 0
         tail = phi[clamped_at(pos[q, h_len - 1, 0], pos[q, h_len - 1, 1], cell, nx, ny)]
         if declare:
             jp = rev + tail
@@ -154,28 +214,19 @@ def utility_many_nb(ctx, i, pos, hid, acts, occ, opos, oon, vis, buf, out_j, out
             ec += ctx.turn_share * turn / (h_len * ctx.max_turn)
         # C_c, eq 19: cells the others also plan to visit; separation / comm range (eq 15)
         nov = 0
-        if not declare and ctx.ov_window < 0:  # declare: coordination is in J_p
+        if not declare and w < 0:  # declare: coordination is in J_p
             for h in range(h_len):
-                c = cell_at(pos[q, h, 0], pos[q, h, 1], cell, nx, ny)
+                c = pcell[h]
                 if c >= 0 and ovmask[c] and occ[c] > 0:
                     nov += 1
-        elif not declare:
-            w = ctx.ov_window
+        elif timed:
             for h in range(h_len):
-                c = cell_at(pos[q, h, 0], pos[q, h, 1], cell, nx, ny)
+                c = pcell[h]
                 if c < 0 or not ovmask[c]:
                     continue
-                hit = False
-                for j in range(opos.shape[0]):
-                    if not oon[j]:
-                        continue
-                    for h2 in range(max(0, h - w), min(opos.shape[1], h + w + 1)):
-                        if cell_at(opos[j, h2, 0], opos[j, h2, 1], cell, nx, ny) == c:
-                            hit = True
-                            break
-                    if hit:
-                        break
-                if hit:
+                lo = max(0, h - w)
+                hi = min(o_len, h + w + 1)
+                if hi > lo and (vis[ncell + c] >> lo) & ((np.int64(1) << (hi - lo)) - 1) != 0:
                     nov += 1
         nsep = 0
         for j in range(opos.shape[0]):
@@ -214,6 +265,10 @@ def utility_many_nb(ctx, i, pos, hid, acts, occ, opos, oon, vis, buf, out_j, out
             out_j[q] = ctx.omega1 * jp - ctx.cost_scale * cost
         else:
             out_j[q] = ctx.omega1 * jp - ctx.omega2 * ec - ctx.omega3 * cc - ctx.omega4 * wc
+    if timed:  # leave the scratch clean
+        for e in range(n_o * o_len):
+            if ocl[e] >= 0:
+                vis[ncell + ocl[e]] = 0
 
 
 @njit(cache=True)
@@ -222,7 +277,7 @@ def utility_batch_nb(ctx, i, pos, hid, acts, occ, opos, oon):
     p = pos.shape[0]
     out = np.empty(p)
     terms = np.empty((p, 4))
-    vis = np.zeros(ctx.nx * ctx.ny, dtype=np.int64)
+    vis = utility_scratch(ctx, max(pos.shape[1], opos.shape[1]))
     buf = np.empty(max(1, ctx.foot_size), dtype=np.int64)
     utility_many_nb(ctx, i, pos, hid, acts, occ, opos, oon, vis, buf, out, terms)
     return out, terms
