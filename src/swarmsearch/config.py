@@ -482,6 +482,71 @@ class ThreatSpec(_Frozen):
         return v
 
 
+# --------------------------------------------------------------------------- communication
+RANGE_WORDS = ("inf", "none")
+"""``comms.range_km`` in words: ``"inf"`` links every pair, ``"none"`` links no pair."""
+
+
+class CommsSpec(_Frozen):
+    """Who knows what (docs/model.md, "Communication"): one shared map (``shared``, the paper's
+    reading and the default) or a map per UAV (``own``) fused over links of limited range.
+
+    Under ``shared`` the other fields are ignored (a sensitivity level may set them)."""
+
+    belief: Literal["shared", "own"] = "shared"
+    """``shared``: one map that every UAV's readings update at once.  ``own``: each UAV keeps
+    its own map (both layers, its own contacts, rules and search mask), fused with its
+    neighbours' by ``fusion``."""
+    range_km: (Annotated[float, finite(gt=0.0, le=MAX_KM, unit="km")]
+               | Literal["inf", "none"] | None) = None
+    """A link exists between two live UAVs closer than this (strictly).  Unset: the fleet's
+    ``comm_range_km`` (eq 14's d); ``"inf"``: every pair is linked; ``"none"``: no pair is (each
+    UAV searches alone)."""
+    relay: bool = False
+    """``readings`` only: messages pass over several hops within one exchange (a UAV hears
+    everything its connected component of the link graph knows); off, a UAV hears only what its
+    direct neighbours knew before the exchange."""
+    fusion: Literal["readings", "consensus"] = "readings"
+    """``readings`` (exact): a UAV sends each neighbour the readings it has not yet heard (step,
+    cell, class, value), applied with the same Bayes update, so a fleet in full contact holds
+    the shared map bit for bit.  ``consensus``: one round of log-odds averaging with Metropolis
+    weights per exchange (each UAV's own readings only; approximate, a map per message)."""
+    loss: Prob = 0.0
+    """The chance that a message (one sender, one receiver, one exchange) is dropped, drawn from
+    the episode's own ``comms`` stream."""
+    period: Annotated[int, Field(ge=1, le=100_000)] = 1
+    """Steps between exchanges: exchanges happen after steps period, 2·period, ..."""
+
+    @field_validator("range_km", mode="before")
+    @classmethod
+    def _range_words(cls, v: Any) -> Any:
+        if isinstance(v, str):
+            w = v.strip().lower()
+            if w in RANGE_WORDS:
+                return w
+            raise ValueError('must be a number of km > 0, "inf" or "none"')
+        return v
+
+    @model_validator(mode="after")
+    def _relay_needs_readings(self) -> CommsSpec:
+        if self.relay and self.fusion != "readings":
+            raise ValueError(
+                "relay = true applies to fusion = 'readings' only (consensus averages with the "
+                "direct neighbours, one round per exchange); drop relay or use readings"
+            )
+        return self
+
+    def link_range_km(self, fleet_range_km: float) -> float:
+        """The link range in km: inf for ``"inf"``, 0 for ``"none"``, the fleet's d if unset."""
+        if self.range_km is None:
+            return float(fleet_range_km)
+        if self.range_km == "inf":
+            return math.inf
+        if self.range_km == "none":
+            return 0.0
+        return float(self.range_km)
+
+
 # --------------------------------------------------------------------------- planning
 class UtilitySpec(_Frozen):
     """The multi-objective utility J = w1·J_p - w2·E_c - w3·C_c - w4·W_c (eq 17-21, Remark 1).
@@ -614,6 +679,9 @@ class Scenario(_Frozen):
     tpm: TPMSpec = TPMSpec()
     association: AssociationSpec = AssociationSpec()
     threats: ThreatSpec = ThreatSpec()
+    comms: CommsSpec | None = None
+    """``[comms]``: unset is ``belief = "shared"`` (the file, its digest and its episodes as
+    before the table existed)."""
     planning: PlanningSpec = PlanningSpec()
     planners: dict[str, dict[str, Any]] = Field(default_factory=dict)
     """Per-planner parameter tables, validated by each planner's own schema."""
@@ -661,6 +729,11 @@ class Scenario(_Frozen):
         world = {k: d[k] for k in ("area", "formations", "prior", "sensors")}
         blob = json.dumps(world, sort_keys=True, separators=(",", ":"))
         return int.from_bytes(hashlib.sha256(blob.encode()).digest()[:4], "little")
+
+    @property
+    def own_beliefs(self) -> bool:
+        """Each UAV keeps its own map (``[comms] belief = "own"``)."""
+        return self.comms is not None and self.comms.belief == "own"
 
     def with_updates(self, **changes: Any) -> Scenario:
         """A validated copy with dotted-path changes, e.g. ``{"association.enabled": False}``

@@ -33,6 +33,9 @@ TRACE_KEYS = (
     "action",
     "regions",
 )
+OWN_TRACE_KEYS = ("tpm_uav", "heard", "links", "messages", "bytes")
+"""Under own beliefs (``[comms] belief = "own"``): every UAV's map, what it has heard, the
+delivered messages and what each UAV sent (docs/cli.md, trace.npz)."""
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:
@@ -63,6 +66,11 @@ def trace_arrays(res: EpisodeResult) -> dict[str, Any]:
         raise ValueError("the episode was run with record=False: no flight recorder")
     m = sim.model
     out: dict[str, Any] = {k: sim.rec[k] for k in TRACE_KEYS}
+    if sim.own is not None:
+        out.update({k: sim.rec[k] for k in OWN_TRACE_KEYS})
+        out["uav_first_found_step"] = sim.own.uav_first_found.copy()
+        out["disagreement"] = sim.own.disagreement.copy()
+        out["staleness"] = sim.own.staleness.copy()
     out["target_class"] = sim.targets.cls.copy()
     out["cell_km"] = np.float64(m.cell_km)
     out["dt_s"] = np.float64(m.dt_s)

@@ -18,6 +18,7 @@ PURPOSES: dict[str, int] = {
     "sensor": 3,
     "threat": 4,
     "planner": 5,
+    "comms": 6,
 }
 
 

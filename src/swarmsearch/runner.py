@@ -6,6 +6,7 @@ the CLI, sweeps and the RL adapter all call :func:`run_episode` or step a Simula
 
 from __future__ import annotations
 
+import copy
 import time
 from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
@@ -173,10 +174,28 @@ def run_episode(
     paths: list[np.ndarray | None] = []
     score = np.full(n, np.nan)
     score_empty = np.full(n, np.nan)
+    fleet = own_planners(sim, pl)
+    dec: Decision
     for t in range(n):
+        if fleet:
+            dec = decide_own(sim, fleet, t)
+            plan_ms[t], compile_ms[t] = dec.plan_ms, dec.extras["compile_ms"]
+            evals[t] = dec.evaluations
+            if dec.utility is not None:
+                util[t] = dec.utility
+            if dec.convergence is not None:
+                conv.append(np.asarray(dec.convergence, dtype=float))
+            if record:
+                paths.append(dec.paths)
+            sim.step(dec.actions)
+            score[t], score_empty[t] = belief_log_score(sim.tpm, sim.targets_cells(),
+                                                        sim.targets.cls)
+            if on_step is not None:
+                on_step(t + 1)
+            continue
         obs = sim.observe(with_truth=pl.needs_truth)
         with kernel_time() as kt:
-            dec: Decision = pl.plan(obs)
+            dec = pl.plan(obs)
         plan_ms[t] = dec.plan_ms
         compile_ms[t] = min(kt.ms, dec.plan_ms)
         evals[t] = dec.evaluations
@@ -193,6 +212,56 @@ def run_episode(
             on_step(t + 1)
     return EpisodeResult(sim, pl.name, plan_ms, evals, util, conv, paths, log_score=score,
                          log_score_empty=score_empty, compile_ms=compile_ms)
+
+
+def own_planners(sim: Simulator, planner: Planner) -> list[Planner]:
+    """Under own beliefs (``[comms] belief = "own"``) one copy of the planner per UAV, each in
+    the state of ``planner`` (the same parameters and the same random stream): a UAV plans the
+    fleet on its own map and flies its own part, so UAVs that believe the same plan the same
+    (docs/model.md, "Communication").  Empty under the shared belief."""
+    if sim.own is None:
+        return []
+    return [planner] + [copy.deepcopy(planner) for _ in range(sim.model.n_uavs - 1)]
+
+
+def decide_own(sim: Simulator, fleet: list[Planner], t: int) -> Decision:
+    """Each live UAV's planner on that UAV's observation (its own map, the others as it last
+    heard them, :meth:`Simulator.observe`); the fleet's actions are each UAV's own, and so are
+    the paths (each UAV's plan for itself), which its next messages carry.
+
+    ``plan_ms`` and ``compile_ms`` (in ``extras``) sum over the UAVs (the fleet's computing per
+    step), ``evaluations`` is the most any UAV spent, ``utility`` and ``convergence`` those of the
+    first live UAV."""
+    n = sim.model.n_uavs
+    acts = np.zeros(n, dtype=np.int64)
+    own_paths: list[np.ndarray | None] = [None] * n
+    ms = comp = 0.0
+    evals = 0
+    util: float | None = None
+    conv = None
+    first = True
+    for u in range(n):
+        if not sim.uav_alive[u]:
+            continue
+        pl = fleet[u]
+        obs = sim.observe(with_truth=pl.needs_truth, uav=u)
+        with kernel_time() as kt:
+            dec = pl.plan(obs)
+        acts[u] = dec.actions[u]
+        ms += dec.plan_ms
+        comp += min(kt.ms, dec.plan_ms)
+        evals = max(evals, int(dec.evaluations))
+        if first:
+            util, conv, first = dec.utility, dec.convergence, False
+        if dec.paths is not None:
+            own_paths[u] = np.asarray(dec.paths[u], dtype=float).copy()
+    assert sim.own is not None
+    sim.own.note_plans(t, own_paths)
+    stacked = None
+    if all(p is not None for p in own_paths):
+        stacked = np.stack([p for p in own_paths if p is not None])
+    return Decision(acts, paths=stacked, convergence=conv, evaluations=evals, utility=util,
+                    plan_ms=ms, extras={"compile_ms": comp})
 
 
 def episode_summary(res: EpisodeResult) -> dict[str, Any]:
@@ -248,6 +317,7 @@ def episode_summary(res: EpisodeResult) -> dict[str, Any]:
         "prediction": sc.tpm.prediction,
         "update": sc.tpm.update,
         "rules": bool(sc.association.enabled),
+        "comms": sim.own.summary(sim.steps) if sim.own is not None else {"belief": "shared"},
         "params": sc.to_dict(),
         "version": __version__,
     }

@@ -17,6 +17,7 @@ from .. import rng as rngmod
 from ..config import CLASSES, Scenario
 from . import kinematics as kin
 from . import step_nb as nb
+from .comms import OwnBeliefs
 from .model import SearchModel
 from .rules import Contact, apply_rule, merge_codes, rule_regions, select_rules
 from .sensing import bayes_update_sparse, draw_readings, footprints, likelihood_powers
@@ -173,6 +174,9 @@ class Simulator:
             self._alloc_kernel()
         if record:
             self._alloc_recorder()
+        self.own: OwnBeliefs | None = OwnBeliefs(self) if scenario.own_beliefs else None
+        """``[comms] belief = "own"``: every UAV's map and what it heard (:mod:`.comms`);
+        ``tpm``, ``search_mask`` and ``regions`` then show UAV 0's."""
 
     def _alloc_kernel(self) -> None:
         """The compiled step's packed parameters and scratch arrays."""
@@ -291,8 +295,11 @@ class Simulator:
             self._feasible_at = self.t
         return self._feasible
 
-    def observe(self, with_truth: bool = False) -> Observation:
-        """The read-only picture a planner plans from."""
+    def observe(self, with_truth: bool = False, uav: int | None = None) -> Observation:
+        """The read-only picture a planner plans from; under own beliefs UAV ``uav``'s (its
+        map, and the others as it last heard them; UAV 0's when None)."""
+        if self.own is not None:
+            return self.own.observe(self, 0 if uav is None else int(uav), with_truth)
         truth = None
         if with_truth:
             truth = Truth(
@@ -327,6 +334,8 @@ class Simulator:
         """
         if self.done:
             raise RuntimeError("episode is over")
+        if self.own is not None:
+            return self.own.step(self, actions)
         if self.backend == "numba":
             return self._step_numba(actions)
         return self._step_numpy(actions)

@@ -33,6 +33,16 @@ TIMING_COLUMNS: tuple[str, ...] = ("plan_ms_mean", "plan_ms_median", "plan_ms_ma
 """Wall-clock columns of the episodes table: machine- and load-dependent, so they are excluded
 when stores are compared for identity (:meth:`Store.read_episodes` with ``timing=False``)."""
 
+COMMS_COLUMNS: tuple[str, ...] = (
+    "messages_per_uav_step", "bytes_per_uav_step", "disagreement_mean", "staleness_mean",
+    "staleness_max", "uav_declarations", "merged_declarations",
+)
+"""Episode columns of own beliefs (``[comms] belief = "own"``, docs/model.md,
+"Communication"): messages and bytes sent per UAV per step, the maps' mean disagreement and the
+mean and largest staleness, every UAV's declarations and those merged as one fleet contact;
+NaN under the shared belief and in stores written before them.  The steps table's
+``disagreement`` and ``staleness`` are the per-step series."""
+
 STEPS_SCHEMA = pa.schema(
     [
         ("scenario", pa.string()),
@@ -46,6 +56,8 @@ STEPS_SCHEMA = pa.schema(
         ("evaluations", pa.int64()),
         ("log_score", pa.float64()),
         ("log_score_empty", pa.float64()),
+        ("disagreement", pa.float64()),
+        ("staleness", pa.float64()),
     ]
 )
 
@@ -85,6 +97,7 @@ EPISODES_SCHEMA = pa.schema(
         ("evaluations_max", pa.int64()),
         ("fitness_mean", pa.float64()),
         ("fitness_final", pa.float64()),
+        *[(c, pa.float64()) for c in COMMS_COLUMNS],
         *[(c, pa.float64()) for c in TIMING_COLUMNS],
     ]
 )
@@ -145,6 +158,23 @@ def _per_step(a: np.ndarray, n: int) -> list[float]:
     return out.tolist()
 
 
+def comms_columns(res: EpisodeResult) -> dict[str, float]:
+    """The :data:`COMMS_COLUMNS` of an episode (NaN under the shared belief)."""
+    own = res.sim.own
+    if own is None:
+        return {c: float("nan") for c in COMMS_COLUMNS}
+    s = own.summary(res.sim.steps)
+    return {
+        "messages_per_uav_step": float(s["messages_per_uav_step"]),
+        "bytes_per_uav_step": float(s["bytes_per_uav_step"]),
+        "disagreement_mean": float(s["disagreement_mean"]),
+        "staleness_mean": float(s["staleness_mean"]),
+        "staleness_max": float(s["staleness_max"]),
+        "uav_declarations": float(sum(s["declarations"])),
+        "merged_declarations": float(s["merged_declarations"]),
+    }
+
+
 def episode_rows(res: EpisodeResult, scenario: str) -> dict[str, dict[str, list[Any]]]:
     """The rows of one finished episode as columns, one mapping per table.
 
@@ -173,6 +203,10 @@ def episode_rows(res: EpisodeResult, scenario: str) -> dict[str, dict[str, list[
         "evaluations": np.asarray(res.evaluations, dtype=np.int64).tolist(),
         "log_score": _per_step(res.log_score, n),
         "log_score_empty": _per_step(res.log_score_empty, n),
+        "disagreement": (sim.own.disagreement[1:n + 1].tolist() if sim.own is not None
+                         else [float("nan")] * n),
+        "staleness": (sim.own.staleness[1:n + 1].tolist() if sim.own is not None
+                      else [float("nan")] * n),
     }
     util = np.asarray(res.utility, dtype=float)
     fin = util[np.isfinite(util)]
@@ -220,6 +254,7 @@ def episode_rows(res: EpisodeResult, scenario: str) -> dict[str, dict[str, list[
         "evaluations_max": int(np.max(res.evaluations)) if n else 0,
         "fitness_mean": float(fin.mean()) if fin.size else float("nan"),
         "fitness_final": float(fin[-1]) if fin.size else float("nan"),
+        **comms_columns(res),
         "plan_ms_mean": float(plan_ms.mean()) if n else 0.0,
         "plan_ms_median": float(np.median(plan_ms)) if n else 0.0,
         "plan_ms_max": float(plan_ms.max()) if n else 0.0,

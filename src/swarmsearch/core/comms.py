@@ -1,0 +1,760 @@
+"""A map per UAV, fused over links of limited range (``[comms] belief = "own"``; docs/model.md,
+"Communication").
+
+:class:`OwnBeliefs` holds what each UAV believes — its map (both layers and, under the
+``headings`` prediction, its heading shares), its search mask, rule regions and contacts — and
+what it has heard of the others: ``heard[u, v]`` is the last step of UAV v's that u knows
+(v's readings up to that step, v's pose and plan at that step).  A step under ``own`` beliefs:
+
+1. the fleet's physics, as in the shared step (moves, formations, footprints, readings, first
+   detections; the compiled path runs the shared kernel with its own map's declarations off);
+2. an exchange every ``period`` steps: the links (live pairs closer than the range), each
+   message dropped with chance ``loss`` (the episode's ``comms`` stream), then ``readings``
+   fusion raises ``heard`` (one hop, or to the fixpoint over the link graph with ``relay``);
+3. each UAV's map: the readings it heard late (of earlier steps) applied to its map as it
+   stands, step by step in step order; its prediction and hand-off; this step's readings of
+   every UAV it has heard this step, together (the shared step's update restricted to those
+   UAVs); its declarations on the cells those readings touched; its rules on its contacts;
+4. ``consensus`` fusion (instead of readings): one round of Metropolis-weighted log-odds
+   averaging over the links;
+5. the fleet's declarations (a declaration of the same cell at the same step by several UAVs
+   is one fleet contact), threats and separation, as in the shared step.
+
+A fleet in full contact (every pair linked at every step, no loss, period 1) hears every reading
+of a step in that step: every UAV's map is then the shared map bit for bit (tests/test_comms.py).
+
+The NumPy reference (``backend="numpy"``) and the compiled path (:mod:`.comms_nb`) give the
+same bits.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from .. import rng as rngmod
+from ..config import CLASSES
+from . import comms_nb as cnb
+from . import kinematics as kin
+from . import step_nb as nb
+from .rules import Contact, apply_rule, merge_codes, rule_regions, select_rules
+from .sensing import bayes_update_sparse, draw_readings, footprints
+from .state import Observation, Truth, readonly
+from .targets import move_targets, occupancy
+from .tpm import predict_diffusion, predict_headings, predict_paper
+
+if TYPE_CHECKING:
+    from .sim import Simulator, StepInfo
+
+READING_BYTES = 10
+"""A reading on the wire: step (4 bytes), cell (2 × 2), class (1), value (1)."""
+HEADER_BYTES = 24
+"""A message's fixed part: sender and step (8 bytes), pose x, y, heading as float32 (12), alive
+and flags (4); then 4 bytes per UAV of the knowledge vector and 8 bytes per planned position."""
+CELL_BYTES = 4
+"""``consensus``: one cell's log-odds on the wire (float32), per class."""
+LOGIT_EPS = 1e-12
+"""``consensus``: probabilities are clipped to [eps, 1 - eps] before the log-odds."""
+
+
+def link_matrix(xy: np.ndarray, alive: np.ndarray, range_km: float) -> np.ndarray:
+    """[N, N] bool: live pairs closer than ``range_km`` (strictly; squared distances, no root),
+    never a UAV with itself.  ``range_km`` inf links every live pair, 0 none."""
+    n = xy.shape[0]
+    if range_km <= 0.0:
+        return np.zeros((n, n), dtype=bool)
+    both = alive[:, None] & alive[None, :]
+    np.fill_diagonal(both, False)
+    if math.isinf(range_km):
+        return both
+    dx = xy[:, None, 0] - xy[None, :, 0]
+    dy = xy[:, None, 1] - xy[None, :, 1]
+    return both & (dx * dx + dy * dy < range_km * range_km)
+
+
+def flood(heard: np.ndarray, delivered: np.ndarray, relay: bool, cum_reads: np.ndarray,
+          plan_len: np.ndarray, n_classes: int, cells: int, consensus: bool = False
+          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One exchange: what every UAV knows after it, and what each one sent.
+
+    Args:
+        heard: [N, N] int, ``heard[u, w]`` the last step of w's that u knows.
+        delivered: [N, N] bool, the message u -> v arrives (a link, not dropped).
+        relay: flood to the fixpoint (at most N - 1 rounds), else one round on the knowledge
+            before the exchange.
+        cum_reads: [T + 1, N] cumulative readings per UAV: w's readings of steps (a, b] are
+            cum_reads[b, w] - cum_reads[a, w].
+        plan_len: [N] positions in each UAV's last plan (its header carries them).
+        consensus: the messages carry a map (C · cells log-odds) instead of readings.
+
+    Returns:
+        (heard after, messages sent [N], bytes sent [N]).  Every delivered link sends a message
+        in the first round (the beacon: pose, plan, knowledge vector); a later round sends only
+        where it carries readings the receiver lacks.
+    """
+    n = heard.shape[0]
+    h = heard.copy()
+    msgs = np.zeros(n, dtype=np.int64)
+    nbytes = np.zeros(n, dtype=np.int64)
+    header = HEADER_BYTES + 4 * n + 8 * plan_len
+    rounds = max(1, n - 1) if relay else 1
+    idx = np.arange(n)
+    for r in range(rounds):
+        src = h.copy()
+        if consensus:
+            payload = np.full((n, n), n_classes * cells * CELL_BYTES, dtype=np.int64)
+        else:
+            # readings u sends v: for each origin w, w's steps (src[v, w], src[u, w]]
+            a = np.minimum(src[None, :, :], src[:, None, :])  # [u, v, w]: what v has (capped)
+            b = src[:, None, :]  # what u has
+            payload = (cum_reads[b, idx] - cum_reads[a, idx]).sum(axis=2) * READING_BYTES
+        send = delivered & ((payload > 0) | (r == 0))
+        msgs += send.sum(axis=1)
+        nbytes += np.where(send, payload + header[:, None], 0).sum(axis=1)
+        if consensus:
+            break
+        best = np.where(delivered[:, :, None], src[:, None, :], -1).max(axis=0)
+        h = np.maximum(h, best)
+        if (h == src).all():
+            break
+    return h, msgs, nbytes
+
+
+def metropolis_weights(links: np.ndarray) -> np.ndarray:
+    """[N, N] Metropolis weights of an undirected link graph: w_uv = 1 / (1 + max(d_u, d_v))
+    on a link, w_uu = 1 - sum of the row (doubly stochastic: the average is kept)."""
+    deg = links.sum(axis=1)
+    w = np.where(links, 1.0 / (1.0 + np.maximum(deg[:, None], deg[None, :])), 0.0)
+    np.fill_diagonal(w, 0.0)
+    np.fill_diagonal(w, 1.0 - w.sum(axis=1))
+    return w
+
+
+def consensus_round(tpm: np.ndarray, w: np.ndarray, alive: np.ndarray) -> np.ndarray:
+    """One consensus round: each live UAV's map becomes the Metropolis-weighted mean of its own
+    and its neighbours' log-odds, logit(p) = log p - log(1 - p) on p clipped to [eps, 1 - eps]
+    (Hu, Xie, Lum and Xu 2013).  UAVs without links keep their maps bit for bit."""
+    out = tpm.copy()
+    has = (w > 0.0) & ~np.eye(w.shape[0], dtype=bool)
+    users = np.flatnonzero(has.any(axis=1) & alive)
+    if not users.size:
+        return out
+    p = np.clip(tpm, LOGIT_EPS, 1.0 - LOGIT_EPS)
+    lo = np.log(p) - np.log1p(-p)
+    for u in users.tolist():
+        mix = np.tensordot(w[u], lo, axes=(0, 0))
+        out[u] = 1.0 / (1.0 + np.exp(-mix))
+    return out
+
+
+class OwnBeliefs:
+    """Every UAV's own belief and what it has heard (``[comms] belief = "own"``); the state and
+    the step the :class:`~swarmsearch.core.sim.Simulator` delegates to."""
+
+    def __init__(self, sim: Simulator):
+        sc, m = sim.scenario, sim.model
+        cm = sc.comms
+        assert cm is not None
+        self.spec = cm
+        self.range_km = cm.link_range_km(m.comm_range_km)
+        n, c, f, steps = m.n_uavs, m.n_classes, sim._foot, sim.steps
+        self.n = n
+        self.tpm = np.repeat(sim.prior[None], n, axis=0)
+        """[N, C, nx, ny] each UAV's map (the posterior after its last step)."""
+        self.search_mask = np.ones((n, c, m.nx, m.ny), dtype=bool)
+        self.regions = np.zeros((n, c, m.nx, m.ny), dtype=np.int8)
+        self.active_rule = np.full(n, -1, dtype=np.int64)
+        self.contacts: list[list[Contact]] = [[] for _ in range(n)]
+        """Each UAV's own declarations (its rules fire on these)."""
+        self.headings = sc.tpm.prediction == "headings"
+        if self.headings:
+            self.layers = np.repeat(sim._layers[None], n, axis=0)
+            self.layers_out = np.empty_like(self.layers)
+            self.usum = np.repeat(sim._usum[None], n, axis=0)
+        cap = max(1, n * f * c)
+        self.handoff = np.zeros((n, cap, 3), dtype=np.int64)
+        self.n_handoff = np.zeros(n, dtype=np.int64)
+        self.new_c = np.zeros((n, cap, 3), dtype=np.int64)
+        self.new_p = np.zeros((n, cap))
+        self.n_new = np.zeros(n, dtype=np.int64)
+        self.touched = np.zeros((n, cap), dtype=np.int64)
+        self.n_touched = np.zeros(n, dtype=np.int64)
+        self.rows = np.zeros(n, dtype=np.int64)
+        self.det = np.zeros((c, m.nx * m.ny), dtype=np.int64)
+        self.miss = np.zeros((c, m.nx * m.ny), dtype=np.int64)
+        self.pred = np.empty_like(self.tpm)
+        self.post = np.empty_like(self.tpm)
+        # the readings log every fusion reads: step s's footprints and readings of every UAV
+        self.log_cells = np.full((steps + 1, n, f, 2), -1, dtype=np.int64)
+        self.log_reads = np.full((steps + 1, n, f, c), -1, dtype=np.int8)
+        self.cum_reads = np.zeros((steps + 1, n), dtype=np.int64)
+        self.pose_log = np.zeros((steps + 1, n, 3))
+        self.alive_log = np.zeros((steps + 1, n), dtype=bool)
+        self.plan_log: list[list[np.ndarray | None]] = [[None] * n for _ in range(steps + 1)]
+        self.heard = np.zeros((n, n), dtype=np.int64)
+        """[N, N] the last step of UAV v's that UAV u knows (its readings, pose and plan)."""
+        self.messages = np.zeros(n, dtype=np.int64)
+        self.bytes = np.zeros(n, dtype=np.int64)
+        self.exchanges = 0
+        self.links_series = np.zeros(steps + 1, dtype=np.int64)
+        """Per step, the directed links that delivered a message."""
+        self.disagreement = np.zeros(steps + 1)
+        """Per step, the mean L1 distance (expected targets) of a live UAV's map to the fleet's
+        mean map (:func:`~swarmsearch.core.comms_nb.disagreement_nb`)."""
+        self.staleness = np.zeros(steps + 1)
+        """Per step, the mean over ordered live pairs (u, v) of the steps since u last heard v."""
+        self.staleness_max = np.zeros(steps + 1, dtype=np.int64)
+        self.uav_first_found = np.full((n, len(sim.targets.cls)), -1, dtype=np.int64)
+        """[N, K] the step at which each UAV first declared each target (-1: never)."""
+        self.declarations = np.zeros(n, dtype=np.int64)
+        """Each UAV's declarations (every kind)."""
+        self.merged = 0
+        """Declarations that were another UAV's of the same cell at the same step."""
+        key = sc.world_key()
+        self._rng = rngmod.stream(sim.seed, key, sim.episode, "comms")
+        self.last_links = np.zeros((n, n), dtype=bool)
+        self._note_state(sim, 0)
+        self.disagreement[0] = 0.0
+        self._sync(sim)
+        if sim.record:
+            sim.rec["tpm_uav"] = np.zeros((steps + 1, n, c, m.nx, m.ny))
+            sim.rec["tpm_uav"][0] = self.tpm
+            sim.rec["heard"] = np.zeros((steps + 1, n, n), dtype=np.int64)
+            sim.rec["links"] = np.zeros((steps, n, n), dtype=bool)
+            sim.rec["messages"] = np.zeros((steps, n), dtype=np.int64)
+            sim.rec["bytes"] = np.zeros((steps, n), dtype=np.int64)
+
+    # ------------------------------------------------------------------ bookkeeping
+    def _note_state(self, sim: Simulator, t: int) -> None:
+        self.pose_log[t, :, :2] = sim.uav_xy
+        self.pose_log[t, :, 2] = sim.uav_heading
+        self.alive_log[t] = sim.uav_alive
+        for u in np.flatnonzero(sim.uav_alive).tolist():
+            self.heard[u, u] = t
+
+    def _sync(self, sim: Simulator) -> None:
+        """The simulator's single-map attributes show UAV 0's belief (docs/model.md)."""
+        sim.tpm = self.tpm[0]
+        sim.search_mask = self.search_mask[0]
+        sim.regions = self.regions[0]
+        sim.active_rule = int(self.active_rule[0])
+
+    def note_plans(self, t: int, paths: list[np.ndarray | None]) -> None:
+        """Each UAV's own planned path ([H + 1, 2] km, index 0 its position now) at step t:
+        what its messages carry until it plans again."""
+        self.plan_log[t] = list(paths)
+
+    # ------------------------------------------------------------------ what a UAV sees
+    def known_pose(self, u: int, v: int, t: int) -> tuple[np.ndarray, float, bool]:
+        """Where UAV u believes UAV v is at step t: v's pose at the last step u heard of it,
+        moved along the plan v sent with it (the plan v made the step before) while that plan
+        reaches step t."""
+        s = int(self.heard[u, v])
+        xy = self.pose_log[s, v, :2].copy()
+        h = float(self.pose_log[s, v, 2])
+        alive = bool(self.alive_log[s, v])
+        # the message of step s carried the plan v made at step s - 1 (index 1: its pose at s)
+        plan = self.plan_log[s - 1][v] if s >= 1 else None
+        k = t - s + 1
+        if t > s and plan is not None and alive and k < len(plan):
+            xy = np.asarray(plan[k], dtype=float).copy()
+            d = xy - np.asarray(plan[k - 1], dtype=float)
+            if d[0] != 0.0 or d[1] != 0.0:
+                h = math.atan2(float(d[1]), float(d[0]))
+        return xy, h, alive
+
+    def observe(self, sim: Simulator, u: int, with_truth: bool = False) -> Observation:
+        """UAV u's picture: its own map, mask, regions, contacts and threats; its own pose; of
+        the others what it last heard (:meth:`known_pose`)."""
+        t = sim.t
+        n = self.n
+        xy = sim.uav_xy.copy()
+        hd = sim.uav_heading.copy()
+        alive = sim.uav_alive.copy()
+        feas = sim.feasible().copy()
+        stale = [v for v in range(n) if v != u and self.heard[u, v] < t]
+        if stale:
+            for v in stale:
+                xy[v], hd[v], alive[v] = self.known_pose(u, v, t)
+            rows = np.array(stale)
+            feas[rows] = _feasible(sim, rows, xy[rows], hd[rows])
+        truth = None
+        if with_truth:
+            truth = Truth(
+                readonly(sim.targets.xy.copy()),
+                readonly(sim.targets.cls.copy()),
+                readonly(sim.first_found >= 0),
+                readonly(sim.first_detected >= 0),
+            )
+        return Observation(
+            step=t,
+            tpm=readonly(self.tpm[u]),
+            search_mask=readonly(self.search_mask[u].copy()),
+            regions=readonly(self.regions[u]),
+            active_rule=int(self.active_rule[u]),
+            uav_xy=readonly(xy),
+            uav_heading=readonly(hd),
+            uav_alive=readonly(alive),
+            feasible=readonly(feas),
+            contacts=tuple(self.contacts[u]),
+            threats=readonly(_threat_disks(sim, self.contacts[u])),
+            truth=truth,
+        )
+
+    # ------------------------------------------------------------------ the step
+    def step(self, sim: Simulator, actions: np.ndarray) -> StepInfo:
+        """One step of the fleet under own beliefs (the module's docstring)."""
+        from .sim import StepInfo
+
+        t = sim.t
+        if sim.backend == "numba":
+            cells, reads = self._physics_numba(sim, actions)
+        else:
+            cells, reads = self._physics_numpy(sim, actions)
+        step = t + 1
+        self.log_cells[step] = cells
+        self.log_reads[step] = reads
+        self.cum_reads[step] = self.cum_reads[step - 1] + (reads >= 0).sum(axis=(1, 2))
+        h_prev = self.heard.copy()
+        self._note_state(sim, step)  # a live UAV knows its own readings of this step
+        self._msgs_now = np.zeros(self.n, dtype=np.int64)
+        self._bytes_now = np.zeros(self.n, dtype=np.int64)
+        if step % self.spec.period == 0:
+            delivered = self._exchange(sim, step)
+        else:
+            delivered = np.zeros((self.n, self.n), dtype=bool)
+        self.last_links = delivered
+        self.links_series[step] = int(delivered.sum())
+        if self.spec.fusion == "readings":
+            h_new = self.heard.copy()
+        else:  # consensus: the maps mix, each UAV's readings stay its own
+            h_new = h_prev.copy()
+            np.fill_diagonal(h_new, np.diag(self.heard))
+            for u, v in zip(*np.nonzero(delivered), strict=True):
+                self.heard[v, u] = step  # a message tells its receiver the sender's pose
+        alive = sim.uav_alive.copy()  # the UAVs alive when they sensed
+        if sim.backend == "numba":
+            self._beliefs_numba(sim, step, h_prev, h_new, alive)
+        else:
+            self._beliefs_numpy(sim, step, h_prev, h_new, alive)
+        info = StepInfo()
+        self._declare(sim, step, info)
+        if self.spec.fusion == "consensus" and delivered.any():
+            both = delivered & delivered.T
+            self.tpm = consensus_round(self.tpm, metropolis_weights(both), alive)
+        self._threats(sim, info)
+        sim._update_separation()
+        sim.t = step
+        sim.found_series[step] = sim.n_found
+        sim.detected_series[step] = sim.n_detected
+        sim.false_series[step] = sim.false_contacts
+        live = np.flatnonzero(sim.uav_alive)
+        self.disagreement[step] = cnb.disagreement_nb(self.tpm, sim.uav_alive)
+        if live.size > 1:
+            lag = step - self.heard[np.ix_(live, live)]
+            off = ~np.eye(live.size, dtype=bool)
+            self.staleness[step] = float(lag[off].mean())
+            self.staleness_max[step] = int(lag[off].max())
+        self._sync(sim)
+        sim.sensed_cells = cells.copy()
+        if sim.record:
+            r = sim.rec
+            r["sensed"][t] = cells
+            r["reading"][t] = reads
+            r["rule_update"][t] = info.rule_update
+            r["rule_id"][t] = info.rule
+            r["action"][t] = self._acts
+            r["tpm_predicted"][t] = self.pred[0]
+            r["tpm_uav"][step] = self.tpm
+            r["heard"][step] = self.heard
+            r["links"][t] = delivered
+            r["messages"][t] = self._msgs_now
+            r["bytes"][t] = self._bytes_now
+            sim._record_state(step)
+        return info
+
+    def _exchange(self, sim: Simulator, step: int) -> np.ndarray:
+        """The links now, each message dropped with chance ``loss`` ([N, N] uniforms from the
+        ``comms`` stream every exchange, so the draws do not depend on the links), then the
+        readings fusion's new knowledge (:func:`flood`); returns the delivered messages."""
+        links = link_matrix(sim.uav_xy, sim.uav_alive, self.range_km)
+        u = self._rng.random((self.n, self.n))
+        delivered = links & (u >= self.spec.loss)
+        plan_len = np.array([0 if p is None else len(p) for p in self.plan_log[step - 1]],
+                            dtype=np.int64)
+        consensus = self.spec.fusion == "consensus"
+        m = sim.model
+        heard, msgs, nbytes = flood(self.heard, delivered, self.spec.relay, self.cum_reads,
+                                    plan_len, m.n_classes, m.nx * m.ny, consensus)
+        if not consensus:
+            self.heard = heard
+        self.messages += msgs
+        self.bytes += nbytes
+        self._msgs_now, self._bytes_now = msgs, nbytes
+        self.exchanges += 1
+        return delivered
+
+    _msgs_now = np.zeros(0, dtype=np.int64)
+    _bytes_now = np.zeros(0, dtype=np.int64)
+    _acts = np.zeros(0, dtype=np.int64)
+
+    # ------------------------------------------------------------------ physics
+    def _physics_numba(self, sim: Simulator, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The shared compiled step with its map's part off: an all-False search mask (nothing
+        is declared), no prediction, no threats and no separation counts (both are done after
+        the beliefs, as the shared step does them after its declarations)."""
+        m = sim.model
+        acts = np.asarray(actions)
+        if acts.dtype != np.int64:
+            acts = acts.astype(np.int64)
+        acts = acts.reshape(-1)
+        if acts.shape[0] != m.n_uavs:
+            raise sim._bad_actions(actions)
+        if not hasattr(self, "_dummy"):
+            c = m.n_classes
+            self._dummy = np.zeros((c, m.nx, m.ny))
+            self._dummy_post = np.zeros((c, m.nx, m.ny))
+            self._dummy_mask = np.zeros((c, m.nx, m.ny), dtype=bool)
+            self._dummy_found = np.full(len(sim.targets.cls), -1, dtype=np.int64)
+            self._dummy_series = np.zeros(sim.steps + 1, dtype=np.int64)
+            self._dummy_sep = np.full(1, np.inf)
+            self._pari = sim._pari.copy()
+            self._pari[nb.I_PAPER] = 0
+            self._pari[nb.I_HEADINGS] = 1  # the kernel takes pred as given
+            self._pari[nb.I_EXCL] = 0
+            self._pari[nb.I_THREATS] = 0
+            self._parf = sim._parf.copy()
+            self._parf[nb.F_MINSEP] = 0.0
+            self._parf[nb.F_COMM] = np.inf
+        tg = sim.targets
+        cnt = sim._cnt
+        cnt[nb.C_NHO] = 0
+        nnew = nb.sim_step_nb(
+            acts, m.turns, m.step_km, m.carries, sim._powers, sim._half_swath,
+            sim._threat_cls, sim._sensor_key, self._parf, self._pari,
+            sim.uav_xy, sim.uav_heading, sim.uav_alive, sim.path_km,
+            tg.ref_xy, tg.vel, tg.offset, tg.group, tg.cls,
+            self._dummy, self._dummy, self._dummy_post, self._dummy_mask, sim._feasible,
+            self._dummy_found, sim.first_detected, sim._handoff_buf, sim._threats,
+            sim._threat_u, cnt, self._dummy_sep,
+            self._dummy_series, sim.detected_series, self._dummy_series,
+            sim._acts, sim._cells, sim._reads, sim._new_c, sim._new_p, sim._lost,
+            sim._tcell, sim._det, sim._miss,
+        )
+        if nnew < 0:
+            raise sim._bad_actions(actions)
+        cnt[nb.C_T] -= 1  # the step is finished by OwnBeliefs.step
+        sim._feasible_at = sim.t + 1
+        self._acts = sim._acts.copy()
+        return sim._cells.copy(), sim._reads.copy()
+
+    def _physics_numpy(self, sim: Simulator, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The NumPy reference step's physics (:meth:`Simulator._step_numpy`'s first part)."""
+        m = sim.model
+        actions = np.asarray(actions, dtype=np.int64).reshape(-1)
+        if actions.shape[0] != m.n_uavs:
+            raise ValueError(f"expected {m.n_uavs} actions, got {actions.shape[0]}")
+        if (actions < 0).any() or (actions >= m.n_actions).any():
+            raise ValueError(f"actions must be in [0, {m.n_actions}), got {actions.tolist()}")
+        feas = sim.feasible()
+        acts = actions.copy()
+        for i in range(m.n_uavs):
+            if not feas[i, acts[i]]:
+                ok = np.flatnonzero(feas[i])
+                if ok.size:
+                    acts[i] = ok[np.argmin(np.abs(ok - acts[i]))]
+                else:
+                    acts[i] = kin.fallback_action(
+                        sim.uav_xy[i], sim.uav_heading[i], m.step_km[i], m.turns, m.airspace,
+                        m.motion, m.allow_stay,
+                    )
+        alive = sim.uav_alive
+        turn = np.where(alive, m.turns[acts], 0.0)
+        dist = np.where(alive, m.step_km, 0.0)
+        if m.grid:
+            new_xy, new_h = kin.grid_step(
+                sim.uav_xy, sim.uav_heading, np.where(alive, acts, m.n_actions // 2), dist,
+                m.motion, m.allow_stay,
+            )
+        else:
+            new_xy, new_h = kin.step_pose(sim.uav_xy, sim.uav_heading, turn, dist)
+        sim.airspace_violations += int((~kin.inside(new_xy, m.airspace) & alive).sum())
+        sim.path_km += np.hypot(*(new_xy - sim.uav_xy).T)
+        sim.uav_xy, sim.uav_heading = new_xy, np.asarray(new_h, dtype=float)
+        move_targets(sim.targets, m.dt_s / 3600.0, m.width_km, m.height_km)
+        cells = footprints(m, sim.uav_xy, sim.uav_heading, alive, width=sim._foot)
+        occ, _ = occupancy(sim.targets, m.cell_km, m.nx, m.ny)
+        readings = draw_readings(m, cells, occ, sim._sensor_key, sim.t + 1)
+        sim._note_detections(cells, readings, sim.t + 1)
+        self._acts = acts
+        return cells, readings
+
+    # ------------------------------------------------------------------ beliefs
+    def _late_capacity(self, step: int, h_prev: np.ndarray, f: int, c: int) -> None:
+        lag = int(step - h_prev.min())
+        need = self.n * f * c * max(1, lag)
+        if self.touched.shape[1] < need:
+            self.touched = np.zeros((self.n, need), dtype=np.int64)
+
+    def _beliefs_numba(self, sim: Simulator, step: int, h_prev: np.ndarray, h_new: np.ndarray,
+                       alive: np.ndarray) -> None:
+        m, sc = sim.model, sim.scenario
+        f, c = self.log_cells.shape[2], m.n_classes
+        self._late_capacity(step, h_prev, f, c)
+        self.n_touched[:] = 0
+        excl = sim._exclusion
+        if ((h_new > h_prev) & (h_prev + 1 < step)).any():  # readings of earlier steps
+            cnb.late_nb(self.tpm, self.log_cells, self.log_reads, step, h_prev, h_new, alive,
+                        sim._powers, excl, self.det, self.miss, self.touched, self.n_touched,
+                        self.rows)
+        if self.headings:
+            cnb.predict_own_nb(self.tpm, self.layers, self.layers_out, self.usum, sim._courant,
+                               sim._pari[nb.I_HSUB], self.pred, alive)
+            self.layers, self.layers_out = self.layers_out, self.layers
+        else:
+            for u in np.flatnonzero(alive).tolist():
+                self.pred[u] = self._predict_other(sim, u, step, h_prev, h_new)
+        cnb.current_nb(self.pred, self.post, self.log_cells[step], self.log_reads[step], step,
+                       h_prev, h_new, alive, sim._powers, excl, sc.tpm.confirm_threshold,
+                       sc.prior.background, self.search_mask, self.handoff, self.n_handoff,
+                       self.new_c, self.new_p, self.n_new, self.det, self.miss, self.touched,
+                       self.n_touched, self.rows)
+        dead = ~alive
+        if dead.any():
+            self.post[dead] = self.tpm[dead]
+        self.tpm, self.post = self.post, self.tpm
+
+    def _predict_other(self, sim: Simulator, u: int, step: int, h_prev: np.ndarray,
+                       h_new: np.ndarray) -> np.ndarray:
+        """The ``paper`` or ``diffusion`` prediction of UAV u's map (NumPy, the same bits as
+        the compiled step's); ``paper`` keeps the cells u gets a reading of this step."""
+        sc = sim.scenario
+        if sc.tpm.prediction == "paper":
+            rows = [w for w in range(self.n) if h_prev[u, w] < step <= h_new[u, w]]
+            ncls = int(self.tpm.shape[1])
+            sensed = np.zeros(self.tpm.shape[1:], dtype=bool)
+            for w in rows:
+                cw, rw = self.log_cells[step, w], self.log_reads[step, w]
+                for k in range(ncls):
+                    sel = (cw[:, 0] >= 0) & (rw[:, k] >= 0)
+                    sensed[k, cw[sel, 0], cw[sel, 1]] = True
+            return predict_paper(self.tpm[u], sensed, sc.tpm.tau1)
+        return predict_diffusion(self.tpm[u], sim._q)
+
+    def _beliefs_numpy(self, sim: Simulator, step: int, h_prev: np.ndarray, h_new: np.ndarray,
+                       alive: np.ndarray) -> None:
+        """The NumPy reference of :meth:`_beliefs_numba` (the kernels of :mod:`.comms_nb`)."""
+        m, sc = sim.model, sim.scenario
+        nx, ny = m.nx, m.ny
+        excl = sim._exclusion
+        pd, pf, pw = m.pd, m.pf, sim._powers
+        bg = sc.prior.background
+        thr = sc.tpm.confirm_threshold
+        for u in np.flatnonzero(alive).tolist():
+            codes: list[int] = []
+
+            def batch(p: np.ndarray, s: int, u: int = u, codes: list[int] = codes) -> np.ndarray:
+                rows = [w for w in range(self.n) if h_prev[u, w] < s <= h_new[u, w]]
+                if not rows:
+                    return p
+                cw, rw = self.log_cells[s, rows], self.log_reads[s, rows]
+                for i, fi, k in zip(*np.nonzero(rw >= 0), strict=True):
+                    codes.append(int((k * nx + cw[i, fi, 0]) * ny + cw[i, fi, 1]))
+                return bayes_update_sparse(p, cw, rw, pd, pf, pw, exclusion=excl)
+
+            p = self.tpm[u].copy()
+            for s in range(int(h_prev[u].min()) + 1, step):
+                p = batch(p, s)
+            self.tpm[u] = p
+            if self.headings:
+                pred = predict_headings(self.tpm[u], self.layers[u], sim._courant)
+            else:
+                pred = self._predict_other(sim, u, step, h_prev, h_new)
+            for h_ in range(int(self.n_handoff[u])):
+                k, ci, cj = self.handoff[u, h_].tolist()
+                sl = (k, slice(max(0, ci - 1), ci + 2), slice(max(0, cj - 1), cj + 2))
+                pred[sl] = np.minimum(pred[sl], bg)
+            post = batch(pred, step)
+            if post is pred:
+                post = pred.copy()
+            self.pred[u] = pred
+            nnew = 0
+            nho = 0
+            mask = self.search_mask[u]
+            for code in sorted(set(codes)):
+                k, rest = divmod(code, nx * ny)
+                i, j = divmod(rest, ny)
+                if not (post[k, i, j] >= thr and mask[k, i, j]):
+                    continue
+                self.new_c[u, nnew] = (k, i, j)
+                self.new_p[u, nnew] = post[k, i, j]
+                nnew += 1
+                self.handoff[u, nho] = (k, i, j)
+                nho += 1
+                mask[k, max(0, i - 1):i + 2, max(0, j - 1):j + 2] = False
+            self.n_new[u] = nnew
+            self.n_handoff[u] = nho
+            self.tpm[u] = post
+
+    # ------------------------------------------------------------------ the fleet's view
+    def _declare(self, sim: Simulator, step: int, info: StepInfo) -> None:
+        """The UAVs' new contacts in UAV order: one fleet contact per (class, cell) declared at
+        this step (the others merged into it), judged against the truth as the shared step
+        judges (true, duplicate or false); then each UAV's rules on its own map."""
+        m = sim.model
+        cell = m.cell_km
+        rules = sim.scenario.association.enabled and sim.scenario.association.rules
+        fleet_now: dict[tuple[int, int, int], Contact] = {}
+        for u in range(self.n):
+            for z in range(int(self.n_new[u])):
+                k, i, j = (int(x) for x in self.new_c[u, z])
+                p = float(self.new_p[u, z])
+                self.declarations[u] += 1
+                first = fleet_now.get((k, i, j))
+                if first is None:
+                    first = self._judge(sim, k, i, j, step, p)
+                    fleet_now[(k, i, j)] = first
+                    sim.contacts.append(first)
+                    info.new_contacts.append(first)
+                else:
+                    self.merged += 1
+                contact = Contact(k, (i, j), ((i + 0.5) * cell, (j + 0.5) * cell), step, p,
+                                  first.target, first.kind)
+                if first.target >= 0 and self.uav_first_found[u, first.target] < 0:
+                    self.uav_first_found[u, first.target] = step
+                self.contacts[u].append(contact)
+                if rules:
+                    self._apply_rules(sim, u, contact, info)
+
+    def _judge(self, sim: Simulator, c: int, i: int, j: int, step: int, p: float) -> Contact:
+        """A new fleet contact against the truth (the shared step's ``_declare``): the nearest
+        target of the class within one cell that the fleet has not found, else a duplicate of a
+        found one, else false."""
+        m = sim.model
+        cell_ij = sim.targets_cells()
+        same = np.flatnonzero(
+            (sim.targets.cls == c)
+            & (np.abs(cell_ij[:, 0] - i) <= 1)
+            & (np.abs(cell_ij[:, 1] - j) <= 1)
+        )
+        centre = ((i + 0.5) * m.cell_km, (j + 0.5) * m.cell_km)
+        target, kind = -1, "false"
+        if same.size:
+            unfound = same[sim.first_found[same] < 0]
+            if unfound.size:
+                d = np.hypot(*(sim.targets.xy[unfound] - np.array(centre)).T)
+                target = int(unfound[np.argmin(d)])
+                sim.first_found[target] = step
+                if sim.first_detected[target] < 0:
+                    sim.first_detected[target] = step
+                kind = "true"
+            else:
+                kind = "duplicate"
+                sim.duplicate_contacts += 1
+        else:
+            sim.false_contacts += 1
+        return Contact(c, (i, j), centre, step, p, target, kind)
+
+    def _apply_rules(self, sim: Simulator, u: int, contact: Contact, info: StepInfo) -> None:
+        """:meth:`Simulator._apply_rules` on UAV u's map, regions and contacts."""
+        spec = sim.scenario.association
+        chosen = select_rules(spec.rules, self.contacts[u], contact)
+        if not chosen:
+            return
+        m = sim.model
+        anchor = np.array(contact.xy)
+        merged = np.zeros_like(self.regions[u])
+        for idx, partner in chosen:
+            rule = spec.rules[idx]
+            pxy = None if partner is None else np.array(partner.xy)
+            codes = rule_regions(rule, anchor, pxy, m.nx, m.ny, m.cell_km)
+            p_c = contact.p if partner is None else 0.5 * (contact.p + partner.p)
+            self.tpm[u] = apply_rule(self.tpm[u], rule, codes, p_c, spec)
+            merged = merge_codes(merged, codes)
+            self.active_rule[u] = idx
+            info.rule, info.rule_update = idx, True
+            if idx not in info.rules:
+                info.rules.append(idx)
+            if u == 0:
+                sim.rule_events.append(
+                    {"step": contact.step, "rule": rule.name, "uav": u,
+                     "contact": len(self.contacts[u]) - 1}
+                )
+        self.regions[u] = merged
+
+    def _threats(self, sim: Simulator, info: StepInfo) -> None:
+        """Eq 20 on the fleet's contacts, after the declarations (as in the shared step)."""
+        sc = sim.scenario
+        th = sim.threats()
+        if not (len(th) and sc.threats.enabled):
+            return
+        u = sim._threat_u[sim.t]
+        d = np.hypot(sim.uav_xy[:, None, 0] - th[None, :, 0],
+                     sim.uav_xy[:, None, 1] - th[None, :, 1])
+        inside = (d <= th[None, :, 2]).any(axis=1) & sim.uav_alive
+        sim.steps_in_threat += int(inside.sum())
+        lost = inside & (u < sc.threats.loss_prob)
+        for j in np.flatnonzero(lost).tolist():
+            sim.uav_alive[j] = False
+            sim.uavs_lost += 1
+            info.lost.append(j)
+
+    # ------------------------------------------------------------------ measures
+    def summary(self, steps: int) -> dict:
+        """The ``comms`` block of ``summary.json`` (docs/cli.md)."""
+        n = self.n
+        per = max(1, n * steps)
+        sp = self.spec
+        return {
+            "belief": "own",
+            "fusion": sp.fusion,
+            "range_km": (None if math.isinf(self.range_km) else self.range_km),
+            "relay": sp.relay,
+            "loss": sp.loss,
+            "period": sp.period,
+            "exchanges": int(self.exchanges),
+            "messages": self.messages.tolist(),
+            "bytes": self.bytes.tolist(),
+            "messages_per_uav_step": float(self.messages.sum() / per),
+            "bytes_per_uav_step": float(self.bytes.sum() / per),
+            "disagreement_mean": float(self.disagreement[1:steps + 1].mean()) if steps else 0.0,
+            "disagreement_final": float(self.disagreement[steps]),
+            "staleness_mean": float(self.staleness[1:steps + 1].mean()) if steps else 0.0,
+            "staleness_max": int(self.staleness_max[: steps + 1].max()),
+            "declarations": self.declarations.tolist(),
+            "merged_declarations": int(self.merged),
+            "uav_first_found_step": [[int(s) if s >= 0 else None for s in row]
+                                     for row in self.uav_first_found],
+            "map_bytes_per_uav": int(self.map_bytes()),
+        }
+
+    def map_bytes(self) -> int:
+        """Memory of one UAV's belief: its map, prediction and posterior buffers, mask, regions
+        and (``headings``) its two share arrays and their sums."""
+        n = self.n
+        b = (self.tpm.nbytes + self.pred.nbytes + self.post.nbytes + self.search_mask.nbytes
+             + self.regions.nbytes)
+        if self.headings:
+            b += self.layers.nbytes + self.layers_out.nbytes + self.usum.nbytes
+        return b // n
+
+
+def _feasible(sim: Simulator, rows: np.ndarray, xy: np.ndarray, hd: np.ndarray) -> np.ndarray:
+    """The feasible actions of UAVs ``rows`` at poses (xy, hd): the others' as a UAV believes."""
+    m = sim.model
+    step = m.step_km[rows]
+    if m.grid:
+        return kin.grid_feasible(xy, hd, step, m.n_actions, m.motion, m.airspace, m.allow_stay)
+    return kin.feasible_mask(xy, hd, step, m.turns, m.max_turn_rad, m.airspace)
+
+
+def _threat_disks(sim: Simulator, contacts: list[Contact]) -> np.ndarray:
+    th = sim.scenario.threats
+    if not th.enabled:
+        return np.zeros((0, 3))
+    cls = {CLASSES.index(c) for c in th.classes}
+    rad = th.kappa * th.radius_km
+    rows = [(c.xy[0], c.xy[1], rad) for c in contacts if c.cls in cls]
+    return np.array(rows, dtype=float).reshape(-1, 3)

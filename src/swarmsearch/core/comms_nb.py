@@ -1,0 +1,246 @@
+"""The compiled per-UAV belief step (``[comms] belief = "own"``), twin of :mod:`.comms`'s NumPy
+reference and tested equal to it bit for bit (tests/test_comms.py).
+
+The fleet's physics (moves, formations, footprints, readings, first detections, the feasible
+actions) is the shared step's own kernel (:func:`swarmsearch.core.step_nb.sim_step_nb`, called
+with its map's declarations masked off); the prediction is
+:func:`~swarmsearch.core.step_nb.predict_headings_nb` on each UAV's arrays.  This module holds
+what is new: the Bayes update of one UAV's map with the readings of the UAVs it has heard
+(:func:`bayes_rows_nb`, the same operations in the same order as the shared step's, so a UAV
+that has heard every reading of a step holds the shared map's bits), and the declarations on
+that map (:func:`declare_nb`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from .step_nb import predict_headings_nb
+
+
+@njit(cache=True)
+def bayes_rows_nb(post, pred, cells, reads, rows, nrows, powers, excl, det, miss, touched, nt):
+    """Bayes (eq 7, 11, or the exclusive update) of ``post`` with the readings of the UAVs
+    ``rows[:nrows]`` in one step: the shared step's update restricted to those UAVs' rows.
+
+    Args:
+        post: [C, nx, ny] updated in place (the caller copies the prediction in first; ``pred``
+            may be ``post`` itself for readings applied to the map as it stands).
+        pred: [C, nx, ny] the prior of the independent update.
+        cells: [N, F, 2], reads: [N, F, C] the step's footprints and readings (-1 unread).
+        powers: [C, 4, L] :func:`~swarmsearch.core.sensing.likelihood_powers`.  excl: r.
+        det, miss: [C, nx·ny] int64 scratch, zero on entry and on return.
+        touched: [cap] int64, gets the (class·nx + m)·ny + n code of every reading from index
+            ``nt`` on (the declarations' candidates).
+
+    Returns:
+        nt after the new codes.
+    """
+    ncls, nx, ny = post.shape
+    ff = cells.shape[1]
+    for z in range(nrows):
+        i = rows[z]
+        for f in range(ff):
+            m = cells[i, f, 0]
+            if m < 0:
+                continue
+            lin = m * ny + cells[i, f, 1]
+            for k in range(ncls):
+                r = reads[i, f, k]
+                if r == 1:
+                    det[k, lin] += 1
+                elif r == 0:
+                    miss[k, lin] += 1
+                if r >= 0:
+                    touched[nt] = k * nx * ny + lin
+                    nt += 1
+    if excl > 0:  # sequential, in m * ny + n order (sensing.exclusive_update)
+        seen = np.empty(nrows * ff, dtype=np.int64)
+        ns = 0
+        for z in range(nrows):
+            i = rows[z]
+            for f in range(ff):
+                if cells[i, f, 0] >= 0:
+                    seen[ns] = cells[i, f, 0] * ny + cells[i, f, 1]
+                    ns += 1
+        seen = np.sort(seen[:ns])
+        for k in range(ncls):
+            for z_ in range(ns):
+                lin = seen[z_]
+                d = det[k, lin]
+                ms = miss[k, lin]
+                if d == 0 and ms == 0:
+                    continue
+                det[k, lin] = 0
+                miss[k, lin] = 0
+                m = lin // ny
+                q = lin % ny
+                l1 = powers[k, 0, d] * powers[k, 1, ms]
+                l0 = powers[k, 2, d] * powers[k, 3, ms]
+                pa = post[k, m, q]
+                zz = pa * l1 + (1.0 - pa) * l0
+                if not zz > 0.0:
+                    continue
+                fz = l0 / zz
+                own = min(max(pa * l1 / zz, 0.0), 1.0)
+                cap = 1.0 - own
+                for mm in range(max(0, m - excl), min(nx, m + excl + 1)):
+                    for qq in range(max(0, q - excl), min(ny, q + excl + 1)):
+                        post[k, mm, qq] = min(post[k, mm, qq] * fz, cap)
+                post[k, m, q] = own
+    for z in range(nrows):
+        i = rows[z]
+        for f in range(ff):
+            m = cells[i, f, 0]
+            if m < 0:
+                continue
+            q = cells[i, f, 1]
+            lin = m * ny + q
+            for k in range(ncls):
+                d = det[k, lin]
+                ms = miss[k, lin]
+                if d == 0 and ms == 0:
+                    continue
+                pk = pred[k, m, q]
+                l1 = powers[k, 0, d] * powers[k, 1, ms]
+                l0 = powers[k, 2, d] * powers[k, 3, ms]
+                num = pk * l1
+                den = num + (1.0 - pk) * l0
+                v = num / den if den > 0.0 else pk
+                post[k, m, q] = min(max(v, 0.0), 1.0)
+                det[k, lin] = 0
+                miss[k, lin] = 0
+    return nt
+
+
+@njit(cache=True)
+def declare_nb(post, search_mask, touched, nt, thr, new_c, new_p, handoff, nho):
+    """Declarations on one UAV's map: the touched cells over the threshold that its search mask
+    still holds, in (class, m, n) order, each masking its 3 × 3 block (the shared step's rule).
+
+    Writes (class, m, n) rows into ``new_c`` and their posterior into ``new_p``, appends the
+    cells to ``handoff`` from row ``nho``; returns (contacts, nho after them)."""
+    ncls, nx, ny = post.shape
+    order = np.sort(touched[:nt])
+    nnew = 0
+    last = -1
+    for z in range(nt):
+        lin = order[z]
+        if lin == last:
+            continue
+        last = lin
+        k = lin // (nx * ny)
+        m = (lin // ny) % nx
+        q = lin % ny
+        if not (post[k, m, q] >= thr and search_mask[k, m, q]):
+            continue
+        new_c[nnew, 0] = k
+        new_c[nnew, 1] = m
+        new_c[nnew, 2] = q
+        new_p[nnew] = post[k, m, q]
+        nnew += 1
+        handoff[nho, 0] = k
+        handoff[nho, 1] = m
+        handoff[nho, 2] = q
+        nho += 1
+        for mm in range(max(0, m - 1), min(nx, m + 2)):
+            for qq in range(max(0, q - 1), min(ny, q + 2)):
+                search_mask[k, mm, qq] = False
+    return nnew, nho
+
+
+@njit(cache=True)
+def _rows_of(h_prev, h_new, u, s, rows):
+    """The UAVs whose readings of step ``s`` UAV ``u`` hears now: h_prev[u, w] < s <= h_new."""
+    nr = 0
+    for w in range(h_prev.shape[1]):
+        if h_prev[u, w] < s <= h_new[u, w]:
+            rows[nr] = w
+            nr += 1
+    return nr
+
+
+@njit(cache=True)
+def late_nb(tpm, log_cells, log_reads, t, h_prev, h_new, alive, powers, excl, det, miss,
+            touched, ntouch, rows):
+    """Readings heard late (of steps before ``t``), applied to each UAV's map as it stands
+    (before this step's prediction), step by step in increasing step order, each step's
+    readings together as the shared step would (:func:`bayes_rows_nb`)."""
+    n = tpm.shape[0]
+    for u in range(n):
+        if not alive[u]:
+            continue
+        lo = t
+        for w in range(n):
+            lo = min(lo, h_prev[u, w])
+        for s in range(lo + 1, t):
+            nr = _rows_of(h_prev, h_new, u, s, rows)
+            if nr:
+                ntouch[u] = bayes_rows_nb(tpm[u], tpm[u], log_cells[s], log_reads[s], rows, nr,
+                                          powers, excl, det, miss, touched[u], ntouch[u])
+
+
+@njit(cache=True)
+def predict_own_nb(tpm, layers, layers_out, usum, courant, n_sub, pred, alive):
+    """The headings prediction of every live UAV's map
+    (:func:`~swarmsearch.core.step_nb.predict_headings_nb` on its arrays)."""
+    for u in range(tpm.shape[0]):
+        if alive[u]:
+            predict_headings_nb(tpm[u], layers[u], layers_out[u], usum[u], courant, n_sub,
+                                pred[u])
+
+
+@njit(cache=True)
+def current_nb(pred, post, cells, reads, t, h_prev, h_new, alive, powers, excl, thr, bg,
+               search_mask, handoff, nho, new_c, new_p, nnew, det, miss, touched, ntouch, rows):
+    """This step's update of every live UAV's map: the hand-off of its last step's contacts on
+    its prediction, the Bayes update with this step's readings of the UAVs it has heard, and its
+    declarations (:func:`declare_nb`) on the cells any reading touched this step."""
+    n, ncls, nx, ny = post.shape
+    for u in range(n):
+        nnew[u] = 0
+        if not alive[u]:
+            ntouch[u] = 0
+            continue
+        pu = pred[u]
+        for h_ in range(nho[u]):
+            k, ci, cj = handoff[u, h_, 0], handoff[u, h_, 1], handoff[u, h_, 2]
+            for m in range(max(0, ci - 1), min(nx, ci + 2)):
+                for q in range(max(0, cj - 1), min(ny, cj + 2)):
+                    pu[k, m, q] = min(pu[k, m, q], bg)
+        po = post[u]
+        po[:] = pu
+        nr = _rows_of(h_prev, h_new, u, t, rows)
+        if nr:
+            ntouch[u] = bayes_rows_nb(po, pu, cells, reads, rows, nr, powers, excl, det, miss,
+                                      touched[u], ntouch[u])
+        nnew[u], nho[u] = declare_nb(po, search_mask[u], touched[u], ntouch[u], thr, new_c[u],
+                                     new_p[u], handoff[u], 0)
+        ntouch[u] = 0
+
+
+@njit(cache=True)
+def disagreement_nb(tpm, alive):
+    """The mean over live UAVs of the L1 distance (summed over both layers' cells, in expected
+    targets) between a UAV's map and the live fleet's mean map; 0 with fewer than two."""
+    n, ncls, nx, ny = tpm.shape
+    live = 0
+    for u in range(n):
+        if alive[u]:
+            live += 1
+    if live < 2:
+        return 0.0
+    tot = 0.0
+    for k in range(ncls):
+        for m in range(nx):
+            for q in range(ny):
+                s = 0.0
+                for u in range(n):
+                    if alive[u]:
+                        s += tpm[u, k, m, q]
+                mean = s / live
+                for u in range(n):
+                    if alive[u]:
+                        tot += abs(tpm[u, k, m, q] - mean)
+    return tot / live
