@@ -349,3 +349,79 @@ def format_report(rep: dict[str, Any]) -> str:
             f"{cold['warm_first_step_s']:.2f} s"
         )
     return "\n".join(lines)
+
+
+# ---------------------------------------------------------------------- own beliefs (comms)
+COMMS_VARIANTS: dict[str, dict[str, Any]] = {
+    "shared": {},
+    "own, readings, ∞": {"comms.belief": "own", "comms.range_km": "inf"},
+    "own, readings, 2 km": {"comms.belief": "own", "comms.range_km": 2.0},
+    "own, consensus, 2 km": {"comms.belief": "own", "comms.range_km": 2.0,
+                             "comms.fusion": "consensus"},
+}
+"""The fleet's beliefs ``swarmsearch bench --comms`` times (docs/performance.md)."""
+
+
+def bench_comms(
+    scenario: str = "paper-s2",
+    steps: int = 200,
+    repeats: int = 7,
+    scaling_grid: int = 160,
+    scaling_uavs: Sequence[int] = (1, 4, 16, 64),
+    scaling_steps: int = 40,
+) -> dict[str, Any]:
+    """``Simulator.step`` under own beliefs against the shared map (docs/model.md,
+    "Communication"): µs per compiled step of each :data:`COMMS_VARIANTS` entry on
+    ``scenario`` (medians of interleaved repeats, random actions drawn beforehand, the same for
+    every variant) with the ratio to the shared step, the memory of one UAV's belief, and the
+    scaling in the fleet on a ``scaling_grid``² grid (shared and own-readings-∞)."""
+    base = load_scenario(scenario)
+    scs = {k: base.with_updates(**v) if v else base for k, v in COMMS_VARIANTS.items()}
+    acts = _actions(base, steps, 0)
+    for sc in scs.values():
+        _step_cost(sc, "numba", 2, 0, acts[:2])
+    t: dict[str, list[float]] = {k: [] for k in scs}
+    for r in range(repeats):
+        for k, sc in scs.items():
+            t[k].append(_step_cost(sc, "numba", steps, r, acts))
+    us = {k: float(np.median(v)) * 1e6 for k, v in t.items()}
+    own_sc = scs["own, readings, ∞"]
+    sim = Simulator(own_sc, 0, 0, record=False, steps=2)
+    assert sim.own is not None
+    rows = []
+    for n in scaling_uavs:
+        sc = scaled_scenario(scenario, scaling_grid, n)
+        own = sc.with_updates(**COMMS_VARIANTS["own, readings, ∞"])
+        a = _actions(sc, scaling_steps, 2)
+        row: dict[str, Any] = {"grid": scaling_grid, "uavs": n}
+        for label, s in (("shared", sc), ("own", own)):
+            _step_cost(s, "numba", 1, 0, a[:1])
+            row[f"{label}_us_per_step"] = round(float(np.median(
+                [_step_cost(s, "numba", scaling_steps, r, a) for r in range(3)])) * 1e6, 1)
+        row["ratio"] = round(row["own_us_per_step"] / row["shared_us_per_step"], 2)
+        big = Simulator(own, 0, 0, record=False, steps=2)
+        assert big.own is not None
+        row["map_bytes_per_uav"] = big.own.map_bytes()
+        rows.append(row)
+    return {
+        "scenario": base.name,
+        "uavs": len(base.uavs),
+        "us_per_step": {k: round(v, 1) for k, v in us.items()},
+        "ratio_to_shared": {k: round(v / us["shared"], 2) for k, v in us.items()},
+        "map_bytes_per_uav": sim.own.map_bytes(),
+        "scaling": rows,
+    }
+
+
+def format_comms(rep: dict[str, Any]) -> str:
+    """A human-readable table of :func:`bench_comms`."""
+    lines = [f"Simulator.step under own beliefs on {rep['scenario']} ({rep['uavs']} UAVs, record "
+             f"off; one UAV's belief {rep['map_bytes_per_uav'] / 1024:.0f} KiB):"]
+    for k, v in rep["us_per_step"].items():
+        lines.append(f"  {k:24s} {v:9.1f} µs  ({rep['ratio_to_shared'][k]:.2f}x shared)")
+    lines.append(f"{'UAVs':>6s} {'shared µs':>10s} {'own µs':>10s} {'ratio':>6s} "
+                 f"{'KiB per UAV':>12s}  ({rep['scaling'][0]['grid']}² grid)")
+    for r in rep["scaling"]:
+        lines.append(f"{r['uavs']:6d} {r['shared_us_per_step']:10.1f} {r['own_us_per_step']:10.1f}"
+                     f" {r['ratio']:6.2f} {r['map_bytes_per_uav'] / 1024:12.0f}")
+    return "\n".join(lines)

@@ -48,12 +48,12 @@ from .tpm import predict_diffusion, predict_headings, predict_paper
 if TYPE_CHECKING:
     from .sim import Simulator, StepInfo
 
-READING_BYTES = 10
+READING_BYTES = cnb.READING_BYTES
 """A reading on the wire: step (4 bytes), cell (2 × 2), class (1), value (1)."""
-HEADER_BYTES = 24
+HEADER_BYTES = cnb.HEADER_BYTES
 """A message's fixed part: sender and step (8 bytes), pose x, y, heading as float32 (12), alive
 and flags (4); then 4 bytes per UAV of the knowledge vector and 8 bytes per planned position."""
-CELL_BYTES = 4
+CELL_BYTES = cnb.CELL_BYTES
 """``consensus``: one cell's log-odds on the wire (float32), per class."""
 LOGIT_EPS = 1e-12
 """``consensus``: probabilities are clipped to [eps, 1 - eps] before the log-odds."""
@@ -214,6 +214,25 @@ class OwnBeliefs:
         """Declarations that were another UAV's of the same cell at the same step."""
         key = sc.world_key()
         self._rng = rngmod.stream(sim.seed, key, sim.episode, "comms")
+        self._u_chunk = max(1, min(256, steps // cm.period))
+        self._u_block = np.zeros((0, n, n))
+        self._u_next = 0
+        self._no_loss = np.zeros((n, n))
+        self.h_prev = np.zeros((n, n), dtype=np.int64)
+        self.h_new = np.zeros((n, n), dtype=np.int64)
+        self.plan_len = np.zeros(n, dtype=np.int64)
+        self._delivered = np.zeros((n, n), dtype=bool)
+        self._msgs = np.zeros(n, dtype=np.int64)
+        self._bytes = np.zeros(n, dtype=np.int64)
+        self._src = np.zeros((n, n), dtype=np.int64)
+        self._msgs_now = np.zeros(n, dtype=np.int64)
+        self._bytes_now = np.zeros(n, dtype=np.int64)
+        self._no_c = np.zeros((1, 2))
+        self._no_layers = np.zeros((n, 1, 1, 1, 1))
+        th = sc.threats
+        self._kernel_separation = not (th.enabled and th.loss_prob > 0.0)
+        """No UAV can be lost in a step: the physics kernel counts separations (its count is
+        then the same as after the step's threats)."""
         self.last_links = np.zeros((n, n), dtype=bool)
         self._note_state(sim, 0)
         self.disagreement[0] = 0.0
@@ -245,6 +264,7 @@ class OwnBeliefs:
         """Each UAV's own planned path ([H + 1, 2] km, index 0 its position now) at step t:
         what its messages carry until it plans again."""
         self.plan_log[t] = list(paths)
+        self.plan_len[:] = [0 if p is None else len(p) for p in paths]
 
     # ------------------------------------------------------------------ what a UAV sees
     def known_pose(self, u: int, v: int, t: int) -> tuple[np.ndarray, float, bool]:
@@ -309,56 +329,44 @@ class OwnBeliefs:
         from .sim import StepInfo
 
         t = sim.t
+        step = t + 1
+        exchange = step % self.spec.period == 0
+        if exchange:
+            u_loss = self._loss_draws()
         if sim.backend == "numba":
             cells, reads = self._physics_numba(sim, actions)
+            self._pre_numba(sim, step, cells, reads, exchange, u_loss if exchange else None)
         else:
             cells, reads = self._physics_numpy(sim, actions)
-        step = t + 1
-        self.log_cells[step] = cells
-        self.log_reads[step] = reads
-        self.cum_reads[step] = self.cum_reads[step - 1] + (reads >= 0).sum(axis=(1, 2))
-        h_prev = self.heard.copy()
-        self._note_state(sim, step)  # a live UAV knows its own readings of this step
-        self._msgs_now = np.zeros(self.n, dtype=np.int64)
-        self._bytes_now = np.zeros(self.n, dtype=np.int64)
-        if step % self.spec.period == 0:
-            delivered = self._exchange(sim, step)
-        else:
-            delivered = np.zeros((self.n, self.n), dtype=bool)
-        self.last_links = delivered
-        self.links_series[step] = int(delivered.sum())
-        if self.spec.fusion == "readings":
-            h_new = self.heard.copy()
-        else:  # consensus: the maps mix, each UAV's readings stay its own
-            h_new = h_prev.copy()
-            np.fill_diagonal(h_new, np.diag(self.heard))
-            for u, v in zip(*np.nonzero(delivered), strict=True):
-                self.heard[v, u] = step  # a message tells its receiver the sender's pose
-        alive = sim.uav_alive.copy()  # the UAVs alive when they sensed
+            self._pre_numpy(sim, step, cells, reads, exchange, u_loss if exchange else None)
+        delivered = self.last_links
+        alive = sim.uav_alive  # the UAVs alive when they sensed (threats come after)
         if sim.backend == "numba":
-            self._beliefs_numba(sim, step, h_prev, h_new, alive)
+            nnew = self._beliefs_numba(sim, step, alive)
         else:
-            self._beliefs_numpy(sim, step, h_prev, h_new, alive)
+            self._beliefs_numpy(sim, step, self.h_prev, self.h_new, alive)
+            nnew = int(self.n_new.sum())
         info = StepInfo()
-        self._declare(sim, step, info)
-        if self.spec.fusion == "consensus" and delivered.any():
+        if nnew:
+            self._declare(sim, step, info)
+        if self.spec.fusion == "consensus" and exchange and delivered.any():
             both = delivered & delivered.T
             self.tpm = consensus_round(self.tpm, metropolis_weights(both), alive)
-        self._threats(sim, info)
-        sim._update_separation()
+        if sim.contacts and sim.scenario.threats.enabled:
+            self._threats(sim, info)
+        if not self._kernel_separation or sim.backend != "numba":
+            sim._update_separation()
         sim.t = step
-        sim.found_series[step] = sim.n_found
-        sim.detected_series[step] = sim.n_detected
+        sim.found_series[step] = sim.found_series[t] + sum(
+            1 for c in info.new_contacts if c.kind == "true")
+        if nnew or sim.backend != "numba":  # else the physics kernel counted them
+            sim.detected_series[step] = int((sim.first_detected >= 0).sum())
         sim.false_series[step] = sim.false_contacts
-        live = np.flatnonzero(sim.uav_alive)
         self.disagreement[step] = cnb.disagreement_nb(self.tpm, sim.uav_alive)
-        if live.size > 1:
-            lag = step - self.heard[np.ix_(live, live)]
-            off = ~np.eye(live.size, dtype=bool)
-            self.staleness[step] = float(lag[off].mean())
-            self.staleness_max[step] = int(lag[off].max())
+        self.staleness[step], self.staleness_max[step] = cnb.staleness_nb(
+            self.heard, sim.uav_alive, step)
         self._sync(sim)
-        sim.sensed_cells = cells.copy()
+        sim.sensed_cells = cells
         if sim.record:
             r = sim.rec
             r["sensed"][t] = cells
@@ -375,26 +383,82 @@ class OwnBeliefs:
             sim._record_state(step)
         return info
 
-    def _exchange(self, sim: Simulator, step: int) -> np.ndarray:
-        """The links now, each message dropped with chance ``loss`` ([N, N] uniforms from the
-        ``comms`` stream every exchange, so the draws do not depend on the links), then the
-        readings fusion's new knowledge (:func:`flood`); returns the delivered messages."""
-        links = link_matrix(sim.uav_xy, sim.uav_alive, self.range_km)
-        u = self._rng.random((self.n, self.n))
-        delivered = links & (u >= self.spec.loss)
-        plan_len = np.array([0 if p is None else len(p) for p in self.plan_log[step - 1]],
-                            dtype=np.int64)
-        consensus = self.spec.fusion == "consensus"
+    def _loss_draws(self) -> np.ndarray:
+        """This exchange's [N, N] uniforms of the ``comms`` stream (drawn in blocks of
+        exchanges: the same numbers as one draw per exchange)."""
+        if self._u_next >= len(self._u_block):
+            self._u_block = self._rng.random((self._u_chunk, self.n, self.n))
+            self._u_next = 0
+        u = self._u_block[self._u_next]
+        self._u_next += 1
+        return u
+
+    def _pre_numpy(self, sim: Simulator, step: int, cells: np.ndarray, reads: np.ndarray,
+                   exchange: bool, u_loss: np.ndarray | None) -> None:
+        """The reference of :func:`~swarmsearch.core.comms_nb.own_pre_nb` up to the late
+        readings (applied with the beliefs, :meth:`_beliefs_numpy`)."""
+        self.log_cells[step] = cells
+        self.log_reads[step] = reads
+        self.cum_reads[step] = self.cum_reads[step - 1] + (reads >= 0).sum(axis=(1, 2))
+        self.h_prev = self.heard.copy()
+        self._note_state(sim, step)  # a live UAV knows its own readings of this step
+        self._msgs_now = np.zeros(self.n, dtype=np.int64)
+        self._bytes_now = np.zeros(self.n, dtype=np.int64)
+        delivered = np.zeros((self.n, self.n), dtype=bool)
+        if exchange:
+            assert u_loss is not None
+            links = link_matrix(sim.uav_xy, sim.uav_alive, self.range_km)
+            delivered = links & (u_loss >= self.spec.loss)
+            m = sim.model
+            consensus = self.spec.fusion == "consensus"
+            heard, msgs, nbytes = flood(self.heard, delivered, self.spec.relay, self.cum_reads,
+                                        self.plan_len, m.n_classes, m.nx * m.ny, consensus)
+            if not consensus:
+                self.heard = heard
+            self._msgs_now, self._bytes_now = msgs, nbytes
+        self._count(delivered, step, exchange)
+        if self.spec.fusion == "readings":
+            self.h_new = self.heard.copy()
+        else:  # consensus: the maps mix, each UAV's readings stay its own
+            self.h_new = self.h_prev.copy()
+            np.fill_diagonal(self.h_new, np.diag(self.heard))
+            for u, v in zip(*np.nonzero(delivered), strict=True):
+                self.heard[v, u] = step  # a message tells its receiver the sender's pose
+
+    def _count(self, delivered: np.ndarray, step: int, exchange: bool) -> None:
+        self.last_links = delivered
+        self.links_series[step] = int(delivered.sum())
+        self.messages += self._msgs_now
+        self.bytes += self._bytes_now
+        self.exchanges += int(exchange)
+
+    def _pre_numba(self, sim: Simulator, step: int, cells: np.ndarray, reads: np.ndarray,
+                   exchange: bool, u_loss: np.ndarray | None) -> None:
         m = sim.model
-        heard, msgs, nbytes = flood(self.heard, delivered, self.spec.relay, self.cum_reads,
-                                    plan_len, m.n_classes, m.nx * m.ny, consensus)
-        if not consensus:
-            self.heard = heard
-        self.messages += msgs
-        self.bytes += nbytes
-        self._msgs_now, self._bytes_now = msgs, nbytes
-        self.exchanges += 1
-        return delivered
+        f, c = self.log_cells.shape[2], m.n_classes
+        self._late_capacity(step, self.heard, f, c)
+        headings = self.headings
+        cnb.own_pre_nb(
+            step, cells, reads, sim.uav_xy, sim.uav_heading, sim.uav_alive, self.log_cells,
+            self.log_reads, self.cum_reads, self.pose_log, self.alive_log, self.heard,
+            self.h_prev, self.h_new, exchange, self.range_km,
+            u_loss if u_loss is not None else self._no_loss, self.spec.loss, self.spec.relay,
+            self.spec.fusion == "readings", m.n_classes * m.nx * m.ny * CELL_BYTES,
+            self.plan_len, self._delivered, self._msgs, self._bytes, self._src,
+            self.tpm, sim._powers, sim._exclusion, self.det, self.miss, self.touched,
+            self.n_touched, self.rows,
+            self.layers if headings else self._no_layers,
+            self.layers_out if headings else self._no_layers,
+            self.usum if headings else self.tpm, sim._courant if headings else self._no_c,
+            int(sim._pari[nb.I_HSUB]), headings, self.pred, self.messages, self.bytes,
+            self.links_series)
+        if headings:
+            self.layers, self.layers_out = self.layers_out, self.layers
+        self.exchanges += int(exchange)
+        self.last_links = self._delivered
+        if sim.record:
+            self._msgs_now, self._bytes_now = self._msgs.copy(), self._bytes.copy()
+            self.last_links = self._delivered.copy()
 
     _msgs_now = np.zeros(0, dtype=np.int64)
     _bytes_now = np.zeros(0, dtype=np.int64)
@@ -426,8 +490,11 @@ class OwnBeliefs:
             self._pari[nb.I_EXCL] = 0
             self._pari[nb.I_THREATS] = 0
             self._parf = sim._parf.copy()
-            self._parf[nb.F_MINSEP] = 0.0
-            self._parf[nb.F_COMM] = np.inf
+            if self._kernel_separation:
+                self._dummy_sep = sim._min_sep
+            else:
+                self._parf[nb.F_MINSEP] = 0.0
+                self._parf[nb.F_COMM] = np.inf
         tg = sim.targets
         cnt = sim._cnt
         cnt[nb.C_NHO] = 0
@@ -447,8 +514,8 @@ class OwnBeliefs:
             raise sim._bad_actions(actions)
         cnt[nb.C_T] -= 1  # the step is finished by OwnBeliefs.step
         sim._feasible_at = sim.t + 1
-        self._acts = sim._acts.copy()
-        return sim._cells.copy(), sim._reads.copy()
+        self._acts = sim._acts.copy() if sim.record else sim._acts
+        return sim._cells.copy(), sim._reads
 
     def _physics_numpy(self, sim: Simulator, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The NumPy reference step's physics (:meth:`Simulator._step_numpy`'s first part)."""
@@ -498,33 +565,22 @@ class OwnBeliefs:
         if self.touched.shape[1] < need:
             self.touched = np.zeros((self.n, need), dtype=np.int64)
 
-    def _beliefs_numba(self, sim: Simulator, step: int, h_prev: np.ndarray, h_new: np.ndarray,
-                       alive: np.ndarray) -> None:
-        m, sc = sim.model, sim.scenario
-        f, c = self.log_cells.shape[2], m.n_classes
-        self._late_capacity(step, h_prev, f, c)
-        self.n_touched[:] = 0
-        excl = sim._exclusion
-        if ((h_new > h_prev) & (h_prev + 1 < step)).any():  # readings of earlier steps
-            cnb.late_nb(self.tpm, self.log_cells, self.log_reads, step, h_prev, h_new, alive,
-                        sim._powers, excl, self.det, self.miss, self.touched, self.n_touched,
-                        self.rows)
-        if self.headings:
-            cnb.predict_own_nb(self.tpm, self.layers, self.layers_out, self.usum, sim._courant,
-                               sim._pari[nb.I_HSUB], self.pred, alive)
-            self.layers, self.layers_out = self.layers_out, self.layers
-        else:
+    def _beliefs_numba(self, sim: Simulator, step: int, alive: np.ndarray) -> int:
+        """:func:`~swarmsearch.core.comms_nb.own_post_nb` (the ``paper`` and ``diffusion``
+        predictions first, in NumPy: the same bits as the compiled step's); returns the
+        contacts declared."""
+        sc = sim.scenario
+        if not self.headings:
             for u in np.flatnonzero(alive).tolist():
-                self.pred[u] = self._predict_other(sim, u, step, h_prev, h_new)
-        cnb.current_nb(self.pred, self.post, self.log_cells[step], self.log_reads[step], step,
-                       h_prev, h_new, alive, sim._powers, excl, sc.tpm.confirm_threshold,
-                       sc.prior.background, self.search_mask, self.handoff, self.n_handoff,
-                       self.new_c, self.new_p, self.n_new, self.det, self.miss, self.touched,
-                       self.n_touched, self.rows)
-        dead = ~alive
-        if dead.any():
-            self.post[dead] = self.tpm[dead]
+                self.pred[u] = self._predict_other(sim, u, step, self.h_prev, self.h_new)
+        nnew = cnb.own_post_nb(
+            step, self.tpm, self.pred, self.post, self.log_cells[step], self.log_reads[step],
+            self.h_prev, self.h_new, alive, sim._powers, sim._exclusion,
+            sc.tpm.confirm_threshold, sc.prior.background, self.search_mask, self.handoff,
+            self.n_handoff, self.new_c, self.new_p, self.n_new, self.det, self.miss,
+            self.touched, self.n_touched, self.rows)
         self.tpm, self.post = self.post, self.tpm
+        return int(nnew)
 
     def _predict_other(self, sim: Simulator, u: int, step: int, h_prev: np.ndarray,
                        h_new: np.ndarray) -> np.ndarray:

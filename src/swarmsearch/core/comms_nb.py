@@ -13,6 +13,8 @@ that map (:func:`declare_nb`).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
@@ -244,3 +246,182 @@ def disagreement_nb(tpm, alive):
                     if alive[u]:
                         tot += abs(tpm[u, k, m, q] - mean)
     return tot / live
+
+
+# ---------------------------------------------------------------------- the exchange
+READING_BYTES = 10
+HEADER_BYTES = 24
+CELL_BYTES = 4
+
+
+@njit(cache=True)
+def links_nb(xy, alive, range_km, u_loss, loss, delivered):
+    """:func:`swarmsearch.core.comms.link_matrix` and the loss draws into ``delivered``."""
+    n = xy.shape[0]
+    r2 = range_km * range_km
+    for a in range(n):
+        for b in range(n):
+            ok = False
+            if a != b and alive[a] and alive[b] and range_km > 0.0:
+                if math.isinf(range_km):
+                    ok = True
+                else:
+                    dx = xy[a, 0] - xy[b, 0]
+                    dy = xy[a, 1] - xy[b, 1]
+                    ok = dx * dx + dy * dy < r2
+            delivered[a, b] = ok and u_loss[a, b] >= loss
+
+
+@njit(cache=True)
+def flood_nb(heard, delivered, relay, cum_reads, plan_len, consensus, map_bytes, msgs, nbytes,
+             src):
+    """:func:`swarmsearch.core.comms.flood` in place: ``heard`` becomes the knowledge after the
+    exchange (unchanged under consensus), ``msgs`` and ``nbytes`` [N] get this exchange's."""
+    n = heard.shape[0]
+    rounds = max(1, n - 1) if relay else 1
+    hdr = HEADER_BYTES + 4 * n
+    for u in range(n):
+        msgs[u] = 0
+        nbytes[u] = 0
+    for r in range(rounds):
+        src[:] = heard
+        for u in range(n):
+            for v in range(n):
+                if not delivered[u, v]:
+                    continue
+                if consensus:
+                    payload = map_bytes
+                else:
+                    payload = 0
+                    for w in range(n):
+                        b = src[u, w]
+                        a = min(src[v, w], b)
+                        payload += cum_reads[b, w] - cum_reads[a, w]
+                    payload *= READING_BYTES
+                if payload > 0 or r == 0:
+                    msgs[u] += 1
+                    nbytes[u] += payload + hdr + 8 * plan_len[u]
+        if consensus:
+            break
+        changed = False
+        for v in range(n):
+            for w in range(n):
+                best = -1
+                for u in range(n):
+                    if delivered[u, v] and src[u, w] > best:
+                        best = src[u, w]
+                if best > heard[v, w]:
+                    heard[v, w] = best
+                    changed = True
+        if not changed:
+            break
+
+
+@njit(cache=True)
+def staleness_nb(heard, alive, step):
+    """(mean, max) over ordered live pairs (u, v), u != v, of step - heard[u, v]; (0, 0)
+    with fewer than two live UAVs."""
+    n = heard.shape[0]
+    tot = 0
+    cnt = 0
+    mx = 0
+    for u in range(n):
+        if not alive[u]:
+            continue
+        for v in range(n):
+            if v == u or not alive[v]:
+                continue
+            lag = step - heard[u, v]
+            tot += lag
+            cnt += 1
+            mx = max(mx, lag)
+    if cnt == 0:
+        return 0.0, 0
+    return tot / cnt, mx
+
+
+@njit(cache=True)
+def own_pre_nb(step, cells, reads, uav_xy, uav_h, alive, log_cells, log_reads, cum_reads,
+               pose_log, alive_log, heard, h_prev, h_new, do_exchange, range_km, u_loss, loss,
+               relay, readings, map_bytes, plan_len, delivered, msgs, nbytes, src,
+               tpm, powers, excl, det, miss, touched, ntouch, rows,
+               layers, layers_out, usum, courant, n_sub, headings, pred, msg_tot, byte_tot,
+               links_series):
+    """The compiled :meth:`swarmsearch.core.comms.OwnBeliefs.step` up to the prediction: log
+    the step's readings and poses, the exchange (:func:`links_nb`, :func:`flood_nb`), the
+    readings heard late (:func:`late_nb`) and, under ``headings``, every live UAV's prediction
+    (:func:`predict_own_nb`); adds the messages and bytes to ``msg_tot``, ``byte_tot`` and the
+    delivered messages to ``links_series[step]``.  Returns the delivered messages."""
+    n = uav_xy.shape[0]
+    ff = cells.shape[1]
+    ncls = reads.shape[2]
+    log_cells[step] = cells
+    log_reads[step] = reads
+    for u in range(n):
+        c = 0
+        for f in range(ff):
+            for k in range(ncls):
+                if reads[u, f, k] >= 0:
+                    c += 1
+        cum_reads[step, u] = cum_reads[step - 1, u] + c
+        pose_log[step, u, 0] = uav_xy[u, 0]
+        pose_log[step, u, 1] = uav_xy[u, 1]
+        pose_log[step, u, 2] = uav_h[u]
+        alive_log[step, u] = alive[u]
+    h_prev[:] = heard
+    for u in range(n):
+        if alive[u]:
+            heard[u, u] = step
+    delivered[:] = False
+    msgs[:] = 0
+    nbytes[:] = 0
+    if do_exchange:
+        links_nb(uav_xy, alive, range_km, u_loss, loss, delivered)
+        flood_nb(heard, delivered, relay, cum_reads, plan_len, not readings, map_bytes, msgs,
+                 nbytes, src)
+    if readings:
+        h_new[:] = heard
+    else:
+        h_new[:] = h_prev
+        for u in range(n):
+            h_new[u, u] = heard[u, u]
+        for u in range(n):
+            for v in range(n):
+                if delivered[u, v]:
+                    heard[v, u] = step
+    ntouch[:] = 0
+    late = False
+    for u in range(n):
+        for w in range(n):
+            if h_new[u, w] > h_prev[u, w] and h_prev[u, w] + 1 < step:
+                late = True
+    if late:
+        late_nb(tpm, log_cells, log_reads, step, h_prev, h_new, alive, powers, excl, det, miss,
+                touched, ntouch, rows)
+    if headings:
+        predict_own_nb(tpm, layers, layers_out, usum, courant, n_sub, pred, alive)
+    nd = 0
+    for u in range(n):
+        msg_tot[u] += msgs[u]
+        byte_tot[u] += nbytes[u]
+        for v in range(n):
+            if delivered[u, v]:
+                nd += 1
+    links_series[step] = nd
+    return nd
+
+
+@njit(cache=True)
+def own_post_nb(step, tpm, pred, post, cells, reads, h_prev, h_new, alive, powers, excl, thr,
+                bg, search_mask, handoff, nho, new_c, new_p, nnew, det, miss, touched, ntouch,
+                rows):
+    """This step's readings and declarations on every live UAV's map (:func:`current_nb`);
+    a UAV that is not alive keeps its map.  Returns the contacts declared (all UAVs)."""
+    current_nb(pred, post, cells, reads, step, h_prev, h_new, alive, powers, excl, thr, bg,
+               search_mask, handoff, nho, new_c, new_p, nnew, det, miss, touched, ntouch, rows)
+    tot = 0
+    for u in range(tpm.shape[0]):
+        if not alive[u]:
+            post[u] = tpm[u]
+        tot += nnew[u]
+    return tot

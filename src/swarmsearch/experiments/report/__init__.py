@@ -19,6 +19,7 @@ import pandas as pd
 
 from ..spec import safe_name
 from ..store import Store, StoreError
+from .comms import COMMS_CSV, COMMS_FIGURE, comms_report
 from .figures import Examples, draw_figures, run_examples
 from .prose import (
     bound_statements,
@@ -135,6 +136,12 @@ def write_report(store: Store, out: str | Path, *, partial: bool = False,
     ex = run_examples(spec, steps, out, colours, figs) if examples else Examples()
     draw_figures(spec, tables, out, colours, figs)
     write_tables(tables, out)
+    ctab, cpng, ctext = comms_report(spec, episodes, colours, md_table)
+    if ctext:  # own beliefs in the store (docs/comms.md)
+        _write(out / COMMS_CSV, _csv(ctab))
+        if cpng is not None:
+            _write(out / COMMS_FIGURE, cpng)
+        extra_sections = [ctext, *extra_sections]
     text = render_markdown(spec, store.run, str(store.root), status, tables, figs, ex,
                            extra_sections)
     path = out / "report.md"
