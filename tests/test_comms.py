@@ -329,3 +329,37 @@ def test_cli_runs_own_beliefs_and_writes_the_measures(tmp_path):
     tr = load_trace(tmp_path / "o" / "trace.npz")
     assert tr["tpm_uav"].shape[:2] == (13, 4)
     assert tr["messages"].sum() == sum(s["comms"]["messages"])
+
+
+def test_report_section_pairs_each_range_with_the_shared_level(tmp_path):
+    """A small comms-range sensitivity, then the report: its table's paired differences are
+    the per-episode differences against the shared level, computed here from the episodes."""
+    from swarmsearch.experiments import open_store
+    from swarmsearch.experiments.report import write_report
+    from swarmsearch.experiments.report.comms import comms_table
+    from swarmsearch.experiments.sensitivity import run_sensitivity
+
+    run_sensitivity(["paper-s2-comms"], ["greedy"],
+                    ["comms.belief=shared", 'comms.range_km="inf",1'], 3,
+                    tmp_path / "store", tmp_path / "sens", steps=40, at=[40], workers=1)
+    store = open_store(tmp_path / "store")
+    ep = store.read_episodes()
+    tab = comms_table(store.spec, ep)
+    assert tab["level"].tolist() == ["shared", "∞", "5 km", "1 km"]
+    name = {lvl: sc for lvl, sc in zip(tab["level"], tab["scenario"], strict=True)}
+    base = ep[ep["scenario"] == name["shared"]].set_index("episode")
+    for lvl in ("∞", "5 km", "1 km"):
+        mine = ep[ep["scenario"] == name[lvl]].set_index("episode")
+        row = tab[tab["level"] == lvl].iloc[0]
+        for count, col in (("declared", "found"), ("detected", "detected")):
+            diff = (mine[col] - base[col]).to_numpy(dtype=float)
+            assert row[f"{count}_diff"] == pytest.approx(diff.mean())
+            assert row[count] == pytest.approx(mine[col].mean())
+    inf = tab[tab["level"] == "∞"].iloc[0]
+    assert inf["declared_diff"] == 0.0 and inf["detected_diff"] == 0.0  # full contact = shared
+    assert inf["disagreement_mean"] == 0.0 and inf["staleness_mean"] == 0.0
+    path = write_report(store, tmp_path / "rep", examples=False)
+    text = path.read_text()
+    assert "## Communication range: a map per UAV" in text
+    assert (tmp_path / "rep" / "figures" / "comms_range.png").stat().st_size > 1000
+    assert (tmp_path / "rep" / "tables" / "comms.csv").exists()

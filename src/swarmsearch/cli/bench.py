@@ -6,7 +6,7 @@ import json
 
 import click
 
-from ..bench import BENCH_DEFAULT, format_report, run_bench
+from ..bench import BENCH_DEFAULT, bench_comms, format_comms, format_report, run_bench
 from ..optimality import CONTESTANTS, format_optimality, run_optimality
 from ..planners import resolve
 
@@ -59,6 +59,12 @@ from ..planners import resolve
 
 )
 @click.option(
+    "--comms",
+    is_flag=True,
+    help="also time Simulator.step under own beliefs ([comms] belief = 'own') against the "
+    "shared map, the memory per UAV map, and the scaling in UAVs on 160² (about a minute)",
+)
+@click.option(
     "--optimality",
     is_flag=True,
     help="instead of timing: each optimiser's plan as a fraction of the beam reference on "
@@ -103,6 +109,7 @@ def bench(
     simulator: bool,
     scaling: bool,
     cold: bool,
+    comms: bool,
     optimality: bool,
     budget: int,
     ref_budget: int,
@@ -124,7 +131,11 @@ def bench(
         return
     rep = run_bench(names, scenario, decisions, reference_decisions, seed, simulator=simulator,
                     scaling=scaling, cold=cold)
+    if comms:
+        rep["comms"] = bench_comms(scenario)
     if as_json:
         click.echo(json.dumps(rep))
     else:
         click.echo(format_report(rep))
+        if comms:
+            click.echo(format_comms(rep["comms"]))
