@@ -363,3 +363,10 @@ def test_report_section_pairs_each_range_with_the_shared_level(tmp_path):
     assert "## Communication range: a map per UAV" in text
     assert (tmp_path / "rep" / "figures" / "comms_range.png").stat().st_size > 1000
     assert (tmp_path / "rep" / "tables" / "comms.csv").exists()
+
+
+def test_rl_envs_refuse_own_beliefs_instead_of_showing_one_map():
+    from swarmsearch.env.session import resolve_scenario
+
+    with pytest.raises(ValueError, match="comms.belief = 'own'"):
+        resolve_scenario("paper-s2-comms", None)

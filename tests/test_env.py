@@ -20,7 +20,7 @@ import swarmsearch.env as E  # noqa: E402
 from swarmsearch import Simulator, builtin_names, load_scenario, run_episode  # noqa: E402
 from swarmsearch.planners import planner_names  # noqa: E402
 
-SCENARIOS = builtin_names()
+SCENARIOS = [n for n in builtin_names() if not load_scenario(n).own_beliefs]  # one map
 SHORT = 25
 
 

@@ -112,6 +112,8 @@ def check_trace(tr: dict, summary: dict) -> None:
 @pytest.mark.parametrize("name", builtin_names())
 def test_trace_obeys_model(name, planner):
     sc = load_scenario(name)
+    if sc.own_beliefs:  # the trace's map is UAV 0's: it obeys the one-map model in full contact
+        sc = sc.with_updates(**{"comms.range_km": "inf"})
     res = run_episode(sc, planner, seed=3, steps=60)
     check_trace(trace_arrays(res), res.summary())
 

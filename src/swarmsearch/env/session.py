@@ -30,6 +30,11 @@ def resolve_scenario(scenario: str | Path | Scenario, max_steps: int | None) -> 
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     if max_steps is not None and max_steps != sc.steps:
         sc = sc.with_updates(steps=int(max_steps))
+    if sc.own_beliefs:
+        raise ValueError(
+            f"{sc.name}: comms.belief = 'own' (a map per UAV) is not supported by the RL "
+            "environments yet (their observations are built from one shared map); set "
+            "comms.belief = 'shared' or drop the [comms] table")
     return sc
 
 

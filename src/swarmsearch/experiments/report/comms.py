@@ -49,11 +49,24 @@ def _order(r: float, label: str) -> tuple[int, float, str]:
 def comms_table(spec: SweepSpec, episodes: pd.DataFrame) -> pd.DataFrame:
     """One row per (comms scenario, planner): the end-of-episode declared and detected counts
     (mean, t 95 % CI), their paired difference against the shared level of the same world
-    when the store holds one, and the comms measures.  Empty when no scenario has own beliefs."""
+    when the store holds one, and the comms measures, over the episodes that every level of
+    the planner holds (all of them in a complete store).  Empty when no scenario has own
+    beliefs."""
     scen = {n: sc for n, sc in spec.scenarios.items() if sc.comms is not None}
     if not any(sc.own_beliefs for sc in scen.values()) or not len(episodes):
         return pd.DataFrame()
     shared = {sc.world_key(): n for n, sc in scen.items() if not sc.own_beliefs}
+    # the paired set: per planner, the episodes every level holds (a partial store's levels
+    # may hold different episodes; a level is compared on the same episodes as the others)
+    common: dict[str, set[int]] = {}
+    for planner in spec.planners:
+        sets = [set(episodes.loc[(episodes["scenario"] == n) & (episodes["planner"] == planner),
+                                 "episode"]) for n in scen if planner in spec.planners_of(n)]
+        sets = [x for x in sets if x]
+        if sets:
+            common[planner] = set.intersection(*sets)
+    episodes = episodes[[e in common.get(p, set()) for p, e in
+                         zip(episodes["planner"], episodes["episode"], strict=True)]]
     rows: list[dict[str, Any]] = []
     for name, sc in scen.items():
         r, label, fusion = level_of(sc)
