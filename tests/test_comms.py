@@ -370,3 +370,28 @@ def test_rl_envs_refuse_own_beliefs_instead_of_showing_one_map():
 
     with pytest.raises(ValueError, match="comms.belief = 'own'"):
         resolve_scenario("paper-s2-comms", None)
+
+
+def test_a_uav_places_the_others_along_the_plans_they_sent():
+    """period 3: between exchanges UAV 0 places each other UAV along the plan it sent with its
+    last message (the plan made the step before that message; index 1 is the pose heard).
+    greedy's plans are mostly flown, so the believed poses are often exact and on average
+    nearer the truth than the last pose heard."""
+    from swarmsearch.runner import build_planner, decide_own, own_planners
+
+    sc = own("paper-s2", **{"comms.period": 3})
+    sim = Simulator(sc, 0, 0, steps=40)
+    fleet = own_planners(sim, build_planner(sc, "greedy", 0, 0, sim=sim))
+    err, err_stale = [], []
+    for t in range(40):
+        if t % 3 and t > 3:
+            obs = sim.observe(uav=0)
+            heard = sim.own.heard[0, 1:]
+            assert (heard == t - t % 3).all()
+            stale = sim.own.pose_log[heard, [1, 2, 3], :2]
+            err.append(np.abs(np.asarray(obs.uav_xy)[1:] - sim.uav_xy[1:]).max())
+            err_stale.append(np.abs(stale - sim.uav_xy[1:]).max())
+            np.testing.assert_array_equal(obs.uav_xy[0], sim.uav_xy[0])  # itself: exact
+        sim.step(decide_own(sim, fleet, t).actions)
+    assert np.mean(np.array(err) < 1e-9) > 0.3
+    assert np.mean(err) < 0.7 * np.mean(err_stale)
