@@ -395,3 +395,23 @@ def test_a_uav_places_the_others_along_the_plans_they_sent():
         sim.step(decide_own(sim, fleet, t).actions)
     assert np.mean(np.array(err) < 1e-9) > 0.3
     assert np.mean(err) < 0.7 * np.mean(err_stale)
+
+
+def test_fuse_consensus_on_a_users_fleet_by_hand():
+    """Two linked maps (one link each: w = 1/2) meet at the mean of their log-odds: 0.2 and
+    0.8 give 0.5, 0.5 and 0.9 give logit⁻¹((0 + log 9) / 2) = 0.75; a third, unlinked map is
+    untouched."""
+    import swarmsearch
+
+    a = swarmsearch.BeliefMap(np.array([[0.2, 0.5]]), pd=0.9, pf=0.05)
+    b = swarmsearch.BeliefMap(np.array([[0.8, 0.9]]), pd=0.9, pf=0.05)
+    c = swarmsearch.BeliefMap(np.array([[0.3, 0.3]]), pd=0.9, pf=0.05)
+    links = np.array([[False, True, False], [True, False, False], [False, False, False]])
+    swarmsearch.fuse_consensus([a, b, c], links)
+    np.testing.assert_allclose(a.map, [[0.5, 0.75]])
+    np.testing.assert_allclose(b.map, [[0.5, 0.75]])
+    np.testing.assert_array_equal(c.map, [[0.3, 0.3]])
+    with pytest.raises(ValueError, match="symmetric"):
+        swarmsearch.fuse_consensus([a, b], np.array([[False, True], [False, False]]))
+    with pytest.raises(ValueError, match="bool"):
+        swarmsearch.fuse_consensus([a, b], np.ones((3, 3)))

@@ -11,7 +11,7 @@ The library's main entry points::
 __version__ = "0.2.0"
 
 from .api import PlanResult, plan  # noqa: E402
-from .belief import BeliefMap  # noqa: E402
+from .belief import BeliefMap, fuse_consensus  # noqa: E402
 from .config import Scenario, ScenarioError, builtin_names, load_scenario  # noqa: E402
 from .core.sim import Simulator  # noqa: E402
 from .runner import EpisodeResult, run_episode  # noqa: E402
@@ -25,6 +25,7 @@ __all__ = [
     "Simulator",
     "__version__",
     "builtin_names",
+    "fuse_consensus",
     "load_scenario",
     "plan",
     "run_episode",

@@ -464,3 +464,41 @@ class BeliefMap:
             raise ValueError(f"{name}[{i}] = {a[i].tolist()} is off the {nx} x {ny} map "
                              "(cells are (m, n) with m along x, n along y)")
         return a.astype(np.int64)
+
+
+def fuse_consensus(beliefs: Sequence[BeliefMap], links: Any) -> None:
+    """One consensus round over a fleet's maps, in place: the simulator's ``fusion =
+    "consensus"`` (docs/model.md, "Communication"; Hu, Xie, Lum and Xu 2013).
+
+    Each map's layers become the Metropolis-weighted mean of its own and its neighbours'
+    log-odds (w_uv = 1 / (1 + max(d_u, d_v)) on a link, d the number of links; the rest stays
+    on the map itself); a map without links is left as it is.  The other fusion of the
+    simulator, ``readings``, is :meth:`BeliefMap.update` on each neighbour with the readings it
+    has not heard (one call per step with all of a step's readings, before its
+    :meth:`BeliefMap.predict`, as the simulator does).
+
+    Args:
+        beliefs: N maps of one shape.
+        links: [N, N] bool, symmetric, False on the diagonal: who hears whom.
+
+    Raises:
+        ValueError: maps of different shapes, or links that are not such a matrix.
+    """
+    from .core.comms import consensus_round, metropolis_weights
+
+    n = len(beliefs)
+    if n == 0:
+        return
+    shapes = {b.layers.shape for b in beliefs}
+    if len(shapes) != 1:
+        raise ValueError(f"beliefs must share one shape, got {sorted(shapes)}")
+    lk = np.asarray(links)
+    if lk.shape != (n, n) or lk.dtype != bool:
+        raise ValueError(f"links must be an [{n}, {n}] bool array, got {lk.dtype} array of "
+                         f"shape {lk.shape}")
+    if (lk != lk.T).any() or lk.diagonal().any():
+        raise ValueError("links must be symmetric with a False diagonal (a link is two-way)")
+    stack = np.stack([b.layers for b in beliefs])
+    out = consensus_round(stack, metropolis_weights(lk), np.ones(n, dtype=bool))
+    for b, layers in zip(beliefs, out, strict=True):
+        b.layers = layers
