@@ -35,14 +35,12 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .. import rng as rngmod
-from ..config import CLASSES
 from . import comms_nb as cnb
 from . import kinematics as kin
 from . import step_nb as nb
-from .rules import Contact, apply_rule, merge_codes, rule_regions, select_rules
-from .sensing import bayes_update_sparse, draw_readings, footprints
+from .rules import Contact
+from .sensing import bayes_update_sparse
 from .state import Observation, Truth, readonly
-from .targets import move_targets, occupancy
 from .tpm import predict_diffusion, predict_headings, predict_paper
 
 if TYPE_CHECKING:
@@ -319,7 +317,7 @@ class OwnBeliefs:
             uav_alive=readonly(alive),
             feasible=readonly(feas),
             contacts=tuple(self.contacts[u]),
-            threats=readonly(_threat_disks(sim, self.contacts[u])),
+            threats=readonly(sim.threats(self.contacts[u])),
             truth=truth,
         )
 
@@ -353,7 +351,7 @@ class OwnBeliefs:
             both = delivered & delivered.T
             self.tpm = consensus_round(self.tpm, metropolis_weights(both), alive)
         if sim.contacts and sim.scenario.threats.enabled:
-            self._threats(sim, info)
+            sim._threat_check(info)  # eq 20 on the fleet's contacts, after the declarations
         if not self._kernel_separation or sim.backend != "numba":
             sim._update_separation()
         sim.t = step
@@ -518,42 +516,9 @@ class OwnBeliefs:
         return sim._cells.copy(), sim._reads
 
     def _physics_numpy(self, sim: Simulator, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The NumPy reference step's physics (:meth:`Simulator._step_numpy`'s first part)."""
-        m = sim.model
-        actions = np.asarray(actions, dtype=np.int64).reshape(-1)
-        if actions.shape[0] != m.n_uavs:
-            raise ValueError(f"expected {m.n_uavs} actions, got {actions.shape[0]}")
-        if (actions < 0).any() or (actions >= m.n_actions).any():
-            raise ValueError(f"actions must be in [0, {m.n_actions}), got {actions.tolist()}")
-        feas = sim.feasible()
-        acts = actions.copy()
-        for i in range(m.n_uavs):
-            if not feas[i, acts[i]]:
-                ok = np.flatnonzero(feas[i])
-                if ok.size:
-                    acts[i] = ok[np.argmin(np.abs(ok - acts[i]))]
-                else:
-                    acts[i] = kin.fallback_action(
-                        sim.uav_xy[i], sim.uav_heading[i], m.step_km[i], m.turns, m.airspace,
-                        m.motion, m.allow_stay,
-                    )
-        alive = sim.uav_alive
-        turn = np.where(alive, m.turns[acts], 0.0)
-        dist = np.where(alive, m.step_km, 0.0)
-        if m.grid:
-            new_xy, new_h = kin.grid_step(
-                sim.uav_xy, sim.uav_heading, np.where(alive, acts, m.n_actions // 2), dist,
-                m.motion, m.allow_stay,
-            )
-        else:
-            new_xy, new_h = kin.step_pose(sim.uav_xy, sim.uav_heading, turn, dist)
-        sim.airspace_violations += int((~kin.inside(new_xy, m.airspace) & alive).sum())
-        sim.path_km += np.hypot(*(new_xy - sim.uav_xy).T)
-        sim.uav_xy, sim.uav_heading = new_xy, np.asarray(new_h, dtype=float)
-        move_targets(sim.targets, m.dt_s / 3600.0, m.width_km, m.height_km)
-        cells = footprints(m, sim.uav_xy, sim.uav_heading, alive, width=sim._foot)
-        occ, _ = occupancy(sim.targets, m.cell_km, m.nx, m.ny)
-        readings = draw_readings(m, cells, occ, sim._sensor_key, sim.t + 1)
+        """The NumPy reference step's physics (:meth:`Simulator._move_and_read_numpy`) and the
+        fleet's first detections."""
+        acts, cells, readings = sim._move_and_read_numpy(actions)
         sim._note_detections(cells, readings, sim.t + 1)
         self._acts = acts
         return cells, readings
@@ -670,7 +635,7 @@ class OwnBeliefs:
                 self.declarations[u] += 1
                 first = fleet_now.get((k, i, j))
                 if first is None:
-                    first = self._judge(sim, k, i, j, step, p)
+                    first = sim.judge_contact(k, i, j, step, p)
                     fleet_now[(k, i, j)] = first
                     sim.contacts.append(first)
                     info.new_contacts.append(first)
@@ -684,78 +649,16 @@ class OwnBeliefs:
                 if rules:
                     self._apply_rules(sim, u, contact, info)
 
-    def _judge(self, sim: Simulator, c: int, i: int, j: int, step: int, p: float) -> Contact:
-        """A new fleet contact against the truth (the shared step's ``_declare``): the nearest
-        target of the class within one cell that the fleet has not found, else a duplicate of a
-        found one, else false."""
-        m = sim.model
-        cell_ij = sim.targets_cells()
-        same = np.flatnonzero(
-            (sim.targets.cls == c)
-            & (np.abs(cell_ij[:, 0] - i) <= 1)
-            & (np.abs(cell_ij[:, 1] - j) <= 1)
-        )
-        centre = ((i + 0.5) * m.cell_km, (j + 0.5) * m.cell_km)
-        target, kind = -1, "false"
-        if same.size:
-            unfound = same[sim.first_found[same] < 0]
-            if unfound.size:
-                d = np.hypot(*(sim.targets.xy[unfound] - np.array(centre)).T)
-                target = int(unfound[np.argmin(d)])
-                sim.first_found[target] = step
-                if sim.first_detected[target] < 0:
-                    sim.first_detected[target] = step
-                kind = "true"
-            else:
-                kind = "duplicate"
-                sim.duplicate_contacts += 1
-        else:
-            sim.false_contacts += 1
-        return Contact(c, (i, j), centre, step, p, target, kind)
-
     def _apply_rules(self, sim: Simulator, u: int, contact: Contact, info: StepInfo) -> None:
-        """:meth:`Simulator._apply_rules` on UAV u's map, regions and contacts."""
-        spec = sim.scenario.association
-        chosen = select_rules(spec.rules, self.contacts[u], contact)
-        if not chosen:
+        """:meth:`Simulator.fire_rules` on UAV u's map, regions and contacts."""
+        fired = sim.fire_rules(contact, info, self.contacts[u], self.tpm[u])
+        if fired is None:
             return
-        m = sim.model
-        anchor = np.array(contact.xy)
-        merged = np.zeros_like(self.regions[u])
-        for idx, partner in chosen:
-            rule = spec.rules[idx]
-            pxy = None if partner is None else np.array(partner.xy)
-            codes = rule_regions(rule, anchor, pxy, m.nx, m.ny, m.cell_km)
-            p_c = contact.p if partner is None else 0.5 * (contact.p + partner.p)
-            self.tpm[u] = apply_rule(self.tpm[u], rule, codes, p_c, spec)
-            merged = merge_codes(merged, codes)
-            self.active_rule[u] = idx
-            info.rule, info.rule_update = idx, True
-            if idx not in info.rules:
-                info.rules.append(idx)
-            if u == 0:
-                sim.rule_events.append(
-                    {"step": contact.step, "rule": rule.name, "uav": u,
-                     "contact": len(self.contacts[u]) - 1}
-                )
-        self.regions[u] = merged
-
-    def _threats(self, sim: Simulator, info: StepInfo) -> None:
-        """Eq 20 on the fleet's contacts, after the declarations (as in the shared step)."""
-        sc = sim.scenario
-        th = sim.threats()
-        if not (len(th) and sc.threats.enabled):
-            return
-        u = sim._threat_u[sim.t]
-        d = np.hypot(sim.uav_xy[:, None, 0] - th[None, :, 0],
-                     sim.uav_xy[:, None, 1] - th[None, :, 1])
-        inside = (d <= th[None, :, 2]).any(axis=1) & sim.uav_alive
-        sim.steps_in_threat += int(inside.sum())
-        lost = inside & (u < sc.threats.loss_prob)
-        for j in np.flatnonzero(lost).tolist():
-            sim.uav_alive[j] = False
-            sim.uavs_lost += 1
-            info.lost.append(j)
+        self.tpm[u], self.regions[u], self.active_rule[u], names = fired
+        if u == 0:
+            for name in names:
+                sim.rule_events.append({"step": contact.step, "rule": name, "uav": u,
+                                        "contact": len(self.contacts[u]) - 1})
 
     # ------------------------------------------------------------------ measures
     def summary(self, steps: int) -> dict:
@@ -804,13 +707,3 @@ def _feasible(sim: Simulator, rows: np.ndarray, xy: np.ndarray, hd: np.ndarray) 
     if m.grid:
         return kin.grid_feasible(xy, hd, step, m.n_actions, m.motion, m.airspace, m.allow_stay)
     return kin.feasible_mask(xy, hd, step, m.turns, m.max_turn_rad, m.airspace)
-
-
-def _threat_disks(sim: Simulator, contacts: list[Contact]) -> np.ndarray:
-    th = sim.scenario.threats
-    if not th.enabled:
-        return np.zeros((0, 3))
-    cls = {CLASSES.index(c) for c in th.classes}
-    rad = th.kappa * th.radius_km
-    rows = [(c.xy[0], c.xy[1], rad) for c in contacts if c.cls in cls]
-    return np.array(rows, dtype=float).reshape(-1, 3)

@@ -268,14 +268,16 @@ class Simulator:
     def all_found(self) -> bool:
         return bool((self.first_found >= 0).all())
 
-    def threats(self) -> np.ndarray:
-        """[M, 3] threat disks (x, y, radius) around declared contacts of the threat classes."""
+    def threats(self, contacts: list[Contact] | None = None) -> np.ndarray:
+        """[M, 3] threat disks (x, y, radius) around declared contacts of the threat classes
+        (``contacts``: these instead of the simulator's)."""
         th = self.scenario.threats
         if not th.enabled:
             return np.zeros((0, 3))
         cls = {CLASSES.index(c) for c in th.classes}
         rad = th.kappa * th.radius_km
-        rows = [(c.xy[0], c.xy[1], rad) for c in self.contacts if c.cls in cls]
+        rows = [(c.xy[0], c.xy[1], rad) for c in (self.contacts if contacts is None else contacts)
+                if c.cls in cls]
         return np.array(rows, dtype=float).reshape(-1, 3)
 
     def feasible(self) -> np.ndarray:
@@ -414,9 +416,13 @@ class Simulator:
             self._record_state(self.t)
         return info
 
-    def _step_numpy(self, actions: np.ndarray) -> StepInfo:
-        """The NumPy reference step (what :mod:`swarmsearch.core.step_nb` is tested against)."""
-        m, sc = self.model, self.scenario
+    def _move_and_read_numpy(self, actions: np.ndarray
+                             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The NumPy reference step's physics: repair the actions, move the UAVs (eq 15) and
+        the formations, list the footprints (eq 16) and draw the readings; returns (the actions
+        flown, cells [N, F, 2], readings [N, F, C]).  Also the physics of own beliefs
+        (:mod:`.comms`)."""
+        m = self.model
         actions = np.asarray(actions, dtype=np.int64).reshape(-1)
         if actions.shape[0] != m.n_uavs:
             raise ValueError(f"expected {m.n_uavs} actions, got {actions.shape[0]}")
@@ -434,8 +440,6 @@ class Simulator:
                         self.uav_xy[i], self.uav_heading[i], m.step_km[i], m.turns, m.airspace,
                         m.motion, m.allow_stay,
                     )
-        t = self.t
-        info = StepInfo()
         alive = self.uav_alive
         turn = np.where(alive, m.turns[acts], 0.0)
         dist = np.where(alive, m.step_km, 0.0)
@@ -451,9 +455,19 @@ class Simulator:
         self.uav_xy, self.uav_heading = new_xy, np.asarray(new_h, dtype=float)
         dt_h = m.dt_s / 3600.0
         move_targets(self.targets, dt_h, m.width_km, m.height_km)
+        cells = footprints(m, self.uav_xy, self.uav_heading, alive, width=self._foot)
+        occ, _ = occupancy(self.targets, m.cell_km, m.nx, m.ny)
+        readings = draw_readings(m, cells, occ, self._sensor_key, self.t + 1)
+        return acts, cells, readings
+
+    def _step_numpy(self, actions: np.ndarray) -> StepInfo:
+        """The NumPy reference step (what :mod:`swarmsearch.core.step_nb` is tested against)."""
+        m, sc = self.model, self.scenario
+        t = self.t
+        acts, cells, readings = self._move_and_read_numpy(actions)
+        info = StepInfo()
 
         # sense: which cells get a reading of which class
-        cells = footprints(m, self.uav_xy, self.uav_heading, alive, width=self._foot)
         self.sensed_cells = cells
         sensed = np.zeros((m.n_classes, m.nx, m.ny), dtype=bool)
         valid = cells[..., 0] >= 0
@@ -469,8 +483,6 @@ class Simulator:
         else:
             pred = predict_diffusion(self.tpm, self._q)
         self._hand_off(pred)
-        occ, _ = occupancy(self.targets, m.cell_km, m.nx, m.ny)
-        readings = draw_readings(m, cells, occ, self._sensor_key, t + 1)
         post = bayes_update_sparse(pred, cells, readings, m.pd, m.pf, self._powers,
                                    exclusion=self._exclusion)
         self.tpm = post
@@ -487,20 +499,7 @@ class Simulator:
             if sc.association.enabled and sc.association.rules:
                 self._apply_rules(contact, info)
 
-        # threats (eq 20): count steps inside, optional loss
-        u = self._threat_u[t]
-        th = self.threats()
-        if len(th) and sc.threats.enabled:
-            d = np.hypot(
-                self.uav_xy[:, None, 0] - th[None, :, 0], self.uav_xy[:, None, 1] - th[None, :, 1]
-            )
-            inside_threat = (d <= th[None, :, 2]).any(axis=1) & self.uav_alive
-            self.steps_in_threat += int(inside_threat.sum())
-            lost = inside_threat & (u < sc.threats.loss_prob)
-            for j in np.flatnonzero(lost).tolist():
-                self.uav_alive[j] = False
-                self.uavs_lost += 1
-                info.lost.append(j)
+        self._threat_check(info)
         self._update_separation()
 
         self.t = t + 1
@@ -517,6 +516,24 @@ class Simulator:
             r["action"][t] = acts
             self._record_state(self.t)
         return info
+
+    def _threat_check(self, info: StepInfo) -> None:
+        """Threats (eq 20) after step ``t + 1``'s declarations: count the live UAVs inside a
+        disk, lose each with ``loss_prob`` (this step's threat uniforms)."""
+        sc = self.scenario
+        u = self._threat_u[self.t]
+        th = self.threats()
+        if len(th) and sc.threats.enabled:
+            d = np.hypot(
+                self.uav_xy[:, None, 0] - th[None, :, 0], self.uav_xy[:, None, 1] - th[None, :, 1]
+            )
+            inside_threat = (d <= th[None, :, 2]).any(axis=1) & self.uav_alive
+            self.steps_in_threat += int(inside_threat.sum())
+            lost = inside_threat & (u < sc.threats.loss_prob)
+            for j in np.flatnonzero(lost).tolist():
+                self.uav_alive[j] = False
+                self.uavs_lost += 1
+                info.lost.append(j)
 
     def _note_detections(self, cells: np.ndarray, readings: np.ndarray, step: int) -> None:
         """Mark targets first detected this step: a detection reading (1) of the target's class
@@ -543,6 +560,17 @@ class Simulator:
         self._handoff.clear()
 
     def _declare(self, c: int, i: int, j: int, step: int, p: float) -> Contact:
+        contact = self.judge_contact(c, i, j, step, p)
+        self.contacts.append(contact)
+        self._handoff.append((c, i, j))
+        self.search_mask[c, max(0, i - 1) : i + 2, max(0, j - 1) : j + 2] = False
+        return contact
+
+    def judge_contact(self, c: int, i: int, j: int, step: int, p: float) -> Contact:
+        """A new declaration of class c on cell (i, j) against the truth: ``true`` for the
+        nearest target of the class within one cell that is not found yet (now found at
+        ``step``; also detected), else ``duplicate`` when such targets are all found, else
+        ``false``; the counters follow."""
         m = self.model
         cell_ij = self.targets_cells()
         same = np.flatnonzero(
@@ -567,41 +595,50 @@ class Simulator:
                 self.duplicate_contacts += 1
         else:
             self.false_contacts += 1
-        contact = Contact(c, (i, j), centre, step, p, target, kind)
-        self.contacts.append(contact)
-        self._handoff.append((c, i, j))
-        self.search_mask[c, max(0, i - 1) : i + 2, max(0, j - 1) : j + 2] = False
-        return contact
+        return Contact(c, (i, j), centre, step, p, target, kind)
 
     def targets_cells(self) -> np.ndarray:
         m = self.model
         return member_cells(self.targets, m.cell_km, m.nx, m.ny)
 
     def _apply_rules(self, contact: Contact, info: StepInfo) -> None:
-        """Fire the rules the new contact completes (eq 3's selection, see
-        :func:`~swarmsearch.core.rules.select_rules`), lowest priority first; their regions
-        merge into the active region map."""
-        spec = self.scenario.association
-        chosen = select_rules(spec.rules, self.contacts, contact)
-        if not chosen:
+        """Fire the rules the new contact completes on the map (:meth:`fire_rules`)."""
+        fired = self.fire_rules(contact, info, self.contacts, self.tpm)
+        if fired is None:
             return
+        self.tpm, self.regions, self.active_rule, names = fired
+        for name in names:
+            self.rule_events.append(
+                {"step": contact.step, "rule": name, "contact": len(self.contacts) - 1}
+            )
+
+    def fire_rules(self, contact: Contact, info: StepInfo, contacts: list[Contact],
+                   tpm: np.ndarray) -> tuple[np.ndarray, np.ndarray, int, list[str]] | None:
+        """The rules the new contact completes (eq 3's selection, see
+        :func:`~swarmsearch.core.rules.select_rules`) among ``contacts``, lowest priority first,
+        applied to ``tpm``: (the map after them, their merged regions, the last rule's index,
+        the rules' names), or None when none fires.  ``info`` notes the rules."""
+        spec = self.scenario.association
+        chosen = select_rules(spec.rules, contacts, contact)
+        if not chosen:
+            return None
         m = self.model
         anchor = np.array(contact.xy)
         merged = np.zeros_like(self.regions)
+        names: list[str] = []
+        active = -1
         for idx, partner in chosen:
             rule = spec.rules[idx]
             pxy = None if partner is None else np.array(partner.xy)
             codes = rule_regions(rule, anchor, pxy, m.nx, m.ny, m.cell_km)
             p_c = contact.p if partner is None else 0.5 * (contact.p + partner.p)
-            self.tpm = apply_rule(self.tpm, rule, codes, p_c, spec)
+            tpm = apply_rule(tpm, rule, codes, p_c, spec)
             merged = merge_codes(merged, codes)
-            self.active_rule = idx
+            active = idx
             info.rule, info.rule_update = idx, True
             info.rules.append(idx)
-            self.rule_events.append(
-                {"step": contact.step, "rule": rule.name, "contact": len(self.contacts) - 1}
-            )
-        self.regions = merged
+            names.append(rule.name)
+        return tpm, merged, active, names
 
     def _update_separation(self) -> None:
         """Separation and communication-range counts over live UAV pairs, on squared distances
