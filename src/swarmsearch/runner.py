@@ -177,27 +177,15 @@ def run_episode(
     fleet = own_planners(sim, pl)
     dec: Decision
     for t in range(n):
-        if fleet:
+        if fleet:  # own beliefs: each UAV plans on its own map
             dec = decide_own(sim, fleet, t)
-            plan_ms[t], compile_ms[t] = dec.plan_ms, dec.extras["compile_ms"]
-            evals[t] = dec.evaluations
-            if dec.utility is not None:
-                util[t] = dec.utility
-            if dec.convergence is not None:
-                conv.append(np.asarray(dec.convergence, dtype=float))
-            if record:
-                paths.append(dec.paths)
-            sim.step(dec.actions)
-            score[t], score_empty[t] = belief_log_score(sim.tpm, sim.targets_cells(),
-                                                        sim.targets.cls)
-            if on_step is not None:
-                on_step(t + 1)
-            continue
-        obs = sim.observe(with_truth=pl.needs_truth)
-        with kernel_time() as kt:
-            dec = pl.plan(obs)
+            compile_ms[t] = dec.extras["compile_ms"]
+        else:
+            obs = sim.observe(with_truth=pl.needs_truth)
+            with kernel_time() as kt:
+                dec = pl.plan(obs)
+            compile_ms[t] = min(kt.ms, dec.plan_ms)
         plan_ms[t] = dec.plan_ms
-        compile_ms[t] = min(kt.ms, dec.plan_ms)
         evals[t] = dec.evaluations
         if dec.utility is not None:
             util[t] = dec.utility
