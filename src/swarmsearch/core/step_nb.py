@@ -41,7 +41,7 @@ PAR_F = (
 # int parameters
 PAR_I = ("nx", "ny", "paper_pred", "swath", "foot_r", "foot_f", "threats_on", "grid", "stay",
          "excl", "headings", "hsub", "n", "nact", "ngroups", "ntargets", "cap", "steps", "npow",
-         "record")
+         "record", "physics_only")
 # int64 state counters
 CNT = (
     "t", "false", "duplicate", "steps_in_threat", "uavs_lost", "separation", "comm",
@@ -50,7 +50,8 @@ CNT = (
 (F_CELL, F_W, F_H, F_X0, F_X1, F_Y0, F_Y1, F_DT, F_Q, F_TAU1, F_THR, F_BG, F_MINSEP, F_COMM,
  F_MAXTURN, F_LOSS, F_THREATR) = range(len(PAR_F))
 (I_NX, I_NY, I_PAPER, I_SWATH, I_FR, I_FF, I_THREATS, I_GRID, I_STAY, I_EXCL, I_HEADINGS,
- I_HSUB, I_N, I_NACT, I_NGRP, I_NTG, I_CAP, I_STEPS, I_NPOW, I_REC) = range(len(PAR_I))
+ I_HSUB, I_N, I_NACT, I_NGRP, I_NTG, I_CAP, I_STEPS, I_NPOW, I_REC,
+ I_PHYS) = range(len(PAR_I))
 (C_T, C_FALSE, C_DUP, C_INTHREAT, C_LOST, C_SEP, C_COMM, C_AIR, C_NTH, C_NHO,
  C_NEW) = range(len(CNT))
 KIND_TRUE, KIND_DUPLICATE, KIND_FALSE = 0, 1, 2
@@ -615,6 +616,51 @@ def build_pools(
     return fp, ip, bp, views, kinds
 
 
+@njit(cache=True)
+def _first_detections_nb(first_detected, tgt_cls, tcell, cells, reads, step):
+    """The first true detections: a detection of the target's class on its cell."""
+    n, ff = cells.shape[0], cells.shape[1]
+    for j in range(first_detected.shape[0]):
+        if first_detected[j] >= 0:
+            continue
+        k = tgt_cls[j]
+        for i in range(n):
+            for f in range(ff):
+                if (cells[i, f, 0] == tcell[j, 0] and cells[i, f, 1] == tcell[j, 1]
+                        and reads[i, f, k] == 1):
+                    first_detected[j] = step
+
+
+@njit(cache=True)
+def _separation_nb(uav_xy, alive, parf, cnt, min_sep):
+    """The separation and communication-range counts between live UAVs (squared distances) and
+    the smallest distance so far (``min_sep[0]``)."""
+    n = uav_xy.shape[0]
+    npair = 0
+    pmin2 = np.inf
+    sep2 = parf[F_MINSEP] * parf[F_MINSEP]
+    comm2 = parf[F_COMM] * parf[F_COMM]
+    for a in range(n):
+        if not alive[a]:
+            continue
+        xa = uav_xy[a, 0]
+        ya = uav_xy[a, 1]
+        for b in range(a + 1, n):
+            if not alive[b]:
+                continue
+            dx = xa - uav_xy[b, 0]
+            dy = ya - uav_xy[b, 1]
+            d2 = dx * dx + dy * dy
+            npair += 1
+            pmin2 = min(pmin2, d2)
+            if d2 < sep2:
+                cnt[C_SEP] += 1
+            if d2 > comm2:
+                cnt[C_COMM] += 1
+    if npair > 0:
+        min_sep[0] = min(min_sep[0], math.sqrt(pmin2))
+
+
 @njit(cache=True, inline="always")
 def _slot(pool, ip, j):
     return pool[ip[j]:ip[j + 1]]
@@ -651,7 +697,7 @@ def sim_step_nb(acts_in, tpm, post, layers, usum, threats, fp, ip, bp):
         if acts_in[i] < 0 or acts_in[i] >= nact:
             return BAD_ACTIONS  # nothing changed; the caller raises
     cnt = _slot(ip, ip, OFF_I + S_CNT)
-    if cnt[C_NTH] + cap > threats.shape[0]:
+    if pari[I_PHYS] == 0 and cnt[C_NTH] + cap > threats.shape[0]:
         return GROW_THREATS
     parf = _slot(fp, ip, OFF_F + S_PARF)
     turns = _slot(fp, ip, OFF_F + S_TURNS)
@@ -759,6 +805,23 @@ def sim_step_nb(acts_in, tpm, post, layers, usum, threats, fp, ip, bp):
         footprint_nb(uav_xy[i, 0], uav_xy[i, 1], uav_h[i], alive[i], half_swath[i], pari, parf,
                      cells[i])
 
+    if pari[I_PHYS] > 0:  # own beliefs (:mod:`.comms`): the physics only, the maps elsewhere
+        read_cells_nb(cells, carries, tcell, tgt_cls, powers, key, step, ny, reads)
+        _first_detections_nb(first_detected, tgt_cls, tcell, cells, reads, step)
+        cnt[C_NEW] = 0
+        for i in range(n):
+            lost[i] = False
+        if pari[I_PHYS] == 1:  # 2: the caller counts them after its beliefs
+            _separation_nb(uav_xy, alive, parf, cnt, min_sep)
+        cnt[C_T] = step
+        nd = 0
+        for j in range(ntg):
+            if first_detected[j] >= 0:
+                nd += 1
+        det_s[step] = nd
+        feasible_nb(uav_xy, uav_h, step_km, turns, parf, feas, pari[I_GRID], pari[I_STAY])
+        return 0
+
     # --- prediction (eq 6, the diffusion or the headings) into post, then the hand-off
     if pari[I_PAPER] == 1:
         predict_paper_nb(tpm, cells, carries, parf[F_TAU1], post)
@@ -778,15 +841,7 @@ def sim_step_nb(acts_in, tpm, post, layers, usum, threats, fp, ip, bp):
     bayes_update_nb(post, cells, reads, powers, det, miss, pari[I_EXCL])
 
     # --- first true detections: a detection of the target's class on its cell
-    for j in range(ntg):
-        if first_detected[j] >= 0:
-            continue
-        k = tgt_cls[j]
-        for i in range(n):
-            for f in range(ff):
-                if (cells[i, f, 0] == tcell[j, 0] and cells[i, f, 1] == tcell[j, 1]
-                        and reads[i, f, k] == 1):
-                    first_detected[j] = step
+    _first_detections_nb(first_detected, tgt_cls, tcell, cells, reads, step)
 
     # --- contacts: sensed cells over the threshold, in (class, m, n) order
     thr = parf[F_THR]
@@ -888,29 +943,7 @@ def sim_step_nb(acts_in, tpm, post, layers, usum, threats, fp, ip, bp):
                     cnt[C_LOST] += 1
 
     # --- separation and communication range between live UAVs (squared distances)
-    npair = 0
-    pmin2 = np.inf
-    sep2 = parf[F_MINSEP] * parf[F_MINSEP]
-    comm2 = parf[F_COMM] * parf[F_COMM]
-    for a in range(n):
-        if not alive[a]:
-            continue
-        xa = uav_xy[a, 0]
-        ya = uav_xy[a, 1]
-        for b in range(a + 1, n):
-            if not alive[b]:
-                continue
-            dx = xa - uav_xy[b, 0]
-            dy = ya - uav_xy[b, 1]
-            d2 = dx * dx + dy * dy
-            npair += 1
-            pmin2 = min(pmin2, d2)
-            if d2 < sep2:
-                cnt[C_SEP] += 1
-            if d2 > comm2:
-                cnt[C_COMM] += 1
-    if npair > 0:
-        min_sep[0] = min(min_sep[0], math.sqrt(pmin2))
+    _separation_nb(uav_xy, alive, parf, cnt, min_sep)
 
     # --- bookkeeping and the next state's feasible actions
     cnt[C_T] = step
