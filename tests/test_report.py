@@ -83,7 +83,8 @@ def episode_columns(s: str, p: str, e: int, first: list[int]) -> dict[str, dict[
              "false_contacts": [t // 10 for t in range(1, T + 1)],
              "fitness": [fit] * T, "evaluations": [600 if p == "ri-mac" else 0] * T,
              "log_score": [log_score_of(e, t) for t in range(1, T + 1)],
-             "log_score_empty": [-0.001 * (e + 1)] * T}
+             "log_score_empty": [-0.001 * (e + 1)] * T,
+             "disagreement": [math.nan] * T, "staleness": [math.nan] * T}  # shared beliefs
     f = [x for x in first if x >= 0]
     row = {c: 0 for c in SCHEMAS["episodes"].names}
     row.update({
