@@ -365,11 +365,19 @@ def test_report_section_pairs_each_range_with_the_shared_level(tmp_path):
     assert (tmp_path / "rep" / "tables" / "comms.csv").exists()
 
 
-def test_rl_envs_refuse_own_beliefs_instead_of_showing_one_map():
-    from swarmsearch.env.session import resolve_scenario
+def test_rl_envs_refuse_own_beliefs_only_where_one_map_is_needed():
+    """The PettingZoo env flies own beliefs (each agent its own map, tests/test_env.py); the
+    centralised views, which would need one map, refuse them naming the setting."""
+    pytest.importorskip("pettingzoo")
+    import swarmsearch.env as se
 
+    env = se.parallel_env("paper-s2-comms", max_steps=3)
+    obs, _ = env.reset(seed=0)
+    assert set(obs) == set(env.possible_agents)
     with pytest.raises(ValueError, match="comms.belief = 'own'"):
-        resolve_scenario("paper-s2-comms", None)
+        env.state()
+    with pytest.raises(ValueError, match="comms.belief = 'own'"):
+        se.SearchEnv("paper-s2-comms")
 
 
 def test_a_uav_places_the_others_along_the_plans_they_sent():

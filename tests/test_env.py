@@ -21,6 +21,7 @@ from swarmsearch import Simulator, builtin_names, load_scenario, run_episode  # 
 from swarmsearch.planners import planner_names  # noqa: E402
 
 SCENARIOS = [n for n in builtin_names() if not load_scenario(n).own_beliefs]  # one map
+PZ_SCENARIOS = builtin_names()  # the PettingZoo env also flies own beliefs
 SHORT = 25
 
 
@@ -30,7 +31,7 @@ def _no_user_warnings(caught: list[warnings.WarningMessage]) -> None:
 
 
 # --------------------------------------------------------------------------- conformance
-@pytest.mark.parametrize("scenario", SCENARIOS)
+@pytest.mark.parametrize("scenario", PZ_SCENARIOS)
 def test_pettingzoo_parallel_api(scenario: str) -> None:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -38,12 +39,12 @@ def test_pettingzoo_parallel_api(scenario: str) -> None:
     _no_user_warnings(caught)
 
 
-@pytest.mark.parametrize("scenario", SCENARIOS)
+@pytest.mark.parametrize("scenario", PZ_SCENARIOS)
 def test_pettingzoo_parallel_seed(scenario: str) -> None:
     parallel_seed_test(lambda: E.parallel_env(scenario, max_steps=SHORT), num_cycles=SHORT)
 
 
-@pytest.mark.parametrize("scenario", SCENARIOS)
+@pytest.mark.parametrize("scenario", PZ_SCENARIOS)
 def test_pettingzoo_aec_api(scenario: str) -> None:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -498,3 +499,115 @@ def test_compiled_agent_views_equal_the_numpy_reference() -> None:
             obs_d, *_ = env.step(policy(obs_d))
         lost += env.sim.uavs_lost
     assert changes >= 2 and lost >= 1
+
+
+# --------------------------------------------------------------------------- own beliefs
+def _fixed_actions(env, t: int) -> dict[str, int]:
+    k = env.session.model.n_actions
+    return {a: (t + 2 * i) % k for i, a in enumerate(env.possible_agents) if a in env.agents}
+
+
+def test_own_beliefs_in_full_contact_observe_and_reward_as_the_shared_env() -> None:
+    """paper-s2-comms with links wider than the area and readings fusion is the shared belief
+    bit for bit (docs/model.md): every agent's planes and every reward equal paper-s2's."""
+    kw = {"tpm.confirm_threshold": 0.3}  # declarations early: the mask planes move too
+    own_sc = load_scenario("paper-s2-comms").with_updates(
+        **{**kw, "comms.range_km": 100.0, "comms.fusion": "readings"})
+    assert own_sc.own_beliefs
+    for opts in ({}, {"rule_weights": True, "false_penalty": 0.5}):
+        own = E.parallel_env(own_sc, max_steps=12, **opts)
+        shared = E.parallel_env(load_scenario("paper-s2").with_updates(**kw), max_steps=12,
+                                **opts)
+        o1, _ = own.reset(seed=4)
+        o2, _ = shared.reset(seed=4)
+        for t in range(12):
+            assert o1.keys() == o2.keys()
+            for a in o1:
+                assert o1[a].dtype == o2[a].dtype
+                np.testing.assert_array_equal(o1[a], o2[a], err_msg=f"{a} step {t}")
+            acts = _fixed_actions(own, t)
+            o1, r1, *_ = own.step(acts)
+            o2, r2, *_ = shared.step(acts)
+            assert r1 == r2, (t, r1, r2)
+            if not own.agents:
+                break
+        assert own.sim.own is not None and own.sim.own.heard.min() == own.sim.t
+        assert np.array_equal(own.sim.uav_xy, shared.sim.uav_xy)
+
+
+def test_own_beliefs_agents_observe_their_own_maps() -> None:
+    """Out of contact each agent's map planes are its own UAV's map (as the builder transforms
+    the shared one: float32), they differ between agents, and the others are where last heard."""
+    sc = load_scenario("paper-s2-comms").with_updates(**{"comms.range_km": 0.01})
+    env = E.parallel_env(sc, max_steps=20)
+    obs, _ = env.reset(seed=2)
+    b = env.session.builder
+    names = list(E.CHANNEL_NAMES)
+    others = names.index("others")
+    for t in range(20):
+        obs, *_ = env.step(_fixed_actions(env, t))
+    sim = env.sim
+    own = sim.own
+    assert own is not None and (own.heard[~np.eye(4, dtype=bool)] == 0).all()
+    for i, a in enumerate(env.possible_agents):
+        o = obs[a]
+        np.testing.assert_array_equal(o[0:2], own.tpm[i].astype(np.float32))
+        np.testing.assert_array_equal(o[2:4], own.search_mask[i].astype(np.float32))
+        # the others as last heard (step 0), not where they are now
+        seen = np.zeros((40, 40), dtype=np.float32)
+        for v in range(4):
+            if v != i:
+                ij = np.floor(own.pose_log[0, v, :2] / sim.model.cell_km).astype(int)
+                if (0 <= ij).all() and (ij < 40).all():
+                    seen[ij[0], ij[1]] += np.float32(1 / 3)
+        np.testing.assert_allclose(o[others], seen, atol=1e-6)
+    assert not np.array_equal(obs["uav_0"][0:2], obs["uav_1"][0:2])
+    np.testing.assert_array_equal(b.agents_own(sim), b.agents_own_numpy(sim))
+
+
+def test_own_beliefs_compiled_views_equal_the_reference() -> None:
+    """agents_own is row i of the builder on sim.observe(uav=i), over episodes whose UAVs link
+    now and then, lose messages, declare, fire rules and move along the plans they sent (greedy
+    under own beliefs: PlannerPolicy flies decide_own); the fleet's bonuses still sum to one
+    per target."""
+    sc = load_scenario("paper-s2-comms").with_updates(**{
+        "comms.range_km": 3.0, "comms.loss": 0.3, "tpm.confirm_threshold": 0.3})
+    env = E.parallel_env(sc, max_steps=80, reward="sparse", false_penalty=1.0)
+    b = env.session.builder
+    policy = E.PlannerPolicy("greedy", env)
+    contacts = 0
+    for seed in (0, 1):
+        obs_d, _ = env.reset(seed=seed)
+        ret = 0.0
+        while env.agents:
+            ref = b.agents_own_numpy(env.sim)
+            for a, o in obs_d.items():
+                np.testing.assert_array_equal(o, ref[env.possible_agents.index(a)])
+            obs_d, rew, *_ = env.step(policy(obs_d))
+            ret += sum(rew.values())
+        own = env.sim.own
+        assert own is not None and own.plans_noted
+        assert ret == pytest.approx(env.sim.n_found - env.sim.false_contacts)
+        contacts += sum(len(c) for c in own.contacts)
+    assert contacts >= 2
+
+
+def test_planner_policy_flies_the_run_episode_under_own_beliefs() -> None:
+    sc = load_scenario("paper-s2-comms").with_updates(steps=30)
+    ref = run_episode(sc, "greedy", seed=5, record=True).sim
+    env = E.parallel_env(sc)
+    policy = E.PlannerPolicy("greedy", env)
+    obs, _ = env.reset(seed=5)
+    for t in range(1, 31):
+        obs, *_ = env.step(policy(obs))
+        _assert_same_step(env.sim, ref, t)
+        assert np.array_equal(env.sim.own.tpm, ref.rec["tpm_uav"][t])
+
+
+def test_own_beliefs_refused_where_one_map_is_needed() -> None:
+    with pytest.raises(ValueError, match="Gymnasium env"):
+        E.SearchEnv("paper-s2-comms")
+    env = E.parallel_env("paper-s2-comms", max_steps=5)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="state"):
+        env.state()

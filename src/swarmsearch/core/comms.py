@@ -190,6 +190,9 @@ class OwnBeliefs:
         self.pose_log = np.zeros((steps + 1, n, 3))
         self.alive_log = np.zeros((steps + 1, n), dtype=bool)
         self.plan_log: list[list[np.ndarray | None]] = [[None] * n for _ in range(steps + 1)]
+        self.plans_noted = False
+        """A plan was ever noted (:meth:`note_plans`): else :meth:`known_pose` is the pose last
+        heard, which the RL observations look up without a loop."""
         self.heard = np.zeros((n, n), dtype=np.int64)
         """[N, N] the last step of UAV v's that UAV u knows (its readings, pose and plan)."""
         self.messages = np.zeros(n, dtype=np.int64)
@@ -261,6 +264,7 @@ class OwnBeliefs:
         """Each UAV's own planned path ([H + 1, 2] km, index 0 its position now) at step t:
         what its messages carry until it plans again."""
         self.plan_log[t] = list(paths)
+        self.plans_noted = self.plans_noted or any(p is not None for p in paths)
         self.plan_len[:] = [0 if p is None else len(p) for p in paths]
 
     # ------------------------------------------------------------------ what a UAV sees

@@ -25,6 +25,17 @@ Centralised observation (the Gymnasium env's, and the PettingZoo env's ``state()
 [cell, x, y, cos, sin, alive] (its planes 7 and 9-13 above) at ``7 + 6i ... 12 + 6i``, then
 time last.
 
+Own beliefs (``[comms] belief = "own"``, docs/model.md "Communication"): agent i's planes
+0-6 come from UAV i's own belief (``sim.own``: its map, search mask, rule regions and the threat
+disks around its own contacts), plane 8 counts the other UAVs where UAV i believes they are (the
+pose and alive flag of the last step it heard of each, ``heard`` and ``pose_log``, moved along
+the plan that UAV sent when planners note plans: :meth:`OwnBeliefs.known_pose`), and planes 7
+and 9-14 are its own true state as under the shared belief.  That is, row i of
+:meth:`ObservationBuilder.agents` on ``sim.observe(uav=i)`` (:meth:`agents_own_numpy`, the
+reference); :meth:`ObservationBuilder.agents_own` builds all N at once (one gather for the
+believed poses, the static planes cached per UAV, one compiled call).  In full contact every
+UAV's belief is the shared one and the planes are the shared env's bit for bit.
+
 Speed: the planes that change only when a contact is declared (search mask, region codes,
 threat disk) are cached per episode (:meth:`ObservationBuilder.static_planes`), and the
 per-agent views are filled by one compiled call (:func:`fill_agents_nb`) that writes the same
@@ -36,6 +47,7 @@ a replay buffer is never overwritten by a later step.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numba import njit
@@ -43,6 +55,9 @@ from numba import njit
 from ..core.model import SearchModel
 from ..core.rules import cell_centres
 from ..core.state import Observation
+
+if TYPE_CHECKING:
+    from ..core.sim import Simulator
 
 SHARED_CHANNELS = 7
 """Planes shared by every view: TPM (2), search mask (2), regions (2), threat (1)."""
@@ -92,12 +107,20 @@ class ObservationBuilder:
         self._static: np.ndarray | None = None
         self._static_key: tuple | None = None
         self._static_regions: np.ndarray | None = None
+        self._own_static: np.ndarray | None = None
+        self._own_key: np.ndarray | None = None
+        self._own_mask: np.ndarray | None = None
+        self._own_regions: np.ndarray | None = None
 
     def reset(self) -> None:
         """Forget the cached static planes (a new episode starts)."""
         self._static = None
         self._static_key = None
         self._static_regions = None
+        self._own_static = None
+        self._own_key = None
+        self._own_mask = None
+        self._own_regions = None
 
     def static_planes(self, obs: Observation) -> np.ndarray:
         """[5, nx, ny] float32 planes 2-6 (search mask, region codes / 3, threat), cached.
@@ -125,6 +148,44 @@ class ObservationBuilder:
             self._static_regions = np.array(obs.regions)
         return self._static
 
+    def static_planes_own(self, sim: Simulator) -> np.ndarray:
+        """[N, 5, nx, ny] float32: :meth:`static_planes` of every UAV's own belief (own
+        beliefs), cached per UAV.
+
+        A UAV's row is rebuilt when its contacts or its active rule changed, or its search
+        mask or region codes differ from the cached ones (compared for all UAVs at once).
+        Read-only: copy before writing.
+        """
+        own = sim.own
+        assert own is not None
+        m = self.model
+        n = own.n
+        key = np.array([[len(c) for c in own.contacts], own.active_rule.tolist()])
+        if self._own_static is None or self._own_key is None or self._own_mask is None \
+                or self._own_regions is None:
+            redo = np.arange(n)
+            st = np.empty((n, 5, m.nx, m.ny), dtype=np.float32)
+            self._own_mask = np.array(own.search_mask)
+            self._own_regions = np.array(own.regions)
+        else:
+            changed = (key != self._own_key).any(axis=0)
+            changed |= (own.search_mask != self._own_mask).any(axis=(1, 2, 3))
+            changed |= (own.regions != self._own_regions).any(axis=(1, 2, 3))
+            redo = np.flatnonzero(changed)
+            if not redo.size:
+                return self._own_static
+            st = self._own_static.copy()  # a view handed out earlier stays as it was
+        for u in redo.tolist():  # only the UAVs whose declarations or rules changed
+            st[u, 0:2] = own.search_mask[u]
+            st[u, 2:4] = own.regions[u]
+            st[u, 2:4] *= np.float32(1.0 / 3.0)
+            st[u, 4] = self._threat_disks(sim.threats(own.contacts[u]))
+            self._own_mask[u] = own.search_mask[u]
+            self._own_regions[u] = own.regions[u]
+        st.flags.writeable = False
+        self._own_static, self._own_key = st, key
+        return st
+
     # ----------------------------------------------------------------- pieces
     def shared(self, obs: Observation) -> np.ndarray:
         """[7, nx, ny] float32: TPM, search mask, region codes, threat cells."""
@@ -136,7 +197,10 @@ class ObservationBuilder:
 
     def threat_cells(self, obs: Observation) -> np.ndarray:
         """[nx, ny] bool: cells whose centre lies inside a threat disk (eq 20)."""
-        th = np.asarray(obs.threats)
+        return self._threat_disks(obs.threats)
+
+    def _threat_disks(self, threats: np.ndarray) -> np.ndarray:
+        th = np.asarray(threats)
         if not len(th):
             return np.zeros((self.model.nx, self.model.ny), dtype=bool)
         d2 = (self._cx[None] - th[:, 0, None, None]) ** 2 + (
@@ -215,6 +279,62 @@ class ObservationBuilder:
         out[:, 14] = np.float32(min(1.0, obs.step / self.steps))
         return out
 
+    def believed_poses(self, sim: Simulator) -> tuple[np.ndarray, np.ndarray]:
+        """Own beliefs: ([N, N, 2] km, [N, N] bool) where UAV u believes UAV v is and whether it
+        believes v alive (row u); the diagonal is the true state.
+
+        The pose of the last step u heard of v (``pose_log[heard[u, v], v]``), or v's true
+        pose where u heard v this step; gathered at once.  Where planners noted plans
+        (``own.plans_noted``), the stale pairs are moved along them by
+        :meth:`OwnBeliefs.known_pose` (a loop over those pairs).
+        """
+        own = sim.own
+        assert own is not None
+        t = sim.t
+        heard = own.heard
+        stale = heard < t
+        np.fill_diagonal(stale, False)
+        cols = np.arange(own.n)[None, :]
+        xy = np.where(stale[..., None], own.pose_log[heard, cols, :2], sim.uav_xy[None])
+        alive = np.where(stale, own.alive_log[heard, cols], sim.uav_alive[None])
+        if own.plans_noted:
+            for u, v in zip(*np.nonzero(stale), strict=True):
+                pxy, _, palive = own.known_pose(int(u), int(v), t)
+                xy[u, v], alive[u, v] = pxy, palive
+        return xy, alive
+
+    def agents_own(self, sim: Simulator) -> np.ndarray:
+        """[N, 15, nx, ny] float32 under own beliefs: agent i's planes from UAV i's belief (see
+        the module docstring); equal to :meth:`agents_own_numpy`.  One compiled call
+        (:func:`fill_agents_own_nb`) after the gather of the believed poses."""
+        own = sim.own
+        assert own is not None
+        m = self.model
+        seen_xy, seen_alive = self.believed_poses(sim)
+        out = np.empty((m.n_uavs, AGENT_CHANNELS, m.nx, m.ny), dtype=np.float32)
+        fill_agents_own_nb(
+            out,
+            own.tpm,
+            self.static_planes_own(sim),
+            np.ascontiguousarray(seen_xy, dtype=float),
+            np.ascontiguousarray(seen_alive, dtype=np.bool_),
+            np.asarray(sim.uav_xy, dtype=float),
+            np.asarray(sim.uav_heading, dtype=float),
+            np.asarray(sim.uav_alive, dtype=np.bool_),
+            self._lo,
+            self._span,
+            float(m.cell_km),
+            float(min(1.0, sim.t / self.steps)),
+        )
+        return out
+
+    def agents_own_numpy(self, sim: Simulator) -> np.ndarray:
+        """The reference of :meth:`agents_own`: row i of :meth:`agents_numpy` on UAV i's
+        observation ``sim.observe(uav=i)`` (a fresh builder: no cache shared)."""
+        ref = ObservationBuilder(self.model, self.steps)
+        return np.stack([ref.agents_numpy(sim.observe(uav=u))[u]
+                         for u in range(self.model.n_uavs)])
+
     def state(self, obs: Observation) -> np.ndarray:
         """[8 + 6N, nx, ny] float32: the centralised view (see the module docstring)."""
         m = self.model
@@ -268,6 +388,53 @@ def fill_agents_nb(out, tpm, static, xy, heading, alive, lo, span, cell, tfrac):
                 o[8, cm[j], cn[j]] += one
         if cm[i] >= 0:
             o[7, cm[i], cn[i]] = one
+        for m in range(nx):
+            for q in range(ny):
+                o[8, m, q] *= scale
+        v = np.empty(5, dtype=np.float32)
+        v[0] = np.float32((xy[i, 0] - lo[0]) / span[0])
+        v[1] = np.float32((xy[i, 1] - lo[1]) / span[1])
+        v[2] = np.float32(np.float32(np.float32(math.cos(heading[i])) + one) * half)
+        v[3] = np.float32(np.float32(np.float32(math.sin(heading[i])) + one) * half)
+        v[4] = one if alive[i] else zero
+        for z in range(5):
+            o[9 + z] = min(max(v[z], zero), one)
+        o[14] = tf
+
+
+@njit(cache=True)
+def fill_agents_own_nb(out, tpm, static, seen_xy, seen_alive, xy, heading, alive, lo, span, cell,
+                       tfrac):
+    """Own beliefs: every agent's planes into ``out`` [N, 15, nx, ny] float32, agent i's from
+    UAV i's map ``tpm[i]`` and static planes ``static[i]``, the others where it believes them
+    (``seen_xy[i]``, ``seen_alive[i]``), its own planes from its true pose (``xy``,
+    ``heading``, ``alive``): the float32 operations of :func:`fill_agents_nb`, row by row."""
+    n, _, nx, ny = out.shape
+    scale = np.float32(1.0 / max(1, n - 1))
+    half = np.float32(0.5)
+    one = np.float32(1.0)
+    zero = np.float32(0.0)
+    tf = np.float32(tfrac)
+    for i in range(n):
+        o = out[i]
+        for k in range(2):
+            for m in range(nx):
+                for q in range(ny):
+                    o[k, m, q] = tpm[i, k, m, q]
+        o[2:7] = static[i]
+        o[7] = zero
+        o[8] = zero
+        for j in range(n):
+            if j == i or not seen_alive[i, j]:
+                continue
+            a = np.int64(math.floor(seen_xy[i, j, 0] / cell))
+            b = np.int64(math.floor(seen_xy[i, j, 1] / cell))
+            if 0 <= a < nx and 0 <= b < ny:
+                o[8, a, b] += one
+        a = np.int64(math.floor(xy[i, 0] / cell))
+        b = np.int64(math.floor(xy[i, 1] / cell))
+        if 0 <= a < nx and 0 <= b < ny and alive[i]:
+            o[7, a, b] = one
         for m in range(nx):
             for q in range(ny):
                 o[8, m, q] *= scale

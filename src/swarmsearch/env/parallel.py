@@ -9,6 +9,10 @@ An infeasible action is repaired exactly as :meth:`Simulator.step` repairs it; t
 takes as given are ``infos[agent]["action_mask"]``.  A UAV lost to a threat is terminated (and
 leaves ``agents``); all agents terminate when every target is found; all are truncated at the
 scenario's ``steps`` (or ``max_steps``).
+
+Under own beliefs (``[comms] belief = "own"``) agent ``uav_i`` observes UAV i's own map, mask,
+regions and threats and the others where it last heard them (:mod:`.observations`); the
+rewards keep the fleet's definitions (:mod:`.rewards`); :meth:`state` is refused.
 """
 
 from __future__ import annotations
@@ -25,10 +29,9 @@ from pettingzoo.utils.conversions import parallel_to_aec
 
 from ..config import Scenario
 from ..core.sim import Simulator
-from ..core.state import Observation
 from .observations import AGENT_CHANNELS, state_channels
 from .options import RENDER_MODES, parse_options
-from .session import Session, check_reset_args
+from .session import Session, check_reset_args, refuse_own_beliefs
 
 
 def agent_name(i: int) -> str:
@@ -92,8 +95,8 @@ class SwarmSearchParallelEnv(ParallelEnv):
         return self.session.sim
 
     # ----------------------------------------------------------------- helpers
-    def _observations(self, obs: Observation, names: list[str]) -> dict[str, np.ndarray]:
-        views = self.session.builder.agents(obs)
+    def _observations(self, names: list[str]) -> dict[str, np.ndarray]:
+        views = self.session.agent_views()
         return {a: views[self._index[a]] for a in names}
 
     def _infos(self, names: list[str]) -> dict[str, dict[str, Any]]:
@@ -129,8 +132,7 @@ class SwarmSearchParallelEnv(ParallelEnv):
             self.np_random, _ = seeding.np_random(int(seed))
         self.session.reset(seed, options, self.np_random)
         self.agents = list(self.possible_agents)
-        obs = self.session.core_observation()
-        return self._observations(obs, self.agents), self._infos(self.agents)
+        return self._observations(self.agents), self._infos(self.agents)
 
     def step(
         self, actions: Mapping[str, Any]
@@ -158,20 +160,24 @@ class SwarmSearchParallelEnv(ParallelEnv):
             acts[self._index[a]] = _as_action(actions[a], m.n_actions, a)
         live = list(self.agents)
         _, rewards, _ = sess.step(acts)
-        obs = sess.core_observation()
         all_found = sim.all_found
         truncate = sim.done and not all_found
         alive = np.asarray(sim.uav_alive)
         terminations = {a: bool(all_found or not alive[self._index[a]]) for a in live}
         truncations = {a: bool(truncate and not terminations[a]) for a in live}
         rew = {a: float(rewards[self._index[a]]) for a in live}
-        observations = self._observations(obs, live)
+        observations = self._observations(live)
         infos = self._infos(live)
         self.agents = [a for a in live if not (terminations[a] or truncations[a])]
         return observations, rew, terminations, truncations, infos
 
     def state(self) -> np.ndarray:
-        """The centralised observation (the Gymnasium env's), ``state_space``."""
+        """The centralised observation (the Gymnasium env's), ``state_space``.
+
+        Raises:
+            ValueError: under own beliefs (a map per UAV: no one map to show).
+        """
+        refuse_own_beliefs(self.session.scenario, "ParallelEnv.state() (the centralised view)")
         return self.session.builder.state(self.session.core_observation())
 
     def render(self) -> np.ndarray | None:

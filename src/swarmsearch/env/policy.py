@@ -4,7 +4,8 @@
 :func:`swarmsearch.runner.run_episode` builds it (:func:`swarmsearch.runner.build_planner`: the
 scenario's ``[planners.<name>]`` table, the planner's own random stream keyed by the episode's
 seed, episode and the planner's name), so stepping an environment with its actions flies the
-episode of ``swarmsearch run SCENARIO --planner NAME --seed N``.
+episode of ``swarmsearch run SCENARIO --planner NAME --seed N``; under own beliefs each UAV
+plans on its own observation (:func:`swarmsearch.runner.decide_own`), as there.
 
 :class:`RandomPolicy` draws uniformly among the actions the simulator takes as given (the action
 masks), from a generator it owns.
@@ -23,7 +24,7 @@ import numpy as np
 from ..core import kinematics as kin
 from ..core.state import Observation
 from ..planners import Decision, Planner, PlanningError, resolve
-from ..runner import build_planner
+from ..runner import build_planner, decide_own, own_planners
 from .observations import ObservationBuilder
 from .session import Session
 
@@ -74,6 +75,7 @@ class PlannerPolicy:
         self._built_for = -1
         self._decided_at: tuple[int, int] | None = None
         self._decision: Decision | None = None
+        self._fleet: list[Planner] = []
 
     def _sync(self) -> None:
         sess = self._session
@@ -84,6 +86,7 @@ class PlannerPolicy:
             self.planner = build_planner(
                 sess.scenario, self.name, sess.seed, sess.episode, self.overrides, sess.sim
             )
+            self._fleet = own_planners(sess.sim, self.planner)
             self._built_for = sess.resets
             self._decided_at = None
 
@@ -94,8 +97,11 @@ class PlannerPolicy:
         assert sess.sim is not None and self.planner is not None
         key = (sess.resets, sess.sim.t)
         if self._decided_at != key:
-            obs = sess.core_observation(with_truth=self.planner.needs_truth)
-            self._decision = self.planner.plan(obs)
+            if self._fleet:  # own beliefs: each UAV plans on its own map, as run_episode does
+                self._decision = decide_own(sess.sim, self._fleet, sess.sim.t)
+            else:
+                obs = sess.core_observation(with_truth=self.planner.needs_truth)
+                self._decision = self.planner.plan(obs)
             self._decided_at = key
         assert self._decision is not None
         return self._decision

@@ -18,6 +18,16 @@ update has already moved the expected targets into the hp region, so weighting h
 counts the rule twice in a reward that should measure what the readings can find.
 A contact is credited to the UAVs whose readings of that step covered its cell (the class's
 sensor carriers), shared equally, so the fleet's bonuses sum to one per target.
+
+Under own beliefs (``[comms] belief = "own"``) the definitions stay the fleet's: the contacts
+are the fleet's contacts (one per class and cell at a step however many UAVs declared it,
+judged against the truth as under the shared map, so a target counts once and a UAV
+re-declaring a target another declared is a duplicate, worth 0), credited as above; a contact
+whose cell no reading of the step covered (declared on readings heard late) goes to the UAVs
+that declared it, shared equally, so the fleet's bonuses still sum to one per target.  J_p,i
+is scored on UAV i's own decision-time map and search mask (the readings' expected revenue as
+UAV i believed it when it chose), and the hp / lp weights on its own regions.  In full contact
+every map is the shared one and every reward is the shared env's bit for bit.
 """
 
 from __future__ import annotations
@@ -37,7 +47,8 @@ def expected_revenue(
     """Eq 17 (first sum) per UAV: Σ over carried classes and sensed cells of (pd-pf)·p + pf.
 
     Args:
-        value: [C, nx, ny] the map the readings are scored on (p, zero where already explained).
+        value: [C, nx, ny] the map the readings are scored on (p, zero where already explained),
+            or [N, C, nx, ny] one per UAV (own beliefs: UAV i's readings on map i).
         cells: [N, F, 2] sensed cells per UAV, padded with -1
             (:func:`~swarmsearch.core.sensing.footprints`).
         carries: [N, C] bool, UAV i carries a sensor of class c.
@@ -49,7 +60,11 @@ def expected_revenue(
     valid = cells[..., 0] >= 0
     mm = np.where(valid, cells[..., 0], 0)
     nn = np.where(valid, cells[..., 1], 0)
-    p = value[:, mm, nn]  # [C, N, F]
+    if value.ndim == 4:
+        rows = np.arange(cells.shape[0])[:, None]
+        p = np.moveaxis(value[rows, :, mm, nn], 2, 0)  # [N, F, C] -> [C, N, F]
+    else:
+        p = value[:, mm, nn]  # [C, N, F]
     per = (pd - pf)[:, None, None] * p + pf[:, None, None]
     per = np.where(valid[None], per, 0.0).sum(axis=2)  # [C, N]
     return (per.T * carries).sum(axis=1)
@@ -99,6 +114,9 @@ class RewardContext:
         info: the simulator's :class:`StepInfo` for the step.
         acted: [N] bool, UAVs alive when the step began (the ones that moved and sensed).
         options: the environment's options.
+        regions: under own beliefs [N, C, nx, ny] every UAV's region codes before the step
+            (``value`` is then [N, C, nx, ny] too, UAV i's map and mask); None under the shared
+            belief (``before.regions``).
     """
 
     sim: Simulator
@@ -108,6 +126,22 @@ class RewardContext:
     info: StepInfo
     acted: np.ndarray
     options: EnvOptions
+    regions: np.ndarray | None = None
+
+
+def declarers(sim: Simulator, cls: int, cell: tuple[int, int]) -> np.ndarray:
+    """Own beliefs: [N] bool, the UAVs that declared (cls, cell) at the step just done."""
+    own = sim.own
+    out = np.zeros(sim.model.n_uavs, dtype=bool)
+    if own is None:
+        return out
+    for u, mine in enumerate(own.contacts):
+        for c in reversed(mine):
+            if c.step != sim.t:
+                break
+            if c.cls == cls and tuple(c.cell) == tuple(cell):
+                out[u] = True
+    return out
 
 
 def event_rewards(ctx: RewardContext) -> np.ndarray:
@@ -120,6 +154,11 @@ def event_rewards(ctx: RewardContext) -> np.ndarray:
         cls = np.array([c.cls for c in new], dtype=np.int64)
         cell = np.array([c.cell for c in new], dtype=np.int64)
         shares = contact_shares(cls, cell, ctx.cells, m.carries)
+        if ctx.sim.own is not None:  # declared on late readings: to its declarers
+            for z in np.flatnonzero(shares.sum(axis=1) == 0).tolist():
+                who = declarers(ctx.sim, int(cls[z]), (int(cell[z, 0]), int(cell[z, 1])))
+                if who.any():
+                    shares[z] = who / who.sum()
         weight = np.array(
             [
                 o.found_bonus
@@ -148,7 +187,8 @@ def step_rewards(ctx: RewardContext) -> np.ndarray:
             value = ctx.value
             if o.rule_weights:
                 a = ctx.sim.scenario.association
-                value = rule_weighted(value, np.asarray(ctx.before.regions), a.tau_hp, a.tau_lp)
+                regions = ctx.before.regions if ctx.regions is None else ctx.regions
+                value = rule_weighted(value, np.asarray(regions), a.tau_hp, a.tau_lp)
             r = r + o.jp_weight * expected_revenue(value, ctx.cells, m.carries, m.pd, m.pf)
     if o.team_reward:
         r = np.full(m.n_uavs, r.sum())

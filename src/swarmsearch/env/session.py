@@ -30,12 +30,18 @@ def resolve_scenario(scenario: str | Path | Scenario, max_steps: int | None) -> 
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     if max_steps is not None and max_steps != sc.steps:
         sc = sc.with_updates(steps=int(max_steps))
+    return sc
+
+
+def refuse_own_beliefs(sc: Scenario, what: str) -> None:
+    """ValueError for a part of the environments that needs one map (own beliefs give a map
+    per UAV): the Gymnasium env's centralised controller and ``ParallelEnv.state()``."""
     if sc.own_beliefs:
         raise ValueError(
-            f"{sc.name}: comms.belief = 'own' (a map per UAV) is not supported by the RL "
-            "environments yet (their observations are built from one shared map); set "
-            "comms.belief = 'shared' or drop the [comms] table")
-    return sc
+            f"{sc.name}: {what} is not supported under comms.belief = 'own' (a map per UAV: "
+            "a centralised view would have to choose one UAV's map or invent a fleet map); use "
+            "the PettingZoo env, whose agents each observe their own map, or set "
+            "comms.belief = 'shared'")
 
 
 def check_reset_args(seed: Any, options: Mapping[str, Any] | None) -> None:
@@ -110,12 +116,23 @@ class Session:
 
     # ----------------------------------------------------------------- queries
     def core_observation(self, with_truth: bool = False) -> Observation:
-        """The simulator's observation of the current state (cached; with truth on demand)."""
+        """The simulator's observation of the current state (cached; with truth on demand).
+
+        Under own beliefs it is UAV 0's (:meth:`Simulator.observe`); the agents' views are
+        :meth:`agent_views`."""
         sim = self._require()
         if with_truth:
             return sim.observe(with_truth=True)
         assert self._obs is not None
         return self._obs
+
+    def agent_views(self) -> np.ndarray:
+        """[N, 15, nx, ny] float32: every agent's observation; under own beliefs each from its
+        own UAV's belief (:meth:`ObservationBuilder.agents_own`)."""
+        sim = self._require()
+        if sim.own is not None:
+            return self.builder.agents_own(sim)
+        return self.builder.agents(self.core_observation())
 
     def action_masks(self) -> np.ndarray:
         """[N, K] int8: 1 on the actions the simulator takes as given.
@@ -124,8 +141,10 @@ class Session:
         fallback action the simulator would fly instead.
         """
         sim = self._require()
-        obs = self.core_observation()
-        mask = np.asarray(obs.feasible).astype(np.int8)
+        # under own beliefs the observation holds the others' feasible actions as UAV 0
+        # believes them: the masks are the simulator's own
+        feasible = sim.feasible() if sim.own is not None else self.core_observation().feasible
+        mask = np.asarray(feasible).astype(np.int8)
         m = self.model
         for i in np.flatnonzero(~mask.any(axis=1)):
             a = kin.fallback_action(
@@ -155,17 +174,27 @@ class Session:
 
         Infeasible actions are repaired by :meth:`Simulator.step` exactly as for planners.
 
+        Under own beliefs each UAV's J_p is scored on its own decision-time map and mask
+        (``value`` and ``regions`` of the :class:`RewardContext` are [N, C, nx, ny]).
+
         Returns:
             (the simulator's StepInfo, [N] rewards, [N] bool UAVs that were alive and acted).
         """
         sim = self._require()
         before = self.core_observation()
-        # the search mask is updated in place by the step: score on a copy of the old one
-        value = np.asarray(before.tpm) * np.asarray(before.search_mask)
-        acted = np.array(before.uav_alive, dtype=bool)
+        regions: np.ndarray | None = None
+        if sim.own is not None:
+            own = sim.own
+            value = own.tpm * own.search_mask  # a new array: the step moves the maps
+            regions = own.regions.copy()
+            acted = np.array(sim.uav_alive, dtype=bool)  # before: UAV 0's belief of the others
+        else:
+            # the search mask is updated in place by the step: score on a copy of the old one
+            value = np.asarray(before.tpm) * np.asarray(before.search_mask)
+            acted = np.array(before.uav_alive, dtype=bool)
         info = sim.step(actions)
         cells = sim.sensed_cells  # the step's footprints (of the UAVs alive before it)
-        ctx = RewardContext(sim, before, value, cells, info, acted, self.options)
+        ctx = RewardContext(sim, before, value, cells, info, acted, self.options, regions)
         rewards = step_rewards(ctx)
         self._obs = sim.observe()
         return info, rewards, acted

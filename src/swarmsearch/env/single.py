@@ -5,6 +5,8 @@
 float32 ``Box(0, 1, (8 + 6N, nx, ny))`` of :mod:`swarmsearch.env.observations`; the reward is the
 fleet's total of the per-UAV rewards (:mod:`swarmsearch.env.rewards`).  The episode terminates
 when every target is found or every UAV is lost, and is truncated at the scenario's ``steps``.
+A scenario with ``[comms] belief = "own"`` (a map per UAV) is refused with a ValueError: use
+the PettingZoo env, whose agents each observe their own map.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ from ..config import Scenario
 from ..core.sim import Simulator
 from .observations import state_channels
 from .options import RENDER_MODES, parse_options
-from .session import Session, check_reset_args
+from .session import Session, check_reset_args, refuse_own_beliefs
 
 
 class SearchEnv(gym.Env):
@@ -48,6 +50,7 @@ class SearchEnv(gym.Env):
             options["render_mode"] = render_mode
         self.options = parse_options(options)
         self.session = Session(scenario, self.options)
+        refuse_own_beliefs(self.session.scenario, "the Gymnasium env (one controller, one map)")
         self.render_mode = self.options.render_mode
         m = self.session.model
         self.action_space = spaces.MultiDiscrete(np.full(m.n_uavs, m.n_actions, dtype=np.int64))
