@@ -225,26 +225,30 @@ def current_nb(pred, post, cells, reads, t, h_prev, h_new, alive, powers, excl, 
 @njit(cache=True)
 def disagreement_nb(tpm, alive):
     """The mean over live UAVs of the L1 distance (summed over both layers' cells, in expected
-    targets) between a UAV's map and the live fleet's mean map; 0 with fewer than two."""
-    n, ncls, nx, ny = tpm.shape
+    targets) between a UAV's map and the live fleet's mean map; 0 with fewer than two.  Map by
+    map (contiguous reads: the sum, then each map's distance to the mean)."""
+    n = tpm.shape[0]
+    size = tpm[0].size
     live = 0
     for u in range(n):
         if alive[u]:
             live += 1
     if live < 2:
         return 0.0
+    mean = np.zeros(size)
+    for u in range(n):
+        if alive[u]:
+            mu = tpm[u].reshape(size)
+            for i in range(size):
+                mean[i] += mu[i]
+    for i in range(size):
+        mean[i] /= live
     tot = 0.0
-    for k in range(ncls):
-        for m in range(nx):
-            for q in range(ny):
-                s = 0.0
-                for u in range(n):
-                    if alive[u]:
-                        s += tpm[u, k, m, q]
-                mean = s / live
-                for u in range(n):
-                    if alive[u]:
-                        tot += abs(tpm[u, k, m, q] - mean)
+    for u in range(n):
+        if alive[u]:
+            mu = tpm[u].reshape(size)
+            for i in range(size):
+                tot += abs(mu[i] - mean[i])
     return tot / live
 
 
