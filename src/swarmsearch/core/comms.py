@@ -332,14 +332,15 @@ class OwnBeliefs:
         t = sim.t
         step = t + 1
         exchange = step % self.spec.period == 0
-        if exchange:
+        u_loss = None  # no draws without loss: a uniform is never below 0 (the same links)
+        if exchange and self.spec.loss > 0.0:
             u_loss = self._loss_draws()
         if sim.backend == "numba":
             cells, reads = self._physics_numba(sim, actions)
-            self._pre_numba(sim, step, cells, reads, exchange, u_loss if exchange else None)
+            self._pre_numba(sim, step, cells, reads, exchange, u_loss)
         else:
             cells, reads = self._physics_numpy(sim, actions)
-            self._pre_numpy(sim, step, cells, reads, exchange, u_loss if exchange else None)
+            self._pre_numpy(sim, step, cells, reads, exchange, u_loss)
         delivered = self.last_links
         alive = sim.uav_alive  # the UAVs alive when they sensed (threats come after)
         if sim.backend == "numba":
@@ -407,9 +408,8 @@ class OwnBeliefs:
         self._bytes_now = np.zeros(self.n, dtype=np.int64)
         delivered = np.zeros((self.n, self.n), dtype=bool)
         if exchange:
-            assert u_loss is not None
             links = link_matrix(sim.uav_xy, sim.uav_alive, self.range_km)
-            delivered = links & (u_loss >= self.spec.loss)
+            delivered = links & (u_loss >= self.spec.loss) if u_loss is not None else links
             m = sim.model
             consensus = self.spec.fusion == "consensus"
             heard, msgs, nbytes = flood(self.heard, delivered, self.spec.relay, self.cum_reads,
