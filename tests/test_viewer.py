@@ -22,9 +22,11 @@ from swarmsearch.viewer.pack import (
     active_rule_by_step,
     count_by_step,
     decode_frames,
+    decode_links,
     dequantise_log,
     encode_codes,
     encode_frames,
+    encode_links,
     pack,
     pack_run,
     quantise_log,
@@ -184,6 +186,66 @@ def test_pack_tolerates_missing_optional_and_extra_keys(run_dir):
     assert d["planned_paths"] is None and d["regions"] is None and d["tpm_predicted"] is None
     assert d["readings"] == [] and d["target_xy"] is None
     assert d["found_by_step"] == summary["found_by_step"]
+
+
+# ------------------------------------------------------------------ own beliefs: a map per UAV
+@pytest.fixture(scope="module")
+def own_trace():
+    """A 5-step paper-s2-comms episode whose UAVs disagree: half the messages are lost, so the
+    maps differ and some links are one way."""
+    from swarmsearch.config import load_scenario
+    from swarmsearch.io import trace_arrays
+
+    sc = load_scenario("paper-s2-comms").with_updates(**{"comms.loss": 0.5})
+    res = run_episode(sc, "greedy", 0, 0, steps=5)
+    return trace_arrays(res), res.summary()
+
+
+def test_links_roundtrip_by_hand():
+    lk = np.zeros((3, 3, 3), dtype=bool)
+    lk[0, 0, 1] = lk[0, 1, 0] = True
+    lk[2, 2, 0] = True  # one way
+    enc = encode_links(lk)
+    assert enc["shape"] == [3, 3, 3] and enc["enc"] == "bits-deflate"
+    assert np.array_equal(decode_links(enc), lk)
+    assert not decode_links(encode_links(np.zeros((0, 4, 4), bool))).size
+
+
+def test_pack_own_beliefs_every_uav_map_and_the_links(own_trace):
+    trace, summary = own_trace
+    tu, lk = trace["tpm_uav"], trace["links"]
+    n = trace["uav_xy"].shape[1]
+    assert tu.shape == (6, n) + trace["tpm"].shape[1:] and lk.shape == (5, n, n)
+    # the episode is worth packing: the maps differ and the links are neither all nor none
+    assert all(np.abs(tu[-1, u] - tu[-1, 0]).max() > 1e-4 for u in range(1, n))
+    assert 0 < lk.sum() < lk.size and (lk != lk.transpose(0, 2, 1)).any()
+    d = pack_run(trace, summary)
+    back = decode_frames(d["tpm_uav"])
+    assert back.shape == tu.shape
+    assert np.allclose(back, tu, rtol=2e-4, atol=1e-9)
+    for u in range(n):  # each UAV's own map, not another's
+        others = [v for v in range(n) if v != u]
+        assert all(not np.allclose(back[-1, u], tu[-1, v], rtol=2e-4) for v in others), u
+    assert np.array_equal(decode_links(d["links"]), lk)
+    # the shared keys are packed as before: tpm is UAV 0's map
+    assert np.allclose(decode_frames(d["tpm"]), tu[:, 0], rtol=2e-4, atol=1e-9)
+    json.dumps(d, allow_nan=False)  # JSON-ready
+
+
+def test_pack_shared_beliefs_unchanged_without_the_own_keys(run_dir, own_trace):
+    trace = load_trace(run_dir / "trace.npz")
+    summary = json.loads((run_dir / "summary.json").read_text())
+    d = pack_run(trace, summary)
+    assert "tpm_uav" not in d and "links" not in d
+    # an own-belief trace stripped of its per-UAV arrays packs to the keys a shared one has
+    own, own_summary = own_trace
+    slim = {k: v for k, v in own.items() if k not in ("tpm_uav", "links")}
+    full, bare = pack_run(own, own_summary), pack_run(slim, own_summary)
+    assert set(full) - set(bare) == {"tpm_uav", "links"}
+    assert all(full[k] == bare[k] for k in bare)
+    # per-UAV arrays that do not fit the trace are left out rather than drawn wrong
+    bad = dict(own, links=own["links"][:-1])
+    assert "tpm_uav" not in pack_run(bad, own_summary)
 
 
 # ------------------------------------------------------------------ the page and the command

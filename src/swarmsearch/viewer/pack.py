@@ -9,6 +9,23 @@ probability reads true to three or four significant figures.
 
 Optional trace keys (``planned_paths``, ``regions``, ``tpm_predicted``, ``rule_id``, …) may be
 missing; unknown extra keys are ignored.
+
+Under own beliefs (``[comms] belief = "own"``) the trace also holds every UAV's map
+(``tpm_uav`` [T+1, N, C, Lx, Ly]) and the messages delivered at each step (``links`` [T, N, N]
+bool, ``links[t][u, v]``: u's message reached v at step t+1).  :func:`pack_run` then adds the keys
+``tpm_uav`` (:func:`encode_frames`, each UAV's map differenced against its own previous frame)
+and ``links`` (:func:`encode_links`); a trace without them (shared beliefs) packs exactly as
+before, without these keys.
+
+Page size: the per-UAV maps are the bulk of an own-belief page.  Deflate finds a UAV's
+differenced frame again in the next UAV's when their maps agree (one UAV's frame is
+2 * C * Lx * Ly bytes, within deflate's 32 kB window up to about 90 x 90 cells at 2 classes), so
+agreeing maps cost little; maps that never agree cost more, though less than N times the
+``tpm`` (a UAV's map changes where it reads).  Measured on 200-step greedy runs, seed 0
+(4 UAVs, 40 x 40 cells, 2 classes): ``paper-s2-comms`` (5 km) gives a page of 2.2 MB, of which
+the per-UAV maps are 0.84 MB; with ``range_km = "none"`` 2.6 MB (1.35 MB); with consensus
+fusion 2.0 MB (0.71 MB); its shared twin ``paper-s2`` gives 1.4 MB.  The links take under
+100 bytes.
 """
 
 from __future__ import annotations
@@ -80,6 +97,36 @@ def decode_frames(enc: dict[str, Any]) -> np.ndarray:
     d = np.frombuffer(raw, dtype="<u2").reshape(enc["shape"])
     q = np.cumsum(d, axis=0, dtype=np.uint64) % (CODE_MAX + 1)
     return dequantise_log(q, enc["log_min"])
+
+
+def encode_links(links: np.ndarray) -> dict[str, Any]:
+    """[T, N, N] bool messages delivered per step -> bits (row-major, most significant bit
+    first, as :func:`numpy.packbits`), deflated."""
+    b = np.asarray(links, dtype=bool)
+    return {
+        "enc": "bits-deflate",
+        "shape": list(b.shape),
+        "data": _b64(zlib.compress(np.packbits(b.ravel()).tobytes(), 9)),
+    }
+
+
+def decode_links(enc: dict[str, Any]) -> np.ndarray:
+    """Python twin of the page's link decoder (used by the tests)."""
+    raw = np.frombuffer(zlib.decompress(base64.b64decode(enc["data"])), dtype=np.uint8)
+    n = int(np.prod(enc["shape"]))
+    return np.unpackbits(raw)[:n].astype(bool).reshape(enc["shape"])
+
+
+def own_arrays(trace: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray] | None:
+    """The trace's per-UAV maps and links when it has both, of shapes that fit its ``tpm``
+    ([T+1, N, C, Lx, Ly] and [T, N, N]); else None (shared beliefs, or a malformed pair)."""
+    tu, lk = trace.get("tpm_uav"), trace.get("links")
+    if tu is None or lk is None:
+        return None
+    tpm, n = trace["tpm"], trace["uav_xy"].shape[1]
+    if tu.shape != (tpm.shape[0], n) + tpm.shape[1:] or lk.shape != (tpm.shape[0] - 1, n, n):
+        return None
+    return np.asarray(tu, dtype=float), np.asarray(lk, dtype=bool)
 
 
 def encode_codes(frames: np.ndarray) -> dict[str, Any]:
@@ -356,6 +403,10 @@ def pack_run(trace: dict[str, np.ndarray], summary: dict[str, Any], label: str =
             )
         },
     }
+    own = own_arrays(trace)
+    if own is not None:  # only under own beliefs: a shared run's data stays as it was
+        out["tpm_uav"] = encode_frames(own[0])
+        out["links"] = encode_links(own[1])
     return out
 
 
@@ -388,8 +439,10 @@ def colour_lut(name: str = "gray", lo: float = 0.07, hi: float = 0.86) -> list[s
 
 def colour_range(traces: list[dict[str, np.ndarray]]) -> list[float]:
     """log10 bounds of the colour bar: from the 1st percentile of the maps' values (floored at
-    LOG_MIN, rounded down to a decade) to the largest value (rounded up, at most 0)."""
-    vals = np.concatenate([np.asarray(t["tpm"], float).ravel() for t in traces])
+    LOG_MIN, rounded down to a decade) to the largest value (rounded up, at most 0).  Under own
+    beliefs the maps are every UAV's (``tpm`` is UAV 0's)."""
+    maps = [t["tpm"] if (own := own_arrays(t)) is None else own[0] for t in traces]
+    vals = np.concatenate([np.asarray(m, float).ravel() for m in maps])
     pos = vals[vals > 0]
     if not pos.size:
         return [LOG_MIN, 0.0]
