@@ -636,3 +636,169 @@ def test_tail_control_and_layer_order(one, runs):
         one.js("() => window.replay.setTail(-5)")
     one.errors.clear()  # the thrown error above is the one expected
     one.assert_clean()
+
+
+# ------------------------------------------------------------------ own beliefs: a map per UAV
+OWN_STEPS = 20
+
+
+@pytest.fixture(scope="module")
+def own(tmp_path_factory):
+    """paper-s2-comms with 70 % of the messages lost: the UAVs' maps differ, some links one way."""
+    out = tmp_path_factory.mktemp("own") / "run"
+    r = CliRunner().invoke(
+        main,
+        ["run", "paper-s2-comms", "-p", "greedy", "--seed", "0", "--steps", str(OWN_STEPS),
+         "--set", "comms.loss=0.7", "--out", str(out), "--view", "-q", "--force"],
+        catch_exceptions=False,
+    )  # fmt: skip
+    assert r.exit_code == 0, r.output
+    html = (out / "replay.html").read_text()
+    m = re.search(r'<script type="application/json" id="replay-data">(.*?)</script>', html, re.S)
+    assert m
+    return {"dir": out, "trace": load_trace(out / "trace.npz"),
+            "data": json.loads(m.group(1).replace("<\\/", "</"))}  # fmt: skip
+
+
+def _lut_index(p: np.ndarray, log_range: list[float]) -> np.ndarray:
+    """The page's colour index of each probability (as it decodes it: through the log codes)."""
+    from swarmsearch.viewer.pack import dequantise_log, quantise_log
+
+    q = dequantise_log(quantise_log(p))
+    lo, hi = log_range
+    with np.errstate(divide="ignore"):
+        u = (np.log10(q) - lo) / (hi - lo)
+    return np.where(q > 0, np.clip(np.rint(u * 255), 0, 255), 0).astype(int)
+
+
+def _cell_pixels(pg: Page, trace: dict):
+    """Canvas pixel (u, v) of every cell's centre [Lx, Ly], the mask of the cells clear of the
+    label box and of the UAV markers at step k, and km -> canvas pixels."""
+    w, h = pg.js("() => [document.getElementById('map-0').width,"
+                 " document.getElementById('map-0').height]")  # fmt: skip
+    x0, x1, y0, y1 = trace["airspace_km"]
+    cell = float(trace["cell_km"])
+    nx, ny = trace["tpm"].shape[2:]
+
+    def px(x, y):
+        return (np.asarray(x) - x0) / (x1 - x0) * w, (y1 - np.asarray(y)) / (y1 - y0) * h
+
+    ii, jj = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
+    u, v = (np.rint(a).astype(int) for a in px((ii + 0.5) * cell, (jj + 0.5) * cell))
+    clear = (u >= 0) & (v >= 30) & (u < w) & (v < h)
+    return u, v, clear, px
+
+
+def test_own_beliefs_map_of_one_uav_and_the_links(browser, own):
+    trace, data = own["trace"], own["data"]
+    tu, lk = trace["tpm_uav"], trace["links"]
+    n = tu.shape[1]
+    lut = np.array([[int(c[i : i + 2], 16) for i in (0, 2, 4)] for c in data["colour"]["lut"]])
+    rng = data["colour"]["log_range"]
+    alive = trace["uav_alive"]
+    # the step with links at which UAV 2's map differs most from the fleet view (the live mean)
+    fleet = np.stack([tu[k][alive[k]].mean(axis=0) for k in range(OWN_STEPS + 1)])
+    differ = [(np.abs(_lut_index(tu[k, 1, 0], rng) - _lut_index(fleet[k, 0], rng)) >= 3).sum()
+              if lk[k - 1].any() else -1 for k in range(1, OWN_STEPS + 1)]  # fmt: skip
+    k = 1 + int(np.argmax(differ))
+    assert differ[k - 1] >= 12, differ  # enough cells to tell the two maps apart
+    pg = Page(browser, own["dir"] / "replay.html")
+    try:
+        assert pg.page.is_visible("#mapof") and pg.page.is_visible("#o-links")
+        labels = pg.js("() => [...document.querySelectorAll('#mapof option')].map(o => o.text)")
+        assert labels == ["fleet view"] + [f"UAV {u + 1}" for u in range(n)]
+        for name in ("regions", "mask", "reports", "tracks", "plans", "threats", "contacts"):
+            pg.js("n => window.replay.setOverlay(n, false)", name)
+        pg.js("() => window.replay.setOverlay('links', false)")
+        pg.set_step(k)
+        st = pg.state()
+        assert st["map"] == "fleet" and st["shown_map"] == "fleet" and st["belief"] == "own"
+        u, v, clear, px = _cell_pixels(pg, trace)
+        xy = trace["uav_xy"][k]
+        for x, y in xy:  # keep away from the UAV markers and their numbers
+            pu, pv = px(x, y)
+            clear &= np.hypot(u - pu, v - pv) > 24
+
+        def drawn_index(px: np.ndarray) -> np.ndarray:
+            rgb = px[v, u, :3].astype(int)  # [nx, ny, 3] -> the nearest LUT entry
+            return np.abs(rgb[:, :, None, :] - lut[None, None]).sum(axis=3).argmin(axis=2)
+
+        before = drawn_index(pg.canvas())
+        want_fleet = _lut_index(fleet[k, 0], rng)
+        assert (np.abs(before - want_fleet)[clear] <= 1).mean() > 0.995
+        # select UAV 2 as a reader would: the picker, by keyboard
+        pg.page.focus("#mapof")
+        pg.page.keyboard.press("ArrowDown")
+        pg.page.keyboard.press("ArrowDown")
+        st = pg.state()
+        assert st["map"] == 1 and st["shown_map"] == 1, st["map"]
+        assert pg.page.input_value("#mapof") == "1"
+        after = drawn_index(pg.canvas())
+        want = _lut_index(tu[k, 1, 0], rng)
+        apart = clear & (np.abs(want - want_fleet) >= 3)
+        assert apart.sum() >= 10
+        # UAV 2's map is drawn where it differs from the fleet's, and everywhere else
+        assert (np.abs(after - want)[apart] <= 1).all()
+        assert (np.abs(after - want)[clear] <= 1).mean() > 0.995
+        i, j = np.argwhere(apart)[0]
+        info = pg.js("([i, j]) => window.replay.cell(i, j)", [int(i), int(j)])["runs"][0]
+        assert np.allclose(info["p"], tu[k, 1, :, i, j], rtol=2e-4)
+        assert np.allclose(info["p_uav"], tu[k, :, :, i, j], rtol=2e-4)
+        # the slider keeps the choice: another step draws UAV 2's map of that step
+        pg.set_step(k - 1)
+        prev = drawn_index(pg.canvas())
+        assert (np.abs(prev - _lut_index(tu[k - 1, 1, 0], rng))[clear] <= 1).mean() > 0.995
+        # the links: at step s the messages delivered at step s (links[s - 1]), none at step 0
+        for s in range(OWN_STEPS + 1):
+            pg.set_step(s)
+            want_pairs = sorted(np.argwhere(lk[s - 1]).tolist()) if s else []
+            assert sorted(pg.state()["links"]) == want_pairs, s
+        pg.set_step(k)
+        # drawn: lines between the UAVs whose messages arrived at step k, and nothing else
+        pairs = sorted(np.argwhere(lk[k - 1]).tolist())
+        assert pairs
+        off = pg.canvas()
+        pg.page.check("#o-links")
+        assert pg.state()["overlays"]["links"] is True
+        on = pg.canvas()
+        changed = np.argwhere(np.abs(on.astype(int) - off.astype(int)).sum(axis=2) > 0)
+        assert len(changed) > 30
+        ends = [(np.array(px(*xy[a])), np.array(px(*xy[b]))) for a, b in pairs]
+
+        def to_segment(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+            d = b - a
+            t = np.clip(((p - a) @ d) / max(d @ d, 1e-9), 0, 1)
+            return np.linalg.norm(p - (a + t[:, None] * d), axis=1)
+
+        pts = changed[:, ::-1].astype(float)  # (x, y) pixels
+        near = np.min([to_segment(pts, a, b) for a, b in ends], axis=0)
+        assert near.max() <= 9, near.max()  # every changed pixel lies on a link's line
+        for a, b in ends:  # and every link is drawn along its length
+            mid = (a + b) / 2
+            assert np.hypot(*(pts - mid).T).min() <= 2.5
+        assert "links" in pg.page.inner_text("#panel-0")
+        # step 0 has no exchange: the switch draws nothing there
+        pg.set_step(0)
+        a0 = pg.canvas()
+        pg.page.uncheck("#o-links")
+        assert np.array_equal(a0, pg.canvas()) and pg.state()["links"] == []
+        # M cycles the maps: UAV 2 -> UAV 3 -> ... -> fleet view
+        pg.page.click("h1")
+        pg.page.keyboard.press("m")
+        assert pg.state()["map"] == 2
+        for _ in range(n - 2):
+            pg.page.keyboard.press("m")
+        assert pg.state()["map"] == "fleet"
+        with pytest.raises(Exception, match="map"):
+            pg.js(f"() => window.replay.setMap({n})")
+        pg.errors.clear()  # the thrown error above is the one expected
+        pg.assert_clean()
+    finally:
+        pg.close()
+
+
+def test_shared_run_has_no_map_picker(one):
+    assert not one.page.is_visible("#mapof") and not one.page.is_visible("#o-links")
+    st = one.state()
+    assert st["map"] == "fleet" and st["shown_map"] == "shared" and st["links"] is None
+    one.assert_clean()

@@ -8,7 +8,11 @@
  * API for tests and notebooks: window.replay (set when ready; the "replay-ready" event fires)
  *   replay.steps, replay.ready, replay.readyMs, replay.setStep(k), replay.state(),
  *   replay.play(), replay.pause(), replay.setLayer(i | name), replay.setOverlay(name, on),
- *   replay.setTail(n), replay.cell(i, j), replay.events(), replay.layerOrder, replay.palette
+ *   replay.setTail(n), replay.setMap("fleet" | u), replay.cell(i, j), replay.events(),
+ *   replay.layerOrder, replay.palette
+ *
+ * Under own beliefs (a run with tpm_uav and links) the map can be any one UAV's or the fleet
+ * view (the live UAVs' mean map), and the messages delivered at step k are drawn as lines.
  *
  * Colours: the TPM is a grey ramp (lightness only), so hue is left to the overlays.  Meanings
  * take the warm hues (rule regions orange, threats and false contacts red, duplicates yellow,
@@ -36,19 +40,25 @@
   const MEANING_COLOURS = { region: REGION_COLOUR, threat: THREAT_COLOUR, truth: "#ffffff",
                             report: "#ffffff", ...Object.fromEntries(Object.entries(KIND_COLOURS)
                               .map(([k, v]) => ["contact_" + k, v])) };
-  const LAYER_ORDER = ["map", "regions", "mask", "reports", "tracks", "plans", "uavs", "threats",
-                       "contacts", "truth", "hover"];
+  const LINK_COLOUR = "#ffffff";
+  const LAYER_ORDER = ["map", "regions", "mask", "reports", "tracks", "plans", "links", "uavs",
+                       "threats", "contacts", "truth", "hover"];
   const LUT = DATA.colour.lut.map(h => [parseInt(h.slice(0, 2), 16), parseInt(h.slice(2, 4), 16),
                                         parseInt(h.slice(4, 6), 16)]);
   const [LOG_LO, LOG_HI] = DATA.colour.log_range;
   const STEPS = Math.max(...RUNS.map(r => r.steps));
   const NCLS = Math.max(...RUNS.map(r => r.n_classes));
   const CLASSES = RUNS[0].classes;
+  const OWN = RUNS.some(r => r.tpm_uav && r.links);       // a run with a map per UAV
+  const MAP_UAVS = Math.max(0, ...RUNS.filter(r => r.tpm_uav && r.links).map(r => r.n_uavs));
   const $ = id => document.getElementById(id);
 
+  // map: -1 the fleet view (the shared map, or the live UAVs' mean map under own beliefs), else
+  // the UAV whose own map is drawn (0-based; runs without per-UAV maps draw their one map)
   const view = { step: 0, layer: 0, playing: false, speed: 10, hover: null, mouse: null, tail: 25,
+                 map: -1,
                  overlays: { regions: true, mask: true, threats: true, tracks: true, plans: true,
-                             contacts: true, reports: true, truth: false } };
+                             contacts: true, reports: true, links: true, truth: false } };
 
   // ------------------------------------------------------------------ decoding
   function b64bytes(s) {
@@ -80,8 +90,18 @@
     }
     return out;
   }
+  async function decodeBits(enc) {        // packbits order: most significant bit first
+    const raw = await inflate(enc.data), n = enc.shape.reduce((a, b) => a * b, 1);
+    const out = new Uint8Array(n);
+    for (let i = 0; i < n; i++) out[i] = (raw[i >> 3] >> (7 - (i & 7))) & 1;
+    return out;
+  }
   async function prepare(r) {
     r.P = await decodeFrames(r.tpm);
+    r.own = !!(r.tpm_uav && r.links);
+    r.Puav = r.own ? await decodeFrames(r.tpm_uav) : null;   // [T+1, N, C, nx, ny]
+    r.L = r.own ? await decodeBits(r.links) : null;           // [T, N, N]: u's message reached v
+    r.mean = null;                                            // the fleet view's frame, cached
     r.Ppred = r.tpm_predicted ? await decodeFrames(r.tpm_predicted) : null;
     r.R = r.regions ? await inflate(r.regions.data) : null;
     r.per = r.nx * r.ny;
@@ -97,6 +117,39 @@
     for (const s of (r.first_detected_step || [])) if (s !== null) r.eventSteps.add(s);
   }
   const P = (r, t, c, i, j) => r.P[((t * r.n_classes + c) * r.nx + i) * r.ny + j];
+  // the UAV whose map a run shows (-1: its fleet view or its one shared map)
+  const shownUav = r => (r.own && view.map >= 0 && view.map < r.n_uavs ? view.map : -1);
+  function fleetMean(r, t) {           // the mean of the live UAVs' maps at step t (all if none is)
+    if (r.mean && r.mean.t === t) return r.mean.arr;
+    const n = r.n_uavs, size = r.n_classes * r.per;
+    let live = [...Array(n).keys()].filter(u => r.uav_alive[t][u]);
+    if (!live.length) live = [...Array(n).keys()];
+    const arr = new Float64Array(size);
+    for (const u of live) {
+      const o = (t * n + u) * size;
+      for (let x = 0; x < size; x++) arr[x] += r.Puav[o + x];
+    }
+    for (let x = 0; x < size; x++) arr[x] /= live.length;
+    r.mean = { t, arr };
+    return arr;
+  }
+  function frameOf(r, t) {             // [array, offset] of the map a run shows at step t
+    const size = r.n_classes * r.per;
+    if (!r.own) return [r.P, t * size];
+    const u = shownUav(r);
+    return u >= 0 ? [r.Puav, (t * r.n_uavs + u) * size] : [fleetMean(r, t), 0];
+  }
+  const V = (r, t, c, i, j) => { const [a, o] = frameOf(r, t); return a[o + (c * r.nx + i) * r.ny + j]; };
+  const Puav = (r, t, u, c, i, j) => r.Puav[(((t * r.n_uavs + u) * r.n_classes + c) * r.nx + i) * r.ny + j];
+  // the rule regions and the predicted map of the trace are UAV 0's under own beliefs
+  const regionsShown = r => !r.own || shownUav(r) === 0;
+  function linksAt(r, s) {             // the messages delivered at step s, as [sender, receiver]
+    const out = [];
+    if (!r.L || s < 1 || s > r.steps) return out;
+    const n = r.n_uavs, base = (s - 1) * n * n;
+    for (let u = 0; u < n; u++) for (let v = 0; v < n; v++) if (r.L[base + u * n + v]) out.push([u, v]);
+    return out;
+  }
   const Ppred = (r, t, c, i, j) =>
     (r.Ppred && t >= 1) ? r.Ppred[(((t - 1) * r.n_classes + c) * r.nx + i) * r.ny + j] : null;
   function regionCode(r, t, c, i, j) {
@@ -144,6 +197,9 @@
       utility: s < r.steps ? at(r.utility, s) : null,
       uavs_alive: r.uav_alive[s].reduce((a, b) => a + b, 0),
       planner: r.planner, scenario: r.scenario, seed: r.seed,
+      belief: r.own ? "own" : "shared",
+      shown_map: r.own ? (shownUav(r) >= 0 ? shownUav(r) : "fleet") : "shared",
+      links: r.own ? linksAt(r, s) : null,
     };
   }
   function state() {
@@ -151,6 +207,7 @@
     return Object.assign(s, {
       step: view.step, steps: STEPS, layer: CLASSES[view.layer], playing: view.playing,
       tail: view.tail, overlays: Object.assign({}, view.overlays),
+      map: view.map < 0 ? "fleet" : view.map,
       runs: RUNS.map(r => runState(r, view.step)),
     });
   }
@@ -160,10 +217,12 @@
       const s = Math.min(view.step, r.steps);
       const cls = [...Array(r.n_classes).keys()];
       const rd = (r.byCell.get(i * r.ny + j) || []).filter(x => x[0] <= s);
+      const reg = regionsShown(r);
       return {
-        p: cls.map(c => P(r, s, c, i, j)),
-        predicted: cls.map(c => Ppred(r, s, c, i, j)),
-        region: cls.map(c => REGION_NAMES[regionCode(r, s, c, i, j)] || null),
+        p: cls.map(c => V(r, s, c, i, j)),          // of the map shown
+        p_uav: r.own ? [...Array(r.n_uavs).keys()].map(u => cls.map(c => Puav(r, s, u, c, i, j))) : null,
+        predicted: cls.map(c => (reg ? Ppred(r, s, c, i, j) : null)),
+        region: cls.map(c => (reg ? REGION_NAMES[regionCode(r, s, c, i, j)] || null : null)),
         masked: cls.map(c => masked(r, s, c, i, j)),
         readings: rd.map(x => ({ step: x[0], uav: x[1], cls: x[4], value: x[5] })),
       };
@@ -211,9 +270,10 @@
   const LAYERS = {
     map(r, g, c) {
       const img = r.offctx.createImageData(r.nx, r.ny);
+      const [arr, off] = frameOf(r, c.k), base = off + c.L * r.per;
       for (let i = 0; i < r.nx; i++) {
         for (let j = 0; j < r.ny; j++) {
-          const col = colourOf(P(r, c.k, c.L, i, j)), o = ((r.ny - 1 - j) * r.nx + i) * 4;
+          const col = colourOf(arr[base + i * r.ny + j]), o = ((r.ny - 1 - j) * r.nx + i) * 4;
           img.data[o] = col[0]; img.data[o + 1] = col[1]; img.data[o + 2] = col[2]; img.data[o + 3] = 255;
         }
       }
@@ -224,7 +284,7 @@
       g.strokeRect(c.X(0), c.Y(r.area_km[1]), r.area_km[0] * r.geo.s, r.area_km[1] * r.geo.s);
     },
     regions(r, g, c) {                 // a light fill and an outline per level: hp solid, mp dashed, lp dotted
-      if (!view.overlays.regions || !r.R) return;
+      if (!view.overlays.regions || !r.R || !regionsShown(r)) return;
       const code = (i, j) => (i < 0 || j < 0 || i >= r.nx || j >= r.ny ? 0 : regionCode(r, c.k, c.L, i, j));
       for (let i = 0; i < r.nx; i++) for (let j = 0; j < r.ny; j++) {
         const v = code(i, j);
@@ -287,6 +347,37 @@
           g.beginPath(); g.arc(c.X(path[h][0]), c.Y(path[h][1]), 2.2, 0, 2 * Math.PI); g.fill();
         }
       }
+    },
+    links(r, g, c) {                   // the messages delivered at step k: solid both ways, dashed one way
+      if (!view.overlays.links || !r.L) return;
+      const n = r.n_uavs, pairs = linksAt(r, c.k);
+      if (!pairs.length) return;
+      const on = new Set(pairs.map(([u, v]) => u * n + v));
+      g.lineCap = "round";
+      for (let u = 0; u < n; u++) {
+        for (let v = u + 1; v < n; v++) {
+          const uv = on.has(u * n + v), vu = on.has(v * n + u);
+          if (!uv && !vu) continue;
+          let [ax, ay] = r.uav_xy[c.k][u], [bx, by] = r.uav_xy[c.k][v];
+          if (!uv) [ax, ay, bx, by] = [bx, by, ax, ay];        // one way: a -> b
+          ax = c.X(ax); ay = c.Y(ay); bx = c.X(bx); by = c.Y(by);
+          const len = Math.hypot(bx - ax, by - ay);
+          g.setLineDash(uv && vu ? [] : [5, 4]);
+          g.strokeStyle = "rgba(0,0,0,0.6)"; g.lineWidth = 4;   // a dark casing on any grey
+          g.beginPath(); g.moveTo(ax, ay); g.lineTo(bx, by); g.stroke();
+          g.strokeStyle = LINK_COLOUR; g.lineWidth = 1.6;
+          g.beginPath(); g.moveTo(ax, ay); g.lineTo(bx, by); g.stroke();
+          g.setLineDash([]);
+          if (!(uv && vu) && len > 24) {                      // the receiver's end: an arrowhead
+            const ux = (bx - ax) / len, uy = (by - ay) / len, tx = bx - 13 * ux, ty = by - 13 * uy;
+            g.fillStyle = LINK_COLOUR; g.strokeStyle = "rgba(0,0,0,0.6)"; g.lineWidth = 1;
+            g.beginPath(); g.moveTo(tx, ty);
+            g.lineTo(tx - 7 * ux - 4 * uy, ty - 7 * uy + 4 * ux); g.lineTo(tx - 7 * ux + 4 * uy, ty - 7 * uy - 4 * ux);
+            g.closePath(); g.fill(); g.stroke();
+          }
+        }
+      }
+      g.lineCap = "butt";
     },
     uavs(r, g, c) {                    // arrowheads along the heading, numbered
       g.font = "bold 10px system-ui, sans-serif"; g.textBaseline = "middle"; g.textAlign = "center";
@@ -370,7 +461,9 @@
     g.fillRect(0, 0, geo.w, geo.h);
     for (const name of LAYER_ORDER) LAYERS[name](r, g, c);
     g.font = "12px system-ui, sans-serif";
-    const label = `${CLASSES[L]} layer · step ${k}${view.step > r.steps ? " (episode over)" : ""}`;
+    const u = shownUav(r);
+    const whose = !r.own ? "" : (u >= 0 ? ` · UAV ${u + 1}'s map` : " · fleet view (mean of the UAVs' maps)");
+    const label = `${CLASSES[L]} layer${whose} · step ${k}${view.step > r.steps ? " (episode over)" : ""}`;
     const w = g.measureText(label).width;
     g.fillStyle = "rgba(0,0,0,0.65)"; g.fillRect(4, 4, w + 12, 18);
     g.fillStyle = "#fff"; g.fillText(label, 10, 17);
@@ -383,6 +476,14 @@
   const esc = s => String(s).replace(/[&<>"]/g, ch => ({ "&": "&amp;", "<": "&lt;", ">": "&gt;", '"': "&quot;" }[ch]));
   // compass course, clockwise from north, in whole degrees 0..359 (rounded before the wrap)
   const course = rad => ((Math.round(90 - rad * 180 / Math.PI) % 360) + 360) % 360;
+  function linkText(r, pairs) {        // "1↔2 · 3→4": both ways, one way
+    if (!pairs.length) return view.step === 0 ? "— (no exchange before step 1)" : "none at this step";
+    const n = r.n_uavs, on = new Set(pairs.map(([u, v]) => u * n + v)), out = [];
+    for (const [u, v] of pairs) {
+      if (on.has(v * n + u)) { if (u < v) out.push(`${u + 1}↔${v + 1}`); } else out.push(`${u + 1}→${v + 1}`);
+    }
+    return `${out.join(" · ")} <span class="h">(${pairs.length} message${pairs.length > 1 ? "s" : ""})</span>`;
+  }
   function drawPanel(r, ri) {
     const s = runState(r, view.step), k = s.step;
     const prev = k > 0 ? runState(r, k - 1) : null;
@@ -406,6 +507,7 @@
       ["rule", rule],
       ["plan (step k)", plan],
     ];
+    if (r.own) rows.push(["links", linkText(r, s.links)]);
     if (s.compile_ms) {
       rows.push(["compile", `<span class="compile">${fmtMs(s.compile_ms)} compiling or loading numba kernels ` +
         "(first call; not planning)</span>"]);
@@ -536,6 +638,12 @@
       [svg(16, `<path d="M0 6H16" stroke="${uavColour(0)}" stroke-width="1.5" stroke-dasharray="4 3"/>`), "planned path"],
       [svg(16, `<path d="M0 9L8 6" stroke="${uavColour(0)}" stroke-width="2" opacity="0.3"/><path d="M8 6L16 3" stroke="${uavColour(0)}" stroke-width="2"/>`), "track, fading"],
     ];
+    if (OWN) {
+      const line = dash => `<path d="M1 6H15" stroke="rgba(0,0,0,0.6)" stroke-width="4" stroke-dasharray="${dash}"/>` +
+        `<path d="M1 6H15" stroke="${LINK_COLOUR}" stroke-width="1.6" stroke-dasharray="${dash}"/>`;
+      keys.push([svg(16, line("none")), "link, both ways"],
+                [svg(16, line("5 4") + `<path d="M15 6L10 3V9Z" fill="${LINK_COLOUR}"/>`), "link, one way"]);
+    }
     $("keys").innerHTML = keys.map(([s, t]) => `<div>${s}${t}</div>`).join("") +
       `<div class="wide">grey: TPM probability, log scale${clipped ? `; values below 1e${LOG_LO} drawn as 1e${LOG_LO} (◀)` : ""}</div>`;
   }
@@ -555,6 +663,10 @@
         html += `<div>${CLASSES[c]}: p = <b>${fmtP(ri.p[c])}</b>` +
           (ri.predicted[c] !== null ? ` <span class="h">(predicted ${fmtP(ri.predicted[c])})</span>` : "") +
           (tags ? ` · ${tags}` : "") + "</div>";
+        if (ri.p_uav) {
+          html += `<div class="h">&nbsp; ${shownUav(r) >= 0 ? `UAV ${shownUav(r) + 1}'s map; ` : "mean of "}` +
+            ri.p_uav.map((pu, u) => `<span style="color:${uavColour(u)}">U${u + 1}</span> ${fmtP(pu[c])}`).join(" · ") + "</div>";
+        }
         const rd = ri.readings.filter(x => x.cls === c);
         if (rd.length) {
           const det = rd.filter(x => x.value === 1).length;
@@ -582,6 +694,11 @@
   // scrolls at 1280 x 720 or larger; each panel scrolls inside its own box if it must.
   const GAP = 8, PADX = 10, PADY = 8, CARD = 12, TITLE = 18;
   function layout() {
+    // the key hint closes the controls' second row; when it would wrap onto a row of its own it
+    // is left out (the legend's help and the buttons' tooltips name the keys too)
+    const kh = $("keyhint");
+    kh.style.display = "";
+    if (kh.getBoundingClientRect().top > $("layers").getBoundingClientRect().top + 4) kh.style.display = "none";
     const main = $("main"), W = document.documentElement.clientWidth, H = window.innerHeight;
     const top = Math.round(main.getBoundingClientRect().top + window.scrollY);
     const avail = Math.max(360, H - top - 2 * PADY);          // height for the grid
@@ -590,7 +707,7 @@
     const ah = Math.max(...RUNS.map(r => r.airspace_km[3] - r.airspace_km[2]));
     let scale, cols, areas, legendW, rowsOf;
     // a panel's height: its rows, one line per UAV and three lines of events
-    const panelH = Math.min(Math.round(avail * 0.5), 16 * (11 + Math.max(...RUNS.map(r => r.n_uavs))) + CARD);
+    const panelH = Math.min(Math.round(avail * 0.5), 16 * (11 + (OWN ? 1 : 0) + Math.max(...RUNS.map(r => r.n_uavs))) + CARD);
     if (RUNS.length === 1) {
       const sideMin = 340;
       scale = Math.min((avail - CARD - TITLE) / ah, (innerW - GAP - sideMin - CARD) / aw);
@@ -700,6 +817,16 @@
     $("o-" + name).checked = !!on;
     render();
   }
+  function setMap(m) {
+    const u = m === "fleet" || m === null || m === -1 ? -1 : Number(m);
+    if (!(u === -1 || (Number.isInteger(u) && u >= 0 && u < MAP_UAVS))) {
+      throw new Error(`map: expected "fleet" or a UAV 0..${MAP_UAVS - 1} (a run with a map per UAV), got ${m}`);
+    }
+    view.map = u;
+    $("mapof").value = u < 0 ? "fleet" : String(u);
+    render();
+    return u < 0 ? "fleet" : u;
+  }
   function setTail(n) {
     const v = n === "all" || n === null || n === Infinity ? -1 : Math.round(Number(n));
     if (!(v === -1 || v >= 0)) throw new Error(`tail: expected a number of steps >= 0 or "all", got ${n}`);
@@ -766,6 +893,19 @@
     for (const name of Object.keys(view.overlays)) {
       $("o-" + name).onchange = ev => setOverlay(name, ev.target.checked);
     }
+    if (OWN) {                          // a map per UAV: the map picker and the links' switch
+      const sel = $("mapof");
+      sel.innerHTML = '<option value="fleet">fleet view</option>' +
+        [...Array(MAP_UAVS).keys()].map(u => `<option value="${u}">UAV ${u + 1}</option>`).join("");
+      sel.onchange = ev => setMap(ev.target.value);
+      $("own-group").style.display = "";
+      $("o-regions").parentElement.title = "under own beliefs the trace holds UAV 1's rule regions only: " +
+        "they are drawn on UAV 1's map";
+      $("keyhint").textContent += " M";
+      $("keyhint").title += "; M next map (fleet view, UAV 1..N)";
+      const help = $("legend").querySelector(".help");
+      help.innerHTML = help.innerHTML.replace(/truth\.\s*$/, "truth, <kbd>M</kbd> next map.");
+    }
     buildTicks();
     document.addEventListener("keydown", ev => {
       if (ev.ctrlKey || ev.metaKey || ev.altKey) return;
@@ -783,6 +923,7 @@
         l: () => setLayer((view.layer + 1) % NCLS), L: () => setLayer((view.layer + 1) % NCLS),
         t: () => setOverlay("truth", !view.overlays.truth), T: () => setOverlay("truth", !view.overlays.truth),
       };
+      if (OWN) keys.m = keys.M = () => setMap(view.map + 1 >= MAP_UAVS ? "fleet" : view.map + 1);
       const f = keys[ev.key];
       if (!f) return;
       if (ev.target && ev.target.tagName === "SELECT") return;
@@ -852,7 +993,7 @@
     render();
     const api = {
       steps: STEPS, runs: RUNS.length, ready: true, readyMs: performance.now(),
-      setStep, state, play, pause, setLayer, setOverlay, setTail, events,
+      setStep, state, play, pause, setLayer, setOverlay, setTail, setMap, events,
       cell: cellInfo, get step() { return view.step; },
       layerOrder: LAYER_ORDER.slice(),
       palette: { uavs: UAV_COLOURS.slice(), meanings: Object.assign({}, MEANING_COLOURS) },
