@@ -802,3 +802,33 @@ def test_shared_run_has_no_map_picker(one):
     st = one.state()
     assert st["map"] == "fleet" and st["shown_map"] == "shared" and st["links"] is None
     one.assert_clean()
+
+
+@pytest.mark.parametrize("which", ["shared", "own"])
+def test_chart_title_keeps_its_height_after_a_resize(browser, runs, own, which):
+    """The chart box is a flex column: a canvas still sized for the larger window squeezed the
+    title when the layout measured it after a resize to a smaller one, and the chart came out
+    too tall.  An own-belief page (its panel a row longer) at 1366 x 768 as well."""
+    path = runs["a"] / "replay.html" if which == "shared" else own["dir"] / "replay.html"
+    pg = Page(browser, path, viewport=(1400, 1000))
+    try:
+        pg.set_step(10)
+        pg.page.set_viewport_size({"width": 1366, "height": 768})
+        pg.page.wait_for_function(
+            "() => document.getElementById('chart-box').getBoundingClientRect().bottom <= 768"
+        )
+        box = pg.js(
+            "() => { const r = e => { const q = e.getBoundingClientRect();"
+            " return [q.top, q.bottom]; }, b = document.getElementById('chart-box');"
+            " return [r(b), r(b.querySelector('h3')), r(document.getElementById('chart'))]; }"
+        )
+        (top, bottom), (h3_top, h3_bottom), (c_top, c_bottom) = box
+        assert h3_bottom - h3_top >= 14 and h3_bottom <= c_top + 0.5, box
+        assert c_bottom <= bottom + 0.5, box
+        scroll = pg.js(
+            "() => [document.documentElement.scrollWidth, document.documentElement.scrollHeight]"
+        )
+        assert scroll[0] <= 1366 and scroll[1] <= 768, scroll
+        pg.assert_clean()
+    finally:
+        pg.close()
