@@ -368,11 +368,12 @@
           g.strokeStyle = LINK_COLOUR; g.lineWidth = 1.6;
           g.beginPath(); g.moveTo(ax, ay); g.lineTo(bx, by); g.stroke();
           g.setLineDash([]);
-          if (!(uv && vu) && len > 24) {                      // the receiver's end: an arrowhead
-            const ux = (bx - ax) / len, uy = (by - ay) / len, tx = bx - 13 * ux, ty = by - 13 * uy;
+          if (!(uv && vu) && len > 24) {     // an arrowhead past the middle, towards the receiver
+            const ux = (bx - ax) / len, uy = (by - ay) / len;
+            const tx = ax + (0.5 * len + 5) * ux, ty = ay + (0.5 * len + 5) * uy;   // clear of the markers
             g.fillStyle = LINK_COLOUR; g.strokeStyle = "rgba(0,0,0,0.6)"; g.lineWidth = 1;
             g.beginPath(); g.moveTo(tx, ty);
-            g.lineTo(tx - 7 * ux - 4 * uy, ty - 7 * uy + 4 * ux); g.lineTo(tx - 7 * ux + 4 * uy, ty - 7 * uy - 4 * ux);
+            g.lineTo(tx - 9 * ux - 5 * uy, ty - 9 * uy + 5 * ux); g.lineTo(tx - 9 * ux + 5 * uy, ty - 9 * uy - 5 * ux);
             g.closePath(); g.fill(); g.stroke();
           }
         }
