@@ -82,7 +82,8 @@ def _tied(name, **kw):
 @pytest.mark.parametrize("arg", PLAN_ARGUMENTS)
 def test_every_argument_takes_effect_or_is_refused(name, arg):
     if arg not in plan_arguments(name):
-        base = {"truth": [[4.75, 4.75]]} if get_planner_class(name).needs_truth and arg != "truth" else {}
+        bound = get_planner_class(name).needs_truth and arg != "truth"
+        base = {"truth": [[4.75, 4.75]]} if bound else {}
         value = VARIANTS[arg][0][1]
         with pytest.raises(ValueError, match=rf"^{arg} does not apply to planner '{name}': "):
             swarmsearch.plan(_map(), XY, None, planner=name, motion="grid8", **base,

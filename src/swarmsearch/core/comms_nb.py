@@ -18,7 +18,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .step_nb import predict_headings_nb
+from .step_nb import exclusive_cells_nb, predict_headings_nb
 
 
 @njit(cache=True)
@@ -67,30 +67,7 @@ def bayes_rows_nb(post, pred, cells, reads, rows, nrows, powers, excl, det, miss
                     seen[ns] = cells[i, f, 0] * ny + cells[i, f, 1]
                     ns += 1
         seen = np.sort(seen[:ns])
-        for k in range(ncls):
-            for z_ in range(ns):
-                lin = seen[z_]
-                d = det[k, lin]
-                ms = miss[k, lin]
-                if d == 0 and ms == 0:
-                    continue
-                det[k, lin] = 0
-                miss[k, lin] = 0
-                m = lin // ny
-                q = lin % ny
-                l1 = powers[k, 0, d] * powers[k, 1, ms]
-                l0 = powers[k, 2, d] * powers[k, 3, ms]
-                pa = post[k, m, q]
-                zz = pa * l1 + (1.0 - pa) * l0
-                if not zz > 0.0:
-                    continue
-                fz = l0 / zz
-                own = min(max(pa * l1 / zz, 0.0), 1.0)
-                cap = 1.0 - own
-                for mm in range(max(0, m - excl), min(nx, m + excl + 1)):
-                    for qq in range(max(0, q - excl), min(ny, q + excl + 1)):
-                        post[k, mm, qq] = min(post[k, mm, qq] * fz, cap)
-                post[k, m, q] = own
+        exclusive_cells_nb(post, seen, ns, det, miss, powers, excl)
     for z in range(nrows):
         i = rows[z]
         for f in range(ff):

@@ -463,6 +463,41 @@ def read_cells_nb(cells, carries, tcell, tgt_cls, powers, key, step, ny, reads):
 
 
 @njit(cache=True)
+def exclusive_cells_nb(post, seen, ns, det, miss, powers, excl):
+    """The exclusive update (``tpm.update = "exclusive"``) of the read cells ``seen[:ns]``
+    (linear m·ny + n, increasing; a repeat finds its counts cleared and is skipped) in place in
+    ``post`` [C, nx, ny], from their detection and miss counts ``det``, ``miss`` [C, nx·ny]
+    (cleared as they are used): eq 7 / 11 on the cell, the rest of its (2·excl + 1)² block
+    scaled as if the block held at most one target.  Shared by the simulator's step and each
+    UAV's map under own beliefs (:mod:`.comms_nb`)."""
+    ncls, nx, ny = post.shape
+    for k in range(ncls):
+        for z_ in range(ns):
+            lin = seen[z_]
+            d = det[k, lin]
+            ms = miss[k, lin]
+            if d == 0 and ms == 0:
+                continue
+            det[k, lin] = 0
+            miss[k, lin] = 0
+            m = lin // ny
+            q = lin % ny
+            l1 = powers[k, 0, d] * powers[k, 1, ms]
+            l0 = powers[k, 2, d] * powers[k, 3, ms]
+            pa = post[k, m, q]
+            z = pa * l1 + (1.0 - pa) * l0
+            if not z > 0.0:
+                continue
+            fz = l0 / z
+            own = min(max(pa * l1 / z, 0.0), 1.0)
+            cap = 1.0 - own
+            for mm in range(max(0, m - excl), min(nx, m + excl + 1)):
+                for qq_ in range(max(0, q - excl), min(ny, q + excl + 1)):
+                    post[k, mm, qq_] = min(post[k, mm, qq_] * fz, cap)
+            post[k, m, q] = own
+
+
+@njit(cache=True)
 def bayes_update_nb(post, cells, reads, powers, det, miss, excl):
     """The step's Bayes update (eq 7, 11) of ``post`` [C, nx, ny] in place (it holds the
     prediction on entry), the compiled :func:`swarmsearch.core.sensing.bayes_update_sparse`:
@@ -498,30 +533,7 @@ def bayes_update_nb(post, cells, reads, powers, det, miss, excl):
                         z_ -= 1
                     seen[z_] = lin
                     ns += 1
-        for k in range(ncls):
-            for z_ in range(ns):
-                lin = seen[z_]
-                d = det[k, lin]
-                ms = miss[k, lin]
-                if d == 0 and ms == 0:
-                    continue
-                det[k, lin] = 0
-                miss[k, lin] = 0
-                m = lin // ny
-                q = lin % ny
-                l1 = powers[k, 0, d] * powers[k, 1, ms]
-                l0 = powers[k, 2, d] * powers[k, 3, ms]
-                pa = post[k, m, q]
-                z = pa * l1 + (1.0 - pa) * l0
-                if not z > 0.0:
-                    continue
-                fz = l0 / z
-                own = min(max(pa * l1 / z, 0.0), 1.0)
-                cap = 1.0 - own
-                for mm in range(max(0, m - excl), min(nx, m + excl + 1)):
-                    for qq_ in range(max(0, q - excl), min(ny, q + excl + 1)):
-                        post[k, mm, qq_] = min(post[k, mm, qq_] * fz, cap)
-                post[k, m, q] = own
+        exclusive_cells_nb(post, seen, ns, det, miss, powers, excl)
         return
     for i in range(n):
         for f in range(ff):

@@ -354,6 +354,24 @@ class ObservationBuilder:
 
 
 @njit(cache=True)
+def _pose_planes_nb(o, x, y, h, alive_i, lo, span, tf):
+    """Planes 9–14 of one agent's observation ``o``: its position over the airspace, its
+    heading's cosine and sine mapped to [0, 1], alive, and the time fraction (float32)."""
+    half = np.float32(0.5)
+    one = np.float32(1.0)
+    zero = np.float32(0.0)
+    v = np.empty(5, dtype=np.float32)
+    v[0] = np.float32((x - lo[0]) / span[0])
+    v[1] = np.float32((y - lo[1]) / span[1])
+    v[2] = np.float32(np.float32(np.float32(math.cos(h)) + one) * half)
+    v[3] = np.float32(np.float32(np.float32(math.sin(h)) + one) * half)
+    v[4] = one if alive_i else zero
+    for z in range(5):
+        o[9 + z] = min(max(v[z], zero), one)
+    o[14] = tf
+
+
+@njit(cache=True)
 def fill_agents_nb(out, tpm, static, xy, heading, alive, lo, span, cell, tfrac):
     """Every agent's planes into ``out`` [N, 15, nx, ny] float32 (see the module docstring).
 
@@ -370,7 +388,6 @@ def fill_agents_nb(out, tpm, static, xy, heading, alive, lo, span, cell, tfrac):
             cm[i] = a
             cn[i] = b
     scale = np.float32(1.0 / max(1, n - 1))
-    half = np.float32(0.5)
     one = np.float32(1.0)
     zero = np.float32(0.0)
     tf = np.float32(tfrac)
@@ -391,15 +408,7 @@ def fill_agents_nb(out, tpm, static, xy, heading, alive, lo, span, cell, tfrac):
         for m in range(nx):
             for q in range(ny):
                 o[8, m, q] *= scale
-        v = np.empty(5, dtype=np.float32)
-        v[0] = np.float32((xy[i, 0] - lo[0]) / span[0])
-        v[1] = np.float32((xy[i, 1] - lo[1]) / span[1])
-        v[2] = np.float32(np.float32(np.float32(math.cos(heading[i])) + one) * half)
-        v[3] = np.float32(np.float32(np.float32(math.sin(heading[i])) + one) * half)
-        v[4] = one if alive[i] else zero
-        for z in range(5):
-            o[9 + z] = min(max(v[z], zero), one)
-        o[14] = tf
+        _pose_planes_nb(o, xy[i, 0], xy[i, 1], heading[i], alive[i], lo, span, tf)
 
 
 @njit(cache=True)
@@ -411,7 +420,6 @@ def fill_agents_own_nb(out, tpm, static, seen_xy, seen_alive, xy, heading, alive
     ``heading``, ``alive``): the float32 operations of :func:`fill_agents_nb`, row by row."""
     n, _, nx, ny = out.shape
     scale = np.float32(1.0 / max(1, n - 1))
-    half = np.float32(0.5)
     one = np.float32(1.0)
     zero = np.float32(0.0)
     tf = np.float32(tfrac)
@@ -438,12 +446,4 @@ def fill_agents_own_nb(out, tpm, static, seen_xy, seen_alive, xy, heading, alive
         for m in range(nx):
             for q in range(ny):
                 o[8, m, q] *= scale
-        v = np.empty(5, dtype=np.float32)
-        v[0] = np.float32((xy[i, 0] - lo[0]) / span[0])
-        v[1] = np.float32((xy[i, 1] - lo[1]) / span[1])
-        v[2] = np.float32(np.float32(np.float32(math.cos(heading[i])) + one) * half)
-        v[3] = np.float32(np.float32(np.float32(math.sin(heading[i])) + one) * half)
-        v[4] = one if alive[i] else zero
-        for z in range(5):
-            o[9 + z] = min(max(v[z], zero), one)
-        o[14] = tf
+        _pose_planes_nb(o, xy[i, 0], xy[i, 1], heading[i], alive[i], lo, span, tf)

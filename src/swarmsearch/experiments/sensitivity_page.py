@@ -54,7 +54,7 @@ def tornado(table: pd.DataFrame, design: Design, count: str, step: int) -> bytes
         return None
     ncol = min(3, len(planners))
     nrow = math.ceil(len(planners) / ncol)
-    lines = sum(max(1.0, 0.45 * (f.count("&") + 1)) for f in factors)  # a joint factor's keys
+    lines = sum(max(1.0, 0.45 * (f.count("&") + 1)) for f in factors)  # joint factors' keys
     height = max(2.4, 0.55 * lines + 1.2)
     fig, axes = plt.subplots(nrow, ncol, figsize=(4.4 * ncol + 0.6, height * nrow),
                              squeeze=False, sharey=True)
@@ -94,7 +94,8 @@ def tornado(table: pd.DataFrame, design: Design, count: str, step: int) -> bytes
         ax.margins(x=0.12)
         ax.axvline(0.0, color="k", lw=0.8)
         ax.set_yticks(range(len(factors)))
-        ax.set_yticklabels([f.replace("&", " &\n") for f in factors], fontsize=8)  # joint: a key a line
+        # a joint factor: a key a line
+        ax.set_yticklabels([f.replace("&", " &\n") for f in factors], fontsize=8)
         ax.set_ylim(-0.6, len(factors) - 0.4)
         ax.set_title(planner + (f" - best of {','.join(design.versus)}" if design.versus
                                 else ""), fontsize=9)
