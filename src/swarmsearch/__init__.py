@@ -8,7 +8,7 @@ The library's main entry points::
     print(result.summary()["found_by_step"][-1])
 """
 
-__version__ = "0.2.0"
+__version__ = "0.3.0"
 
 from .api import PlanResult, plan  # noqa: E402
 from .belief import BeliefMap, fuse_consensus  # noqa: E402
