@@ -69,6 +69,10 @@ def test_full_contact_holds_over_a_whole_episode_with_declarations_and_rules():
         np.testing.assert_array_equal(a.sim.rec["tpm"], b.sim.rec["tpm_uav"][:, u])
         assert b.sim.own.contacts[u] == a.sim.contacts
     assert a.sim.contacts == b.sim.contacts
+    # the first detections come from own beliefs' physics-only step (none by step 14 above)
+    assert (a.sim.first_detected >= 0).any()
+    np.testing.assert_array_equal(a.sim.first_detected, b.sim.first_detected)
+    np.testing.assert_array_equal(a.sim.detected_series, b.sim.detected_series)
     s = b.summary()["comms"]
     assert s["merged_declarations"] == 3 * len(a.sim.contacts)
     assert s["declarations"] == [len(a.sim.contacts)] * 4
@@ -97,6 +101,8 @@ def test_compiled_own_step_equals_the_numpy_reference(name, changes):
               "messages", "bytes", "regions", "tpm_predicted"):
         np.testing.assert_array_equal(a.sim.rec[k], b.sim.rec[k], err_msg=k)
     assert a.sim.contacts == b.sim.contacts
+    np.testing.assert_array_equal(a.sim.first_detected, b.sim.first_detected)
+    np.testing.assert_array_equal(a.sim.detected_series, b.sim.detected_series)
     for u in range(len(sc.uavs)):
         assert a.sim.own.contacts[u] == b.sim.own.contacts[u]
     assert a.summary()["comms"] == b.summary()["comms"]
