@@ -477,7 +477,6 @@ class OwnBeliefs:
             raise sim._bad_actions(actions)
         if not hasattr(self, "_dummy"):
             self._dummy = np.zeros((m.n_classes, m.nx, m.ny))  # the map arguments, unread
-        sim._cnt[nb.C_NHO] = 0
         sim._pari[nb.I_PHYS] = 1 if self._kernel_separation else 2
         try:
             ret = nb.sim_step_nb(acts, self._dummy, self._dummy, sim._layers, sim._usum,
