@@ -117,15 +117,15 @@ def test_bench_optimality_reports_fractions_of_the_beam_reference():
 
 
 def test_bench_comms_section_and_the_memory_per_uav_map():
-    """One UAV's belief on paper-s2 (40², 2 classes, 8 heading bins), by hand: the map, its
-    prediction and posterior buffers (3 × 2 × 1600 float64), the mask and regions (2 × 3200
-    bytes), the heading shares, moved in place (2 × 8 × 1600 float64) and their sums
+    """One UAV's belief on paper-s2 (40², 2 classes, 8 heading bins), by hand: the map,
+    predicted and updated in place (2 × 1600 float64), the mask and regions (2 × 3200 bytes),
+    the heading shares, moved in place (2 × 8 × 1600 float64) and their sums
     (2 × 1600 float64)."""
     from swarmsearch.bench import COMMS_VARIANTS, bench_comms, format_comms
 
     rep = bench_comms(steps=3, repeats=1, scaling_grid=40, scaling_uavs=(2,), scaling_steps=2)
     cells = 2 * 40 * 40
-    assert rep["map_bytes_per_uav"] == 3 * cells * 8 + 2 * cells + 8 * cells * 8 + cells * 8
+    assert rep["map_bytes_per_uav"] == cells * 8 + 2 * cells + 8 * cells * 8 + cells * 8
     assert set(rep["us_per_step"]) == set(COMMS_VARIANTS)
     assert rep["ratio_to_shared"]["shared"] == 1.0
     row = rep["scaling"][0]

@@ -159,7 +159,13 @@ class OwnBeliefs:
         self.range_km = cm.link_range_km(m.comm_range_km)
         n, c, f, steps = m.n_uavs, m.n_classes, sim._foot, sim.steps
         self.n = n
-        self.tpm = np.repeat(sim.prior[None], n, axis=0)
+        parts = [((n,) + sim.prior.shape, sim.prior.dtype)]
+        if sc.tpm.prediction == "headings":
+            parts += [((n,) + sim._layers.shape, sim._layers.dtype),
+                      ((n,) + sim._usum.shape, sim._usum.dtype)]
+        blk = _one_block(parts)
+        self.tpm = blk[0]
+        self.tpm[:] = sim.prior[None]
         """[N, C, nx, ny] each UAV's map (the posterior after its last step)."""
         self.search_mask = np.ones((n, c, m.nx, m.ny), dtype=bool)
         self.regions = np.zeros((n, c, m.nx, m.ny), dtype=np.int8)
@@ -168,8 +174,9 @@ class OwnBeliefs:
         """Each UAV's own declarations (its rules fire on these)."""
         self.headings = sc.tpm.prediction == "headings"
         if self.headings:
-            self.layers = np.repeat(sim._layers[None], n, axis=0)
-            self.usum = np.repeat(sim._usum[None], n, axis=0)
+            self.layers, self.usum = blk[1], blk[2]
+            self.layers[:] = sim._layers[None]
+            self.usum[:] = sim._usum[None]
         cap = max(1, n * f * c)
         self.handoff = np.zeros((n, cap, 3), dtype=np.int64)
         self.n_handoff = np.zeros(n, dtype=np.int64)
@@ -181,8 +188,9 @@ class OwnBeliefs:
         self.rows = np.zeros(n, dtype=np.int64)
         self.det = np.zeros((c, m.nx * m.ny), dtype=np.int64)
         self.miss = np.zeros((c, m.nx * m.ny), dtype=np.int64)
-        self.pred = np.empty_like(self.tpm)
-        self.post = np.empty_like(self.tpm)
+        self.pred0 = np.zeros((c, m.nx, m.ny))
+        """UAV 0's last prediction after the hand-off (kept when recording: the trace's
+        ``tpm_predicted``).  The maps are predicted and updated in place (no second buffer)."""
         # the readings log every fusion reads: step s's footprints and readings of every UAV
         self.log_cells = np.full((steps + 1, n, f, 2), -1, dtype=np.int64)
         self.log_reads = np.full((steps + 1, n, f, c), -1, dtype=np.int8)
@@ -228,11 +236,21 @@ class OwnBeliefs:
         self._msgs_now = np.zeros(n, dtype=np.int64)
         self._bytes_now = np.zeros(n, dtype=np.int64)
         self._no_c = np.zeros((1, 2))
+        self._readings = cm.fusion == "readings"
+        self._map_msg_bytes = c * m.nx * m.ny * CELL_BYTES
+        """A consensus message's map payload."""
         self._no_layers = np.zeros((n, 1, 1, 1, 1))
         th = sc.threats
         self._kernel_separation = not (th.enabled and th.loss_prob > 0.0)
         """No UAV can be lost in a step: the physics kernel counts separations (its count is
         then the same as after the step's threats)."""
+        self._hsub = 1
+        if sim.backend == "numba":
+            # the shared step's kernel runs in its physics-only mode for the whole episode
+            # (under own beliefs the simulator never takes the shared path)
+            sim._pari[nb.I_PHYS] = 1 if self._kernel_separation else 2
+            self._hsub = int(sim._pari[nb.I_HSUB])
+            self._dummy = np.zeros((c, m.nx, m.ny))  # the map arguments, unread
         self.last_links = np.zeros((n, n), dtype=bool)
         self._note_state(sim, 0)
         self.disagreement[0] = 0.0
@@ -254,11 +272,15 @@ class OwnBeliefs:
             self.heard[u, u] = t
 
     def _sync(self, sim: Simulator) -> None:
-        """The simulator's single-map attributes show UAV 0's belief (docs/model.md)."""
-        sim.tpm = self.tpm[0]
-        sim.search_mask = self.search_mask[0]
-        sim.regions = self.regions[0]
+        """The simulator's single-map attributes show UAV 0's belief (docs/model.md): views of
+        UAV 0's arrays (made once: the fleet's arrays are updated in place)."""
+        v = self._views0
+        if v is None:
+            v = self._views0 = (self.tpm[0], self.search_mask[0], self.regions[0])
+        sim.tpm, sim.search_mask, sim.regions = v
         sim.active_rule = int(self.active_rule[0])
+
+    _views0: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     def note_plans(self, t: int, paths: list[np.ndarray | None]) -> None:
         """Each UAV's own planned path ([H + 1, 2] km, index 0 its position now) at step t:
@@ -327,8 +349,6 @@ class OwnBeliefs:
     # ------------------------------------------------------------------ the step
     def step(self, sim: Simulator, actions: np.ndarray) -> StepInfo:
         """One step of the fleet under own beliefs (the module's docstring)."""
-        from .sim import StepInfo
-
         t = sim.t
         step = t + 1
         exchange = step % self.spec.period == 0
@@ -348,12 +368,12 @@ class OwnBeliefs:
         else:
             self._beliefs_numpy(sim, step, self.h_prev, self.h_new, alive)
             nnew = int(self.n_new.sum())
-        info = StepInfo()
+        info = _step_info()
         if nnew:
             self._declare(sim, step, info)
         if self.spec.fusion == "consensus" and exchange and delivered.any():
             both = delivered & delivered.T
-            self.tpm = consensus_round(self.tpm, metropolis_weights(both), alive)
+            self.tpm[:] = consensus_round(self.tpm, metropolis_weights(both), alive)
         if sim.contacts and sim.scenario.threats.enabled:
             sim._threat_check(info)  # eq 20 on the fleet's contacts, after the declarations
         if not self._kernel_separation or sim.backend != "numba":
@@ -364,11 +384,10 @@ class OwnBeliefs:
         if nnew or sim.backend != "numba":  # else the physics kernel counted them
             sim.detected_series[step] = int((sim.first_detected >= 0).sum())
         sim.false_series[step] = sim.false_contacts
-        self.disagreement[step] = cnb.disagreement_nb(self.tpm, sim.uav_alive)
-        self.staleness[step], self.staleness_max[step] = cnb.staleness_nb(
-            self.heard, sim.uav_alive, step)
+        cnb.measures_nb(self.tpm, sim.uav_alive, self.heard, step, self.disagreement,
+                        self.staleness, self.staleness_max)
         self._sync(sim)
-        sim.sensed_cells = cells
+        sim.sensed_cells = self.log_cells[step] if sim.backend == "numba" else cells
         if sim.record:
             r = sim.rec
             r["sensed"][t] = cells
@@ -376,7 +395,7 @@ class OwnBeliefs:
             r["rule_update"][t] = info.rule_update
             r["rule_id"][t] = info.rule
             r["action"][t] = self._acts
-            r["tpm_predicted"][t] = self.pred[0]
+            r["tpm_predicted"][t] = self.pred0
             r["tpm_uav"][step] = self.tpm
             r["heard"][step] = self.heard
             r["links"][t] = delivered
@@ -437,26 +456,29 @@ class OwnBeliefs:
                    exchange: bool, u_loss: np.ndarray | None) -> None:
         m = sim.model
         f, c = self.log_cells.shape[2], m.n_classes
-        self._late_capacity(step, self.heard, f, c)
-        headings = self.headings
-        cnb.own_pre_nb(
-            step, cells, reads, sim.uav_xy, sim.uav_heading, sim.uav_alive, self.log_cells,
-            self.log_reads, self.cum_reads, self.pose_log, self.alive_log, self.heard,
-            self.h_prev, self.h_new, exchange, self.range_km,
-            u_loss if u_loss is not None else self._no_loss, self.spec.loss, self.spec.relay,
-            self.spec.fusion == "readings", m.n_classes * m.nx * m.ny * CELL_BYTES,
-            self.plan_len, self._delivered, self._msgs, self._bytes, self._src,
-            self.tpm, sim._powers, sim._exclusion, self.det, self.miss, self.touched,
-            self.n_touched, self.rows,
-            self.layers if headings else self._no_layers,
-            self.usum if headings else self.tpm, sim._courant if headings else self._no_c,
-            int(sim._pari[nb.I_HSUB]), headings, self.pred, self.messages, self.bytes,
-            self.links_series)
+        while self._own_pre(sim, step, cells, reads, exchange, u_loss) < 0:
+            self._late_capacity(step, self.heard, f, c)
         self.exchanges += int(exchange)
         self.last_links = self._delivered
         if sim.record:
             self._msgs_now, self._bytes_now = self._msgs.copy(), self._bytes.copy()
             self.last_links = self._delivered.copy()
+
+    def _own_pre(self, sim: Simulator, step: int, cells: np.ndarray, reads: np.ndarray,
+                 exchange: bool, u_loss: np.ndarray | None) -> int:
+        headings = self.headings
+        return cnb.own_pre_nb(
+            step, cells, reads, sim.uav_xy, sim.uav_heading, sim.uav_alive, self.log_cells,
+            self.log_reads, self.cum_reads, self.pose_log, self.alive_log, self.heard,
+            self.h_prev, self.h_new, exchange, self.range_km,
+            u_loss if u_loss is not None else self._no_loss, self.spec.loss, self.spec.relay,
+            self._readings, self._map_msg_bytes,
+            self.plan_len, self._delivered, self._msgs, self._bytes, self._src,
+            self.tpm, sim._powers, sim._exclusion, self.det, self.miss, self.touched,
+            self.n_touched, self.rows,
+            self.layers if headings else self._no_layers,
+            self.usum if headings else self.tpm, sim._courant if headings else self._no_c,
+            self._hsub, headings, self.messages, self.bytes, self.links_series)
 
     _msgs_now = np.zeros(0, dtype=np.int64)
     _bytes_now = np.zeros(0, dtype=np.int64)
@@ -468,28 +490,24 @@ class OwnBeliefs:
         footprints, the readings and the first detections, no map, no declarations and no
         threats; the separation counts too unless threats can down a UAV (then they come after
         the beliefs, as the shared step does them after its declarations)."""
-        m = sim.model
-        acts = np.asarray(actions)
-        if acts.dtype != np.int64:
-            acts = acts.astype(np.int64)
-        acts = acts.reshape(-1)
-        if acts.shape[0] != m.n_uavs:
+        acts = actions
+        if type(acts) is not np.ndarray or acts.dtype != np.int64 or acts.ndim != 1:
+            acts = np.asarray(actions)
+            if acts.dtype != np.int64:
+                acts = acts.astype(np.int64)
+            acts = acts.reshape(-1)
+        if acts.shape[0] != self.n:
             raise sim._bad_actions(actions)
-        if not hasattr(self, "_dummy"):
-            self._dummy = np.zeros((m.n_classes, m.nx, m.ny))  # the map arguments, unread
-        sim._pari[nb.I_PHYS] = 1 if self._kernel_separation else 2
-        try:
-            ret = nb.sim_step_nb(acts, self._dummy, self._dummy, sim._layers, sim._usum,
-                                 sim._threats, sim._fp, sim._ip, sim._bp)
-        finally:
-            sim._pari[nb.I_PHYS] = 0
+        ret = nb.sim_step_nb(acts, self._dummy, self._dummy, sim._layers, sim._usum,
+                             sim._threats, sim._fp, sim._ip, sim._bp)
         if ret < 0:
             raise sim._bad_actions(actions)
-        sim._cnt[nb.C_T] -= 1  # the step is finished by OwnBeliefs.step
-        sim._feasible_at = sim.t + 1
+        cnt = sim._cnt
+        cnt[nb.C_T] -= 1  # the step is finished by OwnBeliefs.step
+        sim._feasible_at = int(cnt[nb.C_T]) + 1
         sim._sensed_stale = True
         self._acts = sim._acts.copy() if sim.record else sim._acts
-        return sim._cells.copy(), sim._reads
+        return sim._cells, sim._reads  # the pool's: own_pre_nb copies them into the log
 
     def _physics_numpy(self, sim: Simulator, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The NumPy reference step's physics (:meth:`Simulator._move_and_read_numpy`) and the
@@ -508,19 +526,18 @@ class OwnBeliefs:
 
     def _beliefs_numba(self, sim: Simulator, step: int, alive: np.ndarray) -> int:
         """:func:`~swarmsearch.core.comms_nb.own_post_nb` (the ``paper`` and ``diffusion``
-        predictions first, in NumPy: the same bits as the compiled step's); returns the
-        contacts declared."""
+        predictions first, in NumPy into each map: the same bits as the compiled step's);
+        returns the contacts declared."""
         sc = sim.scenario
         if not self.headings:
             for u in np.flatnonzero(alive).tolist():
-                self.pred[u] = self._predict_other(sim, u, step, self.h_prev, self.h_new)
+                self.tpm[u] = self._predict_other(sim, u, step, self.h_prev, self.h_new)
         nnew = cnb.own_post_nb(
-            step, self.tpm, self.pred, self.post, self.log_cells[step], self.log_reads[step],
+            step, self.tpm, self.log_cells[step], self.log_reads[step],
             self.h_prev, self.h_new, alive, sim._powers, sim._exclusion,
             sc.tpm.confirm_threshold, sc.prior.background, self.search_mask, self.handoff,
             self.n_handoff, self.new_c, self.new_p, self.n_new, self.det, self.miss,
-            self.touched, self.n_touched, self.rows)
-        self.tpm, self.post = self.post, self.tpm
+            self.touched, self.n_touched, self.rows, self.pred0, sim.record)
         return int(nnew)
 
     def _predict_other(self, sim: Simulator, u: int, step: int, h_prev: np.ndarray,
@@ -576,7 +593,8 @@ class OwnBeliefs:
             post = batch(pred, step)
             if post is pred:
                 post = pred.copy()
-            self.pred[u] = pred
+            if u == 0 and sim.record:
+                self.pred0[:] = pred
             nnew = 0
             nho = 0
             mask = self.search_mask[u]
@@ -666,14 +684,47 @@ class OwnBeliefs:
         }
 
     def map_bytes(self) -> int:
-        """Memory of one UAV's belief: its map, prediction and posterior buffers, mask, regions
-        and (``headings``) its two share arrays and their sums."""
+        """Memory of one UAV's belief: its map (predicted and updated in place), mask, regions
+        and (``headings``) its heading shares and their sums."""
         n = self.n
-        b = (self.tpm.nbytes + self.pred.nbytes + self.post.nbytes + self.search_mask.nbytes
-             + self.regions.nbytes)
+        b = self.tpm.nbytes + self.search_mask.nbytes + self.regions.nbytes
         if self.headings:
             b += self.layers.nbytes + self.usum.nbytes
         return b // n
+
+
+HUGE_PAGE = 2 << 20
+
+
+def _step_info() -> StepInfo:
+    """A new :class:`~swarmsearch.core.sim.StepInfo` (imported on first use: the simulator
+    imports this module; an import statement in the step cost ≈ 2 µs a step)."""
+    global _StepInfo
+    if _StepInfo is None:
+        from .sim import StepInfo as cls
+        _StepInfo = cls
+    return _StepInfo()
+
+
+_StepInfo: type[StepInfo] | None = None
+
+
+def _one_block(parts: list[tuple[tuple[int, ...], np.dtype]]) -> list[np.ndarray]:
+    """Arrays of the given shapes and dtypes, back to back in one allocation that starts on a
+    2 MiB boundary and spans at least 4 MiB (so NumPy asks Linux for transparent huge pages):
+    the fleet's maps and heading shares (≈ 1 MiB for four UAVs on paper-s2, the size of an L2
+    cache) then sit in physically contiguous memory and spread evenly over the cache's sets;
+    in scattered 4 KiB pages, whether they fit depends on where the pages land, and a step's
+    cost varied by 30 % from one process to the next."""
+    sizes = [int(np.prod(sh)) * np.dtype(dt).itemsize for sh, dt in parts]
+    total = sum((z + 63) // 64 * 64 for z in sizes)
+    raw = np.empty(max(total, 4 << 20) + HUGE_PAGE, dtype=np.uint8)
+    off = (-raw.ctypes.data) % HUGE_PAGE
+    out = []
+    for (sh, dt), z in zip(parts, sizes, strict=True):
+        out.append(raw[off:off + z].view(dt).reshape(sh))
+        off += (z + 63) // 64 * 64
+    return out
 
 
 def _feasible(sim: Simulator, rows: np.ndarray, xy: np.ndarray, hd: np.ndarray) -> np.ndarray:

@@ -161,51 +161,68 @@ def late_nb(tpm, log_cells, log_reads, t, h_prev, h_new, alive, powers, excl, de
 
 
 @njit(cache=True)
-def predict_own_nb(tpm, layers, usum, courant, n_sub, pred, alive):
+def predict_own_nb(tpm, layers, usum, courant, n_sub, pred, alive, step):
     """The headings prediction of every live UAV's map
-    (:func:`~swarmsearch.core.step_nb.predict_headings_nb` on its arrays)."""
-    for u in range(tpm.shape[0]):
+    (:func:`~swarmsearch.core.step_nb.predict_headings_nb` on its arrays), in increasing UAV
+    order on even steps and decreasing on odd ones: a map's shares and sums are ≈ 300 KiB on
+    paper-s2, so four of them overflow a 1 MiB L2 cache, and a cyclic order would find every
+    map evicted; the reversed pass starts on the maps the last one left in cache.  The maps are
+    independent, so the order changes no bit."""
+    n = tpm.shape[0]
+    for z in range(n):
+        u = z if step % 2 == 0 else n - 1 - z
         if alive[u]:
-            predict_headings_nb(tpm[u], layers[u], usum[u], courant, n_sub,
-                                pred[u])
+            predict_headings_nb(tpm[u], layers[u], usum[u], courant, n_sub, pred[u])
 
 
 @njit(cache=True)
-def current_nb(pred, post, cells, reads, t, h_prev, h_new, alive, powers, excl, thr, bg,
-               search_mask, handoff, nho, new_c, new_p, nnew, det, miss, touched, ntouch, rows):
-    """This step's update of every live UAV's map: the hand-off of its last step's contacts on
-    its prediction, the Bayes update with this step's readings of the UAVs it has heard, and its
-    declarations (:func:`declare_nb`) on the cells any reading touched this step."""
-    n, ncls, nx, ny = post.shape
+def current_nb(tpm, cells, reads, t, h_prev, h_new, alive, powers, excl, thr, bg,
+               search_mask, handoff, nho, new_c, new_p, nnew, det, miss, touched, ntouch, rows,
+               pred0, keep0):
+    """This step's update of every live UAV's map **in place** (``tpm`` holds each map's
+    prediction on entry): the hand-off of its last step's contacts, the Bayes update with this
+    step's readings of the UAVs it has heard, and its declarations (:func:`declare_nb`) on the
+    cells any reading touched this step.  With ``keep0``, ``pred0`` [C, nx, ny] gets UAV 0's
+    prediction after the hand-off (the trace's ``tpm_predicted``).
+
+    In place is exact: the exclusive update reads the map as it goes (the shared step's order),
+    and the independent one reads a cell's prediction before it writes that cell, once
+    (:func:`bayes_rows_nb` clears a cell's counts as it uses them).  A second buffer per UAV
+    (as before) made four maps' working set overflow a 1 MiB L2 cache."""
+    n, ncls, nx, ny = tpm.shape
     for u in range(n):
         nnew[u] = 0
         if not alive[u]:
             ntouch[u] = 0
             continue
-        pu = pred[u]
+        pu = tpm[u]
         for h_ in range(nho[u]):
             k, ci, cj = handoff[u, h_, 0], handoff[u, h_, 1], handoff[u, h_, 2]
             for m in range(max(0, ci - 1), min(nx, ci + 2)):
                 for q in range(max(0, cj - 1), min(ny, cj + 2)):
                     pu[k, m, q] = min(pu[k, m, q], bg)
-        po = post[u]
-        po[:] = pu
+        if keep0 and u == 0:
+            pred0[:] = pu
         nr = _rows_of(h_prev, h_new, u, t, rows)
         if nr:
-            ntouch[u] = bayes_rows_nb(po, pu, cells, reads, rows, nr, powers, excl, det, miss,
+            ntouch[u] = bayes_rows_nb(pu, pu, cells, reads, rows, nr, powers, excl, det, miss,
                                       touched[u], ntouch[u])
-        nnew[u], nho[u] = declare_nb(po, search_mask[u], touched[u], ntouch[u], thr, new_c[u],
+        nnew[u], nho[u] = declare_nb(pu, search_mask[u], touched[u], ntouch[u], thr, new_c[u],
                                      new_p[u], handoff[u], 0)
         ntouch[u] = 0
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=True)
 def disagreement_nb(tpm, alive):
     """The mean over live UAVs of the L1 distance (summed over both layers' cells, in expected
-    targets) between a UAV's map and the live fleet's mean map; 0 with fewer than two.  Map by
-    map (contiguous reads: the sum, then each map's distance to the mean)."""
+    targets) between a UAV's map and the live fleet's mean map; 0 with fewer than two.
+
+    ``fastmath``: the sums may be reordered (vectorised): a running sum over 4 × 3 200 cells in
+    order waits on each addition (≈ 18 µs a step on paper-s2, against ≈ 5 µs).  It is a measure,
+    not the belief: tests compare it with NumPy's to rounding."""
     n = tpm.shape[0]
     size = tpm[0].size
+    flat = tpm.reshape(n, size)
     live = 0
     for u in range(n):
         if alive[u]:
@@ -215,17 +232,16 @@ def disagreement_nb(tpm, alive):
     mean = np.zeros(size)
     for u in range(n):
         if alive[u]:
-            mu = tpm[u].reshape(size)
             for i in range(size):
-                mean[i] += mu[i]
+                mean[i] += flat[u, i]
+    inv = 1.0 / live
     for i in range(size):
-        mean[i] /= live
+        mean[i] *= inv
     tot = 0.0
     for u in range(n):
         if alive[u]:
-            mu = tpm[u].reshape(size)
             for i in range(size):
-                tot += abs(mu[i] - mean[i])
+                tot += abs(flat[u, i] - mean[i])
     return tot / live
 
 
@@ -299,6 +315,14 @@ def flood_nb(heard, delivered, relay, cum_reads, plan_len, consensus, map_bytes,
 
 
 @njit(cache=True)
+def measures_nb(tpm, alive, heard, step, dis, stal, stal_max):
+    """The step's belief measures into their series: ``dis[step]`` (:func:`disagreement_nb`),
+    ``stal[step]``, ``stal_max[step]`` (:func:`staleness_nb`); one call."""
+    dis[step] = disagreement_nb(tpm, alive)
+    stal[step], stal_max[step] = staleness_nb(heard, alive, step)
+
+
+@njit(cache=True)
 def staleness_nb(heard, alive, step):
     """(mean, max) over ordered live pairs (u, v), u != v, of step - heard[u, v]; (0, 0)
     with fewer than two live UAVs."""
@@ -326,16 +350,25 @@ def own_pre_nb(step, cells, reads, uav_xy, uav_h, alive, log_cells, log_reads, c
                pose_log, alive_log, heard, h_prev, h_new, do_exchange, range_km, u_loss, loss,
                relay, readings, map_bytes, plan_len, delivered, msgs, nbytes, src,
                tpm, powers, excl, det, miss, touched, ntouch, rows,
-               layers, usum, courant, n_sub, headings, pred, msg_tot, byte_tot,
-               links_series):
+               layers, usum, courant, n_sub, headings, msg_tot, byte_tot, links_series):
     """The compiled :meth:`swarmsearch.core.comms.OwnBeliefs.step` up to the prediction: log
     the step's readings and poses, the exchange (:func:`links_nb`, :func:`flood_nb`), the
     readings heard late (:func:`late_nb`) and, under ``headings``, every live UAV's prediction
-    (:func:`predict_own_nb`); adds the messages and bytes to ``msg_tot``, ``byte_tot`` and the
-    delivered messages to ``links_series[step]``.  Returns the delivered messages."""
+    (:func:`predict_own_nb`, into its map: the shares' sync reads the map before the moves write
+    it); adds the messages and bytes to ``msg_tot``, ``byte_tot`` and the
+    delivered messages to ``links_series[step]``.  Returns the delivered messages, or, changing
+    nothing, -1 when ``touched`` lacks room for the readings heard late (one row per UAV of
+    N·F·C codes a step since the oldest step any UAV last heard of another): the caller grows it
+    and calls again."""
     n = uav_xy.shape[0]
     ff = cells.shape[1]
     ncls = reads.shape[2]
+    lo = step
+    for u in range(n):
+        for w in range(n):
+            lo = min(lo, heard[u, w])
+    if touched.shape[1] < n * ff * ncls * max(1, step - lo):
+        return -1
     log_cells[step] = cells
     log_reads[step] = reads
     for u in range(n):
@@ -380,7 +413,7 @@ def own_pre_nb(step, cells, reads, uav_xy, uav_h, alive, log_cells, log_reads, c
         late_nb(tpm, log_cells, log_reads, step, h_prev, h_new, alive, powers, excl, det, miss,
                 touched, ntouch, rows)
     if headings:
-        predict_own_nb(tpm, layers, usum, courant, n_sub, pred, alive)
+        predict_own_nb(tpm, layers, usum, courant, n_sub, tpm, alive, step)
     nd = 0
     for u in range(n):
         msg_tot[u] += msgs[u]
@@ -393,16 +426,16 @@ def own_pre_nb(step, cells, reads, uav_xy, uav_h, alive, log_cells, log_reads, c
 
 
 @njit(cache=True)
-def own_post_nb(step, tpm, pred, post, cells, reads, h_prev, h_new, alive, powers, excl, thr,
+def own_post_nb(step, tpm, cells, reads, h_prev, h_new, alive, powers, excl, thr,
                 bg, search_mask, handoff, nho, new_c, new_p, nnew, det, miss, touched, ntouch,
-                rows):
-    """This step's readings and declarations on every live UAV's map (:func:`current_nb`);
-    a UAV that is not alive keeps its map.  Returns the contacts declared (all UAVs)."""
-    current_nb(pred, post, cells, reads, step, h_prev, h_new, alive, powers, excl, thr, bg,
-               search_mask, handoff, nho, new_c, new_p, nnew, det, miss, touched, ntouch, rows)
+                rows, pred0, keep0):
+    """This step's readings and declarations on every live UAV's map, in place
+    (:func:`current_nb`); a UAV that is not alive keeps its map.  Returns the contacts declared
+    (all UAVs)."""
+    current_nb(tpm, cells, reads, step, h_prev, h_new, alive, powers, excl, thr, bg,
+               search_mask, handoff, nho, new_c, new_p, nnew, det, miss, touched, ntouch, rows,
+               pred0, keep0)
     tot = 0
     for u in range(tpm.shape[0]):
-        if not alive[u]:
-            post[u] = tpm[u]
         tot += nnew[u]
     return tot
