@@ -49,6 +49,7 @@ def test_full_contact_readings_equal_the_shared_belief_bit_for_bit(name, planner
         np.testing.assert_array_equal(ra[k], rb[k], err_msg=k)
     for u in range(len(sc.uavs)):
         np.testing.assert_array_equal(ra["tpm"], rb["tpm_uav"][:, u], err_msg=f"uav {u}")
+        np.testing.assert_array_equal(ra["regions"], rb["regions_uav"][:, u], err_msg=f"uav {u}")
     np.testing.assert_array_equal(a.sim.first_found, b.sim.first_found)
     np.testing.assert_array_equal(a.sim.first_detected, b.sim.first_detected)
     assert a.sim.contacts == b.sim.contacts
@@ -429,3 +430,146 @@ def test_fuse_consensus_on_a_users_fleet_by_hand():
         swarmsearch.fuse_consensus([a, b], np.array([[False, True], [False, False]]))
     with pytest.raises(ValueError, match="bool"):
         swarmsearch.fuse_consensus([a, b], np.ones((3, 3)))
+
+
+# ---------------------------------------------------------------- a user's fleet: readings
+def _fusion_world():
+    """A world where the simulator's own maps change only by prediction and readings: no
+    declarations (a threshold no posterior reaches here), no rules, no threats."""
+    return own("paper-s2", **{"comms.range_km": 2.0, "tpm.confirm_threshold": 0.999999,
+                              "association.enabled": False, "threats.enabled": False})
+
+
+def _user_maps(sim: Simulator) -> list:
+    import swarmsearch
+
+    sc, m = sim.scenario, sim.model
+    tp = sc.tpm
+    speed = tp.diffusion_speed_kmh
+    if speed is None:
+        speed = max(f.speed_kmh for f in sc.formations)
+    return [swarmsearch.BeliefMap(sim.prior.copy(), pd=m.pd, pf=m.pf, prediction="headings",
+                                  target_speed_kmh=speed, dt_s=m.dt_s, cell_km=m.cell_km,
+                                  heading_bins=tp.heading_bins, update="exclusive",
+                                  exclusion_cells=tp.exclusion_cells)
+            for _ in range(m.n_uavs)]
+
+
+def _step_readings(sim: Simulator, s: int) -> tuple[list, list]:
+    own_ = sim.own
+    cells, reads = [], []
+    for w in range(sim.model.n_uavs):
+        cw, rw = own_.log_cells[s, w], own_.log_reads[s, w]
+        ok = cw[:, 0] >= 0
+        cells.append(cw[ok])
+        reads.append(rw[ok])
+    return cells, reads
+
+
+def test_readings_fusion_of_a_users_fleet_equals_the_simulators_own_maps_bit_for_bit():
+    """ReadingsFusion over BeliefMaps (NumPy prediction and update, the public API), fed the
+    simulator's own readings and delivered links, holds each UAV's map of the compiled
+    simulator at 2 km, step by step (late readings included: the links come and go)."""
+    import swarmsearch
+
+    sim = Simulator(_fusion_world(), 5, 2, record=True, steps=60)
+    maps = _user_maps(sim)
+    fusion = swarmsearch.ReadingsFusion(maps)
+    rng = np.random.default_rng(0)
+    late = 0
+    for t in range(60):
+        feas = sim.feasible()
+        acts = np.array([rng.choice(np.flatnonzero(f)) for f in feas])
+        sim.step(acts)
+        cells, reads = _step_readings(sim, t + 1)
+        before = fusion.heard.copy()
+        fusion.step(cells, reads, links=sim.rec["links"][t])
+        late += int(((fusion.heard > before) & (before + 1 < t + 1)).sum())
+        for u in range(len(maps)):
+            np.testing.assert_array_equal(maps[u].layers, sim.own.tpm[u], err_msg=f"{t} {u}")
+        np.testing.assert_array_equal(fusion.heard, sim.own.heard)
+    assert late > 0  # some readings came late, and matched
+    assert not sim.contacts  # nothing declared: the maps changed by prediction and readings
+    np.testing.assert_array_equal(fusion.messages, sim.own.messages)
+    np.testing.assert_array_equal(fusion.bytes, sim.own.bytes)
+
+
+def test_readings_fusion_by_hand_full_contact_none_and_a_late_link():
+    """Full contact: every map is one BeliefMap given all readings; no links: each map its
+    UAV's alone; a link at step 3 (no relay): UAV 0 applies UAV 1's steps 1 and 2 on its map as
+    it stands, in order, then predicts and applies both UAVs' step 3."""
+    import swarmsearch
+
+    def fresh():
+        return swarmsearch.BeliefMap(np.full((6, 6), 0.1), pd=0.9, pf=0.1, diffusion=0.2,
+                                     update="exclusive")
+
+    seq = [([[[1, 1]], [[4, 4]]], [[1], [0]]), ([[[2, 2]], [[4, 3]]], [[0], [1]]),
+           ([[[3, 3]], [[0, 5]]], [[1], [1]])]
+    full = ~np.eye(2, dtype=bool)
+    none = np.zeros((2, 2), dtype=bool)
+    # full contact
+    maps = [fresh(), fresh()]
+    one = fresh()
+    fusion = swarmsearch.ReadingsFusion(maps)
+    for cells, reads in seq:
+        fusion.step(cells, reads, links=full)
+        one.predict().update(np.concatenate(cells), np.concatenate(reads))
+        for b in maps:
+            np.testing.assert_array_equal(b.layers, one.layers)
+    # no links
+    maps = [fresh(), fresh()]
+    solo = [fresh(), fresh()]
+    fusion = swarmsearch.ReadingsFusion(maps)
+    for cells, reads in seq:
+        fusion.step(cells, reads, links=none)
+        for u in range(2):
+            solo[u].predict().update(cells[u], reads[u])
+            np.testing.assert_array_equal(maps[u].layers, solo[u].layers)
+    # a one-way link at step 3: 1 -> 0
+    maps = [fresh(), fresh()]
+    by_hand = fresh()
+    fusion = swarmsearch.ReadingsFusion(maps)
+    one_way = np.array([[False, False], [True, False]])
+    for i, (cells, reads) in enumerate(seq):
+        fusion.step(cells, reads, links=one_way if i == 2 else none)
+    for i in range(2):
+        by_hand.predict().update(seq[i][0][0], seq[i][1][0])
+    by_hand.update(seq[0][0][1], seq[0][1][1]).update(seq[1][0][1], seq[1][1][1])
+    by_hand.predict().update(np.concatenate(seq[2][0]), np.concatenate(seq[2][1]))
+    np.testing.assert_array_equal(maps[0].layers, by_hand.layers)
+    np.testing.assert_array_equal(fusion.heard, [[3, 3], [0, 3]])
+    with pytest.raises(ValueError, match="one entry per UAV"):
+        fusion.step([[[1, 1]]], [[1]], links=none)
+    with pytest.raises(ValueError, match=r"\[2, 2\] bool"):
+        fusion.step(seq[0][0], seq[0][1], links=np.ones((2, 2)))
+    with pytest.raises(ValueError, match="readings of UAV 1"):
+        fusion.step([[[1, 1]], [[2, 2]]], [[1], [1, 0]], links=none)
+
+
+def test_readings_fusion_relays_over_a_chain():
+    """0 - 1 - 2 in a chain at step 1: with relay, 0 holds 2's readings at once; without, only
+    1's."""
+    import swarmsearch
+
+    chain = np.array([[False, True, False], [True, False, True], [False, True, False]])
+    for relay, want in ((True, [1, 1, 1]), (False, [1, 1, 0])):
+        maps = [swarmsearch.BeliefMap(np.full((4, 4), 0.2), pd=0.9, pf=0.1) for _ in range(3)]
+        fusion = swarmsearch.ReadingsFusion(maps, relay=relay)
+        fusion.step([[[0, 0]], [[1, 1]], [[3, 3]]], [[1], [1], [1]], links=chain)
+        np.testing.assert_array_equal(fusion.heard[0], want)
+        assert (maps[0].map[3, 3] > 0.2) == bool(want[2])
+
+
+def test_trace_carries_each_uavs_rule_regions():
+    """Out of contact each UAV's rules fire on its own contacts: the record keeps every UAV's
+    regions (UAV 0's are the simulator's ``regions``), and they differ between UAVs."""
+    sc = own("paper-s2", **{"comms.range_km": 0.5})
+    r = run_episode(sc, "greedy", seed=0, episode=0, steps=160)
+    rec, o = r.sim.rec, r.sim.own
+    np.testing.assert_array_equal(rec["regions_uav"][:, 0], rec["regions"])
+    np.testing.assert_array_equal(rec["regions_uav"][-1], o.regions)
+    fired = [u for u in range(4) if rec["regions_uav"][:, u].any()]
+    assert fired, "no UAV's rule fired in 160 steps"
+    assert any(not np.array_equal(rec["regions_uav"][:, u], rec["regions_uav"][:, v])
+               for u in range(4) for v in range(u))

@@ -11,7 +11,7 @@ The library's main entry points::
 __version__ = "0.3.0"
 
 from .api import PlanResult, plan  # noqa: E402
-from .belief import BeliefMap, fuse_consensus  # noqa: E402
+from .belief import BeliefMap, ReadingsFusion, fuse_consensus  # noqa: E402
 from .config import Scenario, ScenarioError, builtin_names, load_scenario  # noqa: E402
 from .core.sim import Simulator  # noqa: E402
 from .runner import EpisodeResult, run_episode  # noqa: E402
@@ -20,6 +20,7 @@ __all__ = [
     "BeliefMap",
     "EpisodeResult",
     "PlanResult",
+    "ReadingsFusion",
     "Scenario",
     "ScenarioError",
     "Simulator",

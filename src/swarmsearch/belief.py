@@ -502,3 +502,127 @@ def fuse_consensus(beliefs: Sequence[BeliefMap], links: Any) -> None:
     out = consensus_round(stack, metropolis_weights(lk), np.ones(n, dtype=bool))
     for b, layers in zip(beliefs, out, strict=True):
         b.layers = layers
+
+
+class ReadingsFusion:
+    """The simulator's exact fusion (``[comms] fusion = "readings"``, docs/model.md,
+    "Communication") over a fleet of your own :class:`BeliefMap` s, one per UAV.
+
+    Each UAV keeps a log of every UAV's readings it has heard; a message over a link carries
+    the readings its receiver lacks (relayed over several hops with ``relay``).  A call of
+    :meth:`step` is one time step of the whole fleet, in the simulator's order: log the step's
+    readings, exchange over ``links``, then on each map the readings heard late (of earlier
+    steps, in step order, one :meth:`BeliefMap.update` a step, on the map as it stands), its
+    :meth:`BeliefMap.predict`, and this step's readings of every UAV it has heard (its own and
+    its neighbours', one update together).  A fleet in full contact therefore holds, on every
+    UAV, the map one :class:`BeliefMap` given all the readings would hold; without links, each
+    map is its UAV's alone.  Call :meth:`step` instead of the maps' own ``predict`` and
+    ``update``.
+
+    >>> import numpy as np, swarmsearch
+    >>> maps = [swarmsearch.BeliefMap(np.full((8, 8), 0.05), pd=0.9, pf=0.1) for _ in range(2)]
+    >>> fusion = swarmsearch.ReadingsFusion(maps)
+    >>> no = np.zeros((2, 2), dtype=bool)
+    >>> _ = fusion.step([[[1, 1]], [[6, 6]]], [[1], [0]], links=no)   # out of contact
+    >>> bool(maps[1].map[1, 1] == maps[1].map[0, 0])                   # 1 has not heard of 0's
+    True
+    >>> _ = fusion.step([[], []], [[], []], links=~np.eye(2, dtype=bool))  # a link: 0's late
+    >>> bool(np.array_equal(maps[0].map, maps[1].map))
+    True
+
+    Args:
+        beliefs: N maps of one shape and one sensor (the readings' classes).
+        relay: pass messages over several hops in one step (to the fixpoint), as
+            ``[comms] relay = true``; else only to the direct neighbours.
+    """
+
+    def __init__(self, beliefs: Sequence[BeliefMap], relay: bool = False):
+        self.beliefs = list(beliefs)
+        if not self.beliefs:
+            raise ValueError("beliefs must hold at least one BeliefMap")
+        shapes = {b.layers.shape for b in self.beliefs}
+        if len(shapes) != 1:
+            raise ValueError(f"beliefs must share one shape, got {sorted(shapes)}")
+        self.relay = bool(relay)
+        n = len(self.beliefs)
+        self.t = 0
+        """Steps done (the next :meth:`step` is step t + 1)."""
+        self.heard = np.zeros((n, n), dtype=np.int64)
+        """[N, N] heard[u, w]: the last step of UAV w's readings that UAV u holds."""
+        self._log: list[list[tuple[np.ndarray, np.ndarray]]] = [[]]
+        self._cum = np.zeros((1, n), dtype=np.int64)
+        self.messages = np.zeros(n, dtype=np.int64)
+        """Messages each UAV has sent (the simulator's count: a beacon on every delivered link,
+        a relay round only where it carries readings)."""
+        self.bytes = np.zeros(n, dtype=np.int64)
+        """Bytes each UAV has sent (docs/model.md: 10 a reading, a 24-byte header)."""
+
+    def step(self, cells: Sequence[Any], readings: Sequence[Any], links: Any) -> ReadingsFusion:
+        """One time step of the fleet.
+
+        Args:
+            cells: per UAV, the [R_u, 2] cells it read this step (may be empty).
+            readings: per UAV, its [R_u] or [R_u, C] readings (as :meth:`BeliefMap.update`).
+            links: [N, N] bool, ``links[u, v]``: u's message reaches v this step (a link that
+                was not dropped; may be one way); False on the diagonal.
+
+        Returns ``self``.
+        """
+        from .core.comms import flood
+
+        n = len(self.beliefs)
+        if len(cells) != n or len(readings) != n:
+            raise ValueError(f"cells and readings must hold one entry per UAV ({n}), got "
+                             f"{len(cells)} and {len(readings)}")
+        lk = np.asarray(links)
+        if lk.shape != (n, n) or lk.dtype != bool:
+            raise ValueError(f"links must be an [{n}, {n}] bool array, got {lk.dtype} array of "
+                             f"shape {lk.shape}")
+        if lk.diagonal().any():
+            raise ValueError("links must be False on the diagonal (a UAV holds its own)")
+        c = self.beliefs[0].layers.shape[0]
+        now = []
+        for u, (cu, ru) in enumerate(zip(cells, readings, strict=True)):
+            cl = np.asarray(cu, dtype=np.int64).reshape(-1, 2)
+            r = np.asarray(ru)
+            r = (np.repeat(r.reshape(-1, 1), c, axis=1) if r.ndim <= 1 else r).astype(np.int64)
+            if r.shape != (len(cl), c):
+                raise ValueError(f"readings of UAV {u} must be [R] or [R, {c}] for its "
+                                 f"{len(cl)} cells, got shape {np.shape(ru)}")
+            now.append((cl, r))
+        s = self.t + 1
+        self._log.append(now)
+        counts = np.array([int((r >= 0).sum()) for _, r in now], dtype=np.int64)
+        self._cum = np.vstack([self._cum, self._cum[-1] + counts])
+        h_prev = self.heard.copy()
+        np.fill_diagonal(self.heard, s)
+        heard, msgs, nbytes = flood(self.heard, lk, self.relay, self._cum,
+                                    np.zeros(n, dtype=np.int64), c, 0)
+        self.heard = heard
+        self.messages += msgs
+        self.bytes += nbytes
+        for u, b in enumerate(self.beliefs):
+            for step in range(int(h_prev[u].min()) + 1, s):
+                self._apply(b, h_prev[u], heard[u], step)
+            sensed = np.zeros(b.layers.shape, dtype=bool)  # ``paper``: the cells read now
+            for w in range(n):
+                if h_prev[u, w] < s <= heard[u, w]:
+                    cl, r = now[w]
+                    for k in range(c):
+                        sel = r[:, k] >= 0
+                        sensed[k, cl[sel, 0], cl[sel, 1]] = True
+            b.predict(sensed=sensed)
+            self._apply(b, h_prev[u], heard[u], s)
+        self.t = s
+        return self
+
+    def _apply(self, b: BeliefMap, before: np.ndarray, after: np.ndarray, step: int) -> None:
+        """Step ``step``'s readings of the UAVs newly heard (``before < step <= after``) on
+        ``b``, one update together (none: nothing)."""
+        rows = [w for w in range(len(before)) if before[w] < step <= after[w]]
+        if not rows:
+            return
+        cl = np.concatenate([self._log[step][w][0] for w in rows])
+        r = np.concatenate([self._log[step][w][1] for w in rows])
+        if len(cl):
+            b.update(cl, r)

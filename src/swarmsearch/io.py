@@ -33,9 +33,9 @@ TRACE_KEYS = (
     "action",
     "regions",
 )
-OWN_TRACE_KEYS = ("tpm_uav", "heard", "links", "messages", "bytes")
-"""Under own beliefs (``[comms] belief = "own"``): every UAV's map, what it has heard, the
-delivered messages and what each UAV sent (docs/cli.md, trace.npz)."""
+OWN_TRACE_KEYS = ("tpm_uav", "regions_uav", "heard", "links", "messages", "bytes")
+"""Under own beliefs (``[comms] belief = "own"``): every UAV's map and rule regions, what it has
+heard, the delivered messages and what each UAV sent (docs/cli.md, trace.npz)."""
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:

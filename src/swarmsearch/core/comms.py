@@ -258,6 +258,8 @@ class OwnBeliefs:
         if sim.record:
             sim.rec["tpm_uav"] = np.zeros((steps + 1, n, c, m.nx, m.ny))
             sim.rec["tpm_uav"][0] = self.tpm
+            sim.rec["regions_uav"] = np.zeros((steps + 1, n, c, m.nx, m.ny), dtype=np.int8)
+            sim.rec["regions_uav"][0] = self.regions
             sim.rec["heard"] = np.zeros((steps + 1, n, n), dtype=np.int64)
             sim.rec["links"] = np.zeros((steps, n, n), dtype=bool)
             sim.rec["messages"] = np.zeros((steps, n), dtype=np.int64)
@@ -397,6 +399,7 @@ class OwnBeliefs:
             r["action"][t] = self._acts
             r["tpm_predicted"][t] = self.pred0
             r["tpm_uav"][step] = self.tpm
+            r["regions_uav"][step] = self.regions
             r["heard"][step] = self.heard
             r["links"][t] = delivered
             r["messages"][t] = self._msgs_now
