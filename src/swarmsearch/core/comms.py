@@ -493,14 +493,7 @@ class OwnBeliefs:
         footprints, the readings and the first detections, no map, no declarations and no
         threats; the separation counts too unless threats can down a UAV (then they come after
         the beliefs, as the shared step does them after its declarations)."""
-        acts = actions
-        if type(acts) is not np.ndarray or acts.dtype != np.int64 or acts.ndim != 1:
-            acts = np.asarray(actions)
-            if acts.dtype != np.int64:
-                acts = acts.astype(np.int64)
-            acts = acts.reshape(-1)
-        if acts.shape[0] != self.n:
-            raise sim._bad_actions(actions)
+        acts = sim._kernel_actions(actions)
         ret = nb.sim_step_nb(acts, self._dummy, self._dummy, sim._layers, sim._usum,
                              sim._threats, sim._fp, sim._ip, sim._bp)
         if ret < 0:

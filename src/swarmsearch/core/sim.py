@@ -397,8 +397,9 @@ class Simulator:
             return ValueError(f"expected {m.n_uavs} actions, got {a.shape[0]}")
         return ValueError(f"actions must be in [0, {m.n_actions}), got {a.tolist()}")
 
-    def _step_numba(self, actions: np.ndarray) -> StepInfo:
-        """The compiled step (:func:`swarmsearch.core.step_nb.sim_step_nb`); rules in Python."""
+    def _kernel_actions(self, actions: np.ndarray) -> np.ndarray:
+        """The actions as the compiled step takes them ([N] int64; no copy when they are),
+        or the ValueError of :meth:`_bad_actions` for a wrong count."""
         acts = actions
         if type(acts) is not np.ndarray or acts.dtype != np.int64 or acts.ndim != 1:
             acts = np.asarray(actions)
@@ -407,6 +408,11 @@ class Simulator:
             acts = acts.reshape(-1)
         if acts.shape[0] != self.model.n_uavs:
             raise self._bad_actions(actions)
+        return acts
+
+    def _step_numba(self, actions: np.ndarray) -> StepInfo:
+        """The compiled step (:func:`swarmsearch.core.step_nb.sim_step_nb`); rules in Python."""
+        acts = self._kernel_actions(actions)
         t = int(self._cnt[nb.C_T])
         post = np.empty_like(self.tpm)
         ret = nb.sim_step_nb(acts, self.tpm, post, self._layers, self._usum, self._threats,
