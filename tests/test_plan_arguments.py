@@ -37,7 +37,8 @@ VARIANTS = {
     "pd": [({}, 0.06), ({"budget": 4}, 0.06)],  # the 2nd UAV: 0.5·(1 - pd) against 0.45
     "pf": [({}, 0.4), ({"utility": {"objective": "declare"}}, 0.4)],
     "min_separation_km": [({}, 2.0)],
-    "threats": [({}, [[2.25, 3.25, 0.4]]), ({}, [[2.75, 2.75, 3.0]])],
+    "threats": [({}, [[2.25, 3.25, 0.4]]), ({}, [[2.75, 2.75, 3.0]]),
+                ({}, [[3.25, 3.25, 0.5]])],  # north-east of the UAVs (learned heads north)
     "regions": [({}, _layer([(6, 6), (5, 6), (6, 5)], 1, np.int8)),
                 ({}, _layer([(x, y) for x in range(N) for y in range(5)], 1, np.int8))],
     "search_mask": [({}, _layer([(4, 6)], False, bool)),
@@ -49,24 +50,28 @@ VARIANTS = {
     "seed": [({}, 11)],
 }
 BASE = dict(motion="grid8", budget=120)
+TURNS = {"learned": dict(motion="turns")}
+"""Planners whose checkpoint flies the scenarios' three turn actions, not grid8's moves (the
+UAVs then head north)."""
 
 
 def _call(name, **kw):
-    kw = {**BASE, **kw}
+    kw = {**TURNS.get(name, BASE), **kw}
     if get_planner_class(name).needs_truth:
         kw.setdefault("truth", [[4.75, 4.75]])
     reads = plan_arguments(name, kw.get("params"))
     kw = {k: v for k, v in kw.items() if k not in PLAN_ARGUMENTS or k in reads}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        r = swarmsearch.plan(_map(), XY, None, planner=name, **kw)
+        r = swarmsearch.plan(_map(), XY, [90.0, 90.0] if name in TURNS else None, planner=name,
+                             **kw)
     return (r.actions.tobytes(), r.plan.tobytes(), np.round(r.paths, 9).tobytes(), r.utility,
             r.evaluations)
 
 
 def _tied(name, **kw):
     """An empty map: every move is worth nothing, and the planners that draw break the ties."""
-    kw = {**BASE, **kw}
+    kw = {**TURNS.get(name, BASE), **kw}
     if get_planner_class(name).needs_truth:
         kw.setdefault("truth", [[4.75, 4.75]])
     reads = plan_arguments(name)

@@ -185,8 +185,9 @@ def test_base_imports_no_planner_and_keeps_its_names():
 def test_every_module_that_registers_a_builtin_is_a_builtin_module():
     # the registry finds built-ins by module: a new @register class in one of them needs no
     # edit, a new module of planners must be listed
-    src = ROOT / "src" / "swarmsearch" / "planners"
-    registering = sorted(f"swarmsearch.planners.{p.stem}" for p in src.glob("*.py")
+    pkg = ROOT / "src" / "swarmsearch"
+    registering = sorted(f"swarmsearch.{p.parent.name}.{p.stem}"
+                         for p in [*(pkg / "planners").glob("*.py"), *(pkg / "env").glob("*.py")]
                          if re.search(r"^@register\b", p.read_text(), re.M))
     assert registering == sorted(registry.BUILTIN_MODULES)
     names = registry.builtin_names()

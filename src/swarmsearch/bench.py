@@ -333,9 +333,10 @@ def format_report(rep: dict[str, Any]) -> str:
     ]
     for r in rep["results"]:
         sp = r.get("speedup_vs_reference")
+        ns = r["ns_per_path_step"]  # None: the planner scores no paths (learned, random)
         lines.append(
             f"{r['planner']:10s} {r['ms_median']:10.3f} {r['ms_p90']:8.3f} "
-            f"{(r['ns_per_path_step'] or 0):8.1f} {(f'{sp:.1f}' if sp else '-'):>7s} "
+            f"{(f'{ns:.1f}' if ns else '-'):>8s} {(f'{sp:.1f}' if sp else '-'):>7s} "
             f"{r.get('episode_s', float('nan')):10.3f}"
         )
     sim = rep.get("simulator")

@@ -33,6 +33,7 @@ from . import run as _run  # noqa: E402
 from . import scenarios as _scenarios  # noqa: E402
 from . import sensitivity as _sensitivity  # noqa: E402
 from . import sweep as _sweep  # noqa: E402
+from . import train as _train  # noqa: E402
 from . import view as _view  # noqa: E402
 
 main.add_command(_scenarios.scenarios)
@@ -46,6 +47,7 @@ main.add_command(_sweep.sweep)
 main.add_command(_report.report)
 main.add_command(_reproduce.reproduce)
 main.add_command(_sensitivity.sensitivity)
+main.add_command(_train.train)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -44,6 +44,7 @@ GROUP = "swarmsearch.planners"
 """The entry-point group of planner plugins."""
 
 BUILTIN_MODULES: tuple[str, ...] = (
+    "swarmsearch.env.learned",
     "swarmsearch.planners.aco",
     "swarmsearch.planners.beam",
     "swarmsearch.planners.bee_colony",
@@ -51,7 +52,9 @@ BUILTIN_MODULES: tuple[str, ...] = (
     "swarmsearch.planners.lookahead",
     "swarmsearch.planners.pso",
 )
-"""Modules whose ``@register`` classes are the built-in planners."""
+"""Modules whose ``@register`` classes are the built-in planners (``swarmsearch.env.learned``, the
+trained policy, plays through the RL env's observation: it needs the ``rl`` extra, and is left
+out of the registry, with the reason kept for a lookup by name, where that is not installed)."""
 
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._+-]{0,63}$")
 _MODULE = re.compile(r"^[A-Za-z_]\w*(\.[A-Za-z_]\w*)*$")
@@ -195,7 +198,18 @@ def load_builtins() -> None:
         return
     _STATE.builtins_loaded = True
     for mod in BUILTIN_MODULES:
-        importlib.import_module(mod)
+        try:
+            importlib.import_module(mod)
+        except ImportError as exc:
+            if mod not in OPTIONAL_BUILTINS:
+                raise
+            name = OPTIONAL_BUILTINS[mod]
+            _STATE.errors[name] = f"planner {name!r} is not available: {exc}"
+
+
+OPTIONAL_BUILTINS = {"swarmsearch.env.learned": "learned"}
+"""Built-in modules that need an optional extra (the module and its planner's name): without
+it the planner is not registered, and asking for it names the missing extra."""
 
 
 # ---------------------------------------------------------------------- entry points

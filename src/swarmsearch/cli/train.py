@@ -1,0 +1,114 @@
+"""``swarmsearch train``: train a policy for the planner ``learned`` (imitation of a planner in
+the RL env, :mod:`swarmsearch.train`); resumable, deterministic for a seed."""
+
+from __future__ import annotations
+
+import math
+import sys
+
+import click
+
+from .common import MAX_SEED, BadInput, resolve_scenario
+
+
+def _widths(text: str) -> tuple[int, ...]:
+    out = []
+    for item in text.split(","):
+        item = item.strip()
+        if not item.isdigit() or int(item) < 1:
+            raise BadInput(f"--hidden: expected widths like 256,256, got {item!r} in {text!r}")
+        out.append(int(item))
+    return tuple(out)
+
+
+@click.command()
+@click.argument("scenario")
+@click.option("--algo", type=click.Choice(("dagger", "bc")), default="dagger", show_default=True,
+              help="dagger: behaviour cloning, then the learner flies (DAgger); bc: the expert "
+                   "always flies")
+@click.option("--expert", default="lookahead", show_default=True,
+              help="the planner imitated (never one that sees the truth)")
+@click.option("--steps", type=click.IntRange(min=1), default=64_000, show_default=True,
+              help="environment steps of data collection in all")
+@click.option("--out", "out", required=True, type=click.Path(file_okay=False),
+              help="run directory (a run with the same options there is resumed)")
+@click.option("--episode-steps", type=click.IntRange(min=1),
+              help="override the scenario's steps for the training episodes")
+@click.option("--episodes-per-iter", type=click.IntRange(min=1), default=8, show_default=True)
+@click.option("--hidden", default="256,256", show_default=True, help="hidden layer widths")
+@click.option("--epochs", type=click.IntRange(min=1), default=4, show_default=True,
+              help="passes over the data per refit")
+@click.option("--batch", type=click.IntRange(min=1), default=256, show_default=True)
+@click.option("--lr", type=click.FloatRange(min=0.0, max=1.0, min_open=True, max_open=True),
+              default=1e-3, show_default=True, help="Adam's step size")
+@click.option("--beta-decay", type=click.FloatRange(0.0, 1.0), default=0.5, show_default=True,
+              help="DAgger: the expert flies with probability beta_decay ** iteration")
+@click.option("--eval-episodes", type=click.IntRange(min=0), default=8, show_default=True,
+              help="held-out episodes the learner flies after each iteration")
+@click.option("--seed", type=click.IntRange(min=0, max=MAX_SEED), default=0, show_default=True)
+@click.option("--threads", type=click.IntRange(min=1, max=64), default=1, show_default=True,
+              help="torch threads (fixed: the run is deterministic for a seed)")
+@click.option("--quiet", "-q", is_flag=True, help="no progress bar")
+def train(scenario: str, algo: str, expert: str, steps: int, out: str,
+          episode_steps: int | None, episodes_per_iter: int, hidden: str, epochs: int,
+          batch: int, lr: float, beta_decay: float, eval_episodes: int, seed: int,
+          threads: int, quiet: bool) -> None:
+    """Train a policy for the planner `learned` by imitating EXPERT in SCENARIO's RL env.
+
+    Writes DIR/policy.npz (play it with `--set 'planners.learned.checkpoint="DIR/policy.npz"'`),
+    a checkpoint per iteration, progress.csv and learning_curve.png; killed at any point, the
+    same command resumes from the last finished iteration (docs/rl.md, "The learned
+    contestant").
+    """
+    from ..train import TrainConfig, TrainError, check_resume
+    from ..train import train as run_train
+
+    sc = resolve_scenario(scenario)
+    try:
+        cfg = TrainConfig(scenario=scenario, algo=algo, expert=expert, steps=steps,
+                          episode_steps=episode_steps, episodes_per_iter=episodes_per_iter,
+                          hidden=_widths(hidden), epochs=epochs, batch=batch, lr=float(lr),
+                          beta_decay=float(beta_decay), eval_episodes=eval_episodes, seed=seed,
+                          threads=threads).check()
+        check_resume(cfg, out)
+    except TrainError as exc:
+        raise BadInput(str(exc)) from None
+    per = episodes_per_iter * (episode_steps or sc.steps)
+    iters = math.ceil(steps / per)
+    bar = None
+    if not quiet:
+        from tqdm import tqdm
+
+        bar = tqdm(total=iters * episodes_per_iter, unit="ep", file=sys.stderr,
+                   desc=f"train {sc.name}", dynamic_ncols=True)
+
+    def on_episode(ev: dict) -> None:
+        if bar is not None:
+            bar.update(1)
+            bar.set_postfix(it=ev["iteration"], found=ev["found"],
+                            reward=f"{ev['reward']:.1f}")
+
+    def on_row(row: dict) -> None:
+        if bar is not None:
+            bar.write(f"iteration {row['iteration']}: held-out declared {row['eval_found']:.2f}, "
+                      f"agreement {row['train_accuracy']:.3f}, {row['samples']} samples, "
+                      f"{row['cpu_s']:.0f} CPU-s")
+
+    try:
+        if bar is not None:
+            import json
+            from pathlib import Path
+
+            state = Path(out) / "state.json"
+            if state.exists():
+                bar.update(min(iters, json.loads(state.read_text())["done"] + 1)
+                           * episodes_per_iter)
+        row = run_train(cfg, out, progress=on_row, on_episode=on_episode)
+    except TrainError as exc:
+        raise BadInput(str(exc)) from None
+    finally:
+        if bar is not None:
+            bar.close()
+    if not quiet:
+        click.echo(f"{out}/policy.npz: iteration {row.get('iteration')}, held-out declared "
+                   f"{row.get('eval_found')}, {row.get('cpu_s')} CPU-s")
