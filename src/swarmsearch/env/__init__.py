@@ -9,6 +9,10 @@ A thin adapter over :class:`swarmsearch.core.sim.Simulator`: nothing is simulate
   ``"swarmsearch/Search-v0"`` when this package is imported.
 * :class:`PlannerPolicy` — any registered planner as a policy; :class:`RandomPolicy`.
 * :class:`PolicyPlanner` — any policy of the env as a planner (a contestant in sweeps).
+* :class:`VectorSearchEnv` — E episodes stepped per call, observations ``[E, A, ...]`` built in
+  one compiled call (full view or an egocentric window, float32 or uint8), Gymnasium's
+  ``VectorEnv`` API with an agent axis; :class:`swarmsearch.env.sb3.SB3VecEnv` (the ``train``
+  extra) shows it to Stable-Baselines3 as E·A one-agent environments.
 * :func:`episode_trace` — the ``swarmsearch run`` trace of an env episode (``record=True``),
   for :mod:`swarmsearch.viz`.
 
@@ -34,6 +38,7 @@ from .render import episode_trace
 from .rewards import RewardContext, contact_shares, expected_revenue, rule_weighted
 from .session import Session
 from .single import SearchEnv
+from .vector import VectorSearchEnv
 
 ENV_ID = "swarmsearch/Search-v0"
 
@@ -53,6 +58,7 @@ __all__ = [
     "SearchEnv",
     "Session",
     "SwarmSearchParallelEnv",
+    "VectorSearchEnv",
     "aec_env",
     "agent_name",
     "contact_shares",

@@ -146,17 +146,23 @@ def declarers(sim: Simulator, cls: int, cell: tuple[int, int]) -> np.ndarray:
 
 def event_rewards(ctx: RewardContext) -> np.ndarray:
     """[N] found bonus, false-contact penalty and loss penalty of one step."""
-    m = ctx.sim.model
-    o = ctx.options
+    return step_events(ctx.sim, ctx.info, ctx.cells, ctx.options)
+
+
+def step_events(sim: Simulator, info: StepInfo, cells: np.ndarray, o: EnvOptions) -> np.ndarray:
+    """[N] :func:`event_rewards` from its parts: the simulator after the step, the step's
+    :class:`StepInfo`, the footprints [N, F, 2] and the options (what the vectorised env,
+    which keeps no :class:`RewardContext`, passes)."""
+    m = sim.model
     r = np.zeros(m.n_uavs)
-    new = ctx.info.new_contacts
+    new = info.new_contacts
     if new:
         cls = np.array([c.cls for c in new], dtype=np.int64)
         cell = np.array([c.cell for c in new], dtype=np.int64)
-        shares = contact_shares(cls, cell, ctx.cells, m.carries)
-        if ctx.sim.own is not None:  # declared on late readings: to its declarers
+        shares = contact_shares(cls, cell, cells, m.carries)
+        if sim.own is not None:  # declared on late readings: to its declarers
             for z in np.flatnonzero(shares.sum(axis=1) == 0).tolist():
-                who = declarers(ctx.sim, int(cls[z]), (int(cell[z, 0]), int(cell[z, 1])))
+                who = declarers(sim, int(cls[z]), (int(cell[z, 0]), int(cell[z, 1])))
                 if who.any():
                     shares[z] = who / who.sum()
         weight = np.array(
@@ -168,7 +174,7 @@ def event_rewards(ctx: RewardContext) -> np.ndarray:
             ]
         )
         r += weight @ shares
-    for i in ctx.info.lost:
+    for i in info.lost:
         r[i] -= o.loss_penalty
     return r
 

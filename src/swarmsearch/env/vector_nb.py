@@ -1,0 +1,270 @@
+"""Compiled kernels of the vectorised environment (:mod:`swarmsearch.env.vector`).
+
+* :func:`fill_views_nb` writes every agent's observation of every environment in one call: the
+  15 planes of :mod:`swarmsearch.env.observations` over the whole grid or over an egocentric
+  window, in float32 or quantised to uint8.  Its float32 values are those of
+  :func:`~swarmsearch.env.observations.fill_agents_nb` (the same casts and operations; the
+  tests compare them with the single env's observations bit for bit).
+* :func:`gather_nb` copies one simulator's state after its step into the batch buffers (one
+  call instead of six NumPy assignments).
+* :func:`jp_rewards_nb` is eq 17's J_p of every agent of every environment, the floating-point
+  operations of :func:`~swarmsearch.env.rewards.expected_revenue` in NumPy's order
+  (:func:`np_sum_nb` adds as ``ndarray.sum`` does), so the rewards equal the single env's.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def _q8(v):
+    """uint8 of a float32 v in [0, 1]: round(255 · v), half up."""
+    return np.uint8(math.floor(np.float32(v) * np.float32(255.0) + np.float32(0.5)))
+
+
+@njit(cache=True)
+def _pose_values_nb(v, x, y, h, alive_i, lo, span):
+    """Planes 9-13 of one agent (as :func:`~swarmsearch.env.observations._pose_planes_nb`)."""
+    half = np.float32(0.5)
+    one = np.float32(1.0)
+    zero = np.float32(0.0)
+    v[0] = np.float32((x - lo[0]) / span[0])
+    v[1] = np.float32((y - lo[1]) / span[1])
+    v[2] = np.float32(np.float32(np.float32(math.cos(h)) + one) * half)
+    v[3] = np.float32(np.float32(np.float32(math.sin(h)) + one) * half)
+    v[4] = one if alive_i else zero
+    for z in range(5):
+        v[z] = min(max(v[z], zero), one)
+
+
+@njit(cache=True)
+def _agent_planes(pl, k, i, ox, oy, tpm, static, cm, cn, v, scale):
+    """Agent i's 15 planes of env k over the window at (ox, oy) into pl [15, W, H] float32."""
+    a_n = cm.shape[0]
+    wx = pl.shape[1]
+    wy = pl.shape[2]
+    nx = tpm.shape[2]
+    ny = tpm.shape[3]
+    one = np.float32(1.0)
+    zero = np.float32(0.0)
+    w0 = min(max(0, -oy), wy)
+    w1 = max(min(wy, ny - oy), w0)
+    for c in range(9):
+        for u in range(wx):
+            for w in range(wy):
+                pl[c, u, w] = zero
+    for u in range(wx):
+        m = ox + u
+        if m < 0 or m >= nx:
+            continue
+        for c in range(2):
+            for w in range(w0, w1):
+                pl[c, u, w] = np.float32(tpm[k, c, m, oy + w])
+        for c in range(5):
+            for w in range(w0, w1):
+                pl[2 + c, u, w] = static[k, c, m, oy + w]
+    if cm[i] >= 0:
+        u = cm[i] - ox
+        w = cn[i] - oy
+        if 0 <= u < wx and 0 <= w < wy:
+            pl[7, u, w] = one
+    for j in range(a_n):  # the others: their count on each cell (float32 ones) · scale
+        if j == i or cm[j] < 0:
+            continue
+        u = cm[j] - ox
+        w = cn[j] - oy
+        if not (0 <= u < wx and 0 <= w < wy):
+            continue
+        cnt = zero
+        for j2 in range(a_n):
+            if j2 != i and cm[j2] == cm[j] and cn[j2] == cn[j]:
+                cnt += one
+        pl[8, u, w] = cnt * scale
+    for z in range(6):
+        val = v[z]
+        for u in range(wx):
+            for w in range(wy):
+                pl[9 + z, u, w] = val
+
+
+@njit(cache=True)
+def fill_views_nb(out, envs, tpm, static, xy, heading, alive, tfrac, lo, span, cell, radius,
+                  quant):
+    """Every agent's observation of the environments ``envs`` into ``out``.
+
+    Args:
+        out: [E, A, 15, W, H] float32, or uint8 with ``quant`` (round(255 · v), half up, of
+            the float32 value v): W = nx, H = ny for the full view (``radius < 0``),
+            W = H = 2·radius + 1 for the egocentric window.
+        envs: [k] int64, the environments to fill (rows of every array below).
+        tpm: [E, C, nx, ny] float64 maps.  static: [E, 5, nx, ny] float32 planes 2-6
+            (:meth:`~swarmsearch.env.observations.ObservationBuilder.static_planes`).
+        xy: [E, A, 2] km.  heading: [E, A] rad.  alive: [E, A] bool.  tfrac: [E] steps done /
+            episode steps (capped at 1).
+        lo, span: the airspace's lower corner and size (km).  cell: cell size (km).
+        radius: window half-size in cells (-1: the whole grid).
+        quant: ``out`` is uint8.
+
+    The window of agent i is centred on its cell ``(floor(x / cell), floor(y / cell))``, also in
+    the turning margin or once lost; where it reaches outside the area, planes 0-8 are 0 (no
+    probability, no revenue, no region, no threat, no UAV) and planes 9-14, the agent's
+    scalars, keep their value.
+    """
+    a_n = out.shape[1]
+    nx = tpm.shape[2]
+    ny = tpm.shape[3]
+    cm = np.empty(a_n, dtype=np.int64)
+    cn = np.empty(a_n, dtype=np.int64)
+    v = np.empty(6, dtype=np.float32)
+    scale = np.float32(1.0 / max(1, a_n - 1))
+    pl = np.empty(out.shape[2:], dtype=np.float32)
+    for z in range(envs.shape[0]):
+        k = envs[z]
+        for i in range(a_n):
+            a = np.int64(math.floor(xy[k, i, 0] / cell))
+            b = np.int64(math.floor(xy[k, i, 1] / cell))
+            if 0 <= a < nx and 0 <= b < ny and alive[k, i]:
+                cm[i] = a
+                cn[i] = b
+            else:
+                cm[i] = -1
+                cn[i] = -1
+        for i in range(a_n):
+            if radius < 0:
+                ox = 0
+                oy = 0
+            else:
+                ox = np.int64(math.floor(xy[k, i, 0] / cell)) - radius
+                oy = np.int64(math.floor(xy[k, i, 1] / cell)) - radius
+            _pose_values_nb(v, xy[k, i, 0], xy[k, i, 1], heading[k, i], alive[k, i], lo, span)
+            v[5] = np.float32(tfrac[k])
+            if quant:
+                _agent_planes(pl, k, i, ox, oy, tpm, static, cm, cn, v, scale)
+                o = out[k, i]
+                for c in range(pl.shape[0]):
+                    for u in range(pl.shape[1]):
+                        for w in range(pl.shape[2]):
+                            o[c, u, w] = _q8(pl[c, u, w])
+            else:
+                _agent_planes(out[k, i], k, i, ox, oy, tpm, static, cm, cn, v, scale)
+
+
+@njit(cache=True)
+def gather_nb(k, tpm_b, tpm, xy_b, xy, h_b, h, al_b, al, feas_b, feas, cells_b, cells):
+    """Env k's state after its step into the batch buffers (row k of each ``*_b``)."""
+    tpm_b[k] = tpm
+    xy_b[k] = xy
+    h_b[k] = h
+    al_b[k] = al
+    for i in range(feas.shape[0]):
+        for j in range(feas.shape[1]):
+            feas_b[k, i, j] = 1 if feas[i, j] else 0
+    cells_b[k] = cells
+
+
+@njit(cache=True)
+def _block_nb(a, lo, n):
+    """NumPy's ``pairwise_sum`` of a[lo : lo + n] for n <= 128 (no split)."""
+    if n < 8:
+        res = -0.0
+        for i in range(n):
+            res += a[lo + i]
+        return res
+    r = np.empty(8)
+    for j in range(8):
+        r[j] = a[lo + j]
+    i = 8
+    while i < n - (n % 8):
+        for j in range(8):
+            r[j] += a[lo + i + j]
+        i += 8
+    res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
+    while i < n:
+        res += a[lo + i]
+        i += 1
+    return res
+
+
+@njit(cache=True)
+def _pairwise_nb(a, lo, n):
+    """NumPy's ``pairwise_sum`` of a[lo : lo + n]: blocks of at most 128 summed by
+    :func:`_block_nb`, longer runs split in two halves (a multiple of 8 first) and added, the
+    recursion written with explicit stacks (numba compiles no recursion here)."""
+    if n <= 128:
+        return _block_nb(a, lo, n)
+    seg_lo = np.empty(128, dtype=np.int64)
+    seg_n = np.empty(128, dtype=np.int64)
+    state = np.empty(128, dtype=np.int64)
+    vals = np.empty(128)
+    sp = 1
+    vp = 0
+    seg_lo[0] = lo
+    seg_n[0] = n
+    state[0] = 0
+    while sp > 0:
+        top = sp - 1
+        sl = seg_lo[top]
+        sn = seg_n[top]
+        if sn <= 128:
+            sp -= 1
+            vals[vp] = _block_nb(a, sl, sn)
+            vp += 1
+            continue
+        n2 = sn // 2
+        n2 -= n2 % 8
+        if state[top] == 0:
+            state[top] = 1
+            seg_lo[sp], seg_n[sp], state[sp] = sl, n2, 0
+            sp += 1
+        elif state[top] == 1:
+            state[top] = 2
+            seg_lo[sp], seg_n[sp], state[sp] = sl + n2, sn - n2, 0
+            sp += 1
+        else:
+            sp -= 1
+            vals[vp - 2] = vals[vp - 2] + vals[vp - 1]
+            vp -= 1
+    return vals[0]
+
+
+@njit(cache=True)
+def np_sum_nb(a):
+    """``a.sum()`` of a contiguous 1-d float64 array, added as NumPy adds it (its pairwise
+    sum over the whole array; tested against ``ndarray.sum``)."""
+    if a.shape[0] == 0:
+        return 0.0
+    return _pairwise_nb(a, 0, a.shape[0])
+
+
+@njit(cache=True)
+def jp_rewards_nb(rew, envs, tpm, static, cells, carries, pd, pf, jw):
+    """``rew[k] += jw · J_p`` for the environments ``envs`` (eq 17, first sum).
+
+    J_p of agent i = Σ_c carries[i, c] · Σ_f [(pd_c - pf_c) · p + pf_c] over its footprint
+    cells f (invalid cells, -1, add 0), p = tpm[k, c, cell] where the search mask (plane
+    ``static[k, c]``) is on, else 0: :func:`~swarmsearch.env.rewards.expected_revenue`'s
+    operations, summed as NumPy sums them.
+    """
+    a_n = cells.shape[1]
+    f_n = cells.shape[2]
+    c_n = pd.shape[0]
+    per = np.empty(f_n)
+    tot = np.empty(c_n)
+    for z in range(envs.shape[0]):
+        k = envs[z]
+        for i in range(a_n):
+            for c in range(c_n):
+                for f in range(f_n):
+                    m = cells[k, i, f, 0]
+                    if m >= 0:
+                        q = cells[k, i, f, 1]
+                        p = tpm[k, c, m, q] if static[k, c, m, q] != 0 else 0.0
+                        per[f] = (pd[c] - pf[c]) * p + pf[c]
+                    else:
+                        per[f] = 0.0
+                tot[c] = np_sum_nb(per) * (1.0 if carries[i, c] else 0.0)
+            rew[k, i] = rew[k, i] + jw * np_sum_nb(tot)
