@@ -243,15 +243,25 @@ def test_uint8_is_the_rounded_float_view() -> None:
     assert np.abs(qo / 255.0 - fo).max() <= 1 / 510 + 1e-7
 
 
-def test_full_view_uint8_and_copy() -> None:
-    vec = VectorSearchEnv("paper-s2", 2, copy=False)
+def test_copy_false_alternates_two_buffers() -> None:
+    ref = VectorSearchEnv("paper-s2", 2, max_steps=4)
+    vec = VectorSearchEnv("paper-s2", 2, max_steps=4, copy=False)
+    r1, _ = ref.reset(seed=0)
     o1, _ = vec.reset(seed=0)
-    o2 = vec.step(np.ones((2, 4), dtype=np.int64))[0]
-    assert o1 is o2  # copy=False: one buffer
-    vec = VectorSearchEnv("paper-s2", 2)
-    o1, _ = vec.reset(seed=0)
-    o2 = vec.step(np.ones((2, 4), dtype=np.int64))[0]
-    assert o1 is not o2 and not np.shares_memory(o1, o2)
+    a = np.ones((2, 4), dtype=np.int64)
+    o2, r2 = vec.step(a)[0], ref.step(a)[0]
+    assert o1 is not o2 and np.array_equal(o1, r1) and np.array_equal(o2, r2)  # o1 still valid
+    o3 = vec.step(a)[0]
+    assert o3 is o1 and np.array_equal(o3, ref.step(a)[0])  # the call after next reuses it
+    # a partial reset carries the other envs' rows over into the new buffer
+    o4, _ = vec.reset(options={"reset_mask": np.array([True, False])})
+    assert np.array_equal(o4[1], o3[1]) and o4 is o2
+    fresh = VectorSearchEnv("paper-s2", 2, max_steps=4)
+    assert np.array_equal(o4[0], fresh.reset(seed=0, options={"episode": 1})[0][0])
+    # copy=True: new arrays every call
+    p1, _ = ref.reset(seed=0)
+    p2 = ref.step(a)[0]
+    assert not np.shares_memory(p1, p2)
 
 
 def test_np_sum_nb_adds_as_numpy() -> None:
@@ -313,3 +323,15 @@ def test_sb3_vec_env_flattens_the_agents() -> None:
     model = PPO("MlpPolicy", env, n_steps=8, batch_size=32, n_epochs=1, seed=0, device="cpu")
     model.learn(64)
     assert model.num_timesteps >= 64
+
+
+# --------------------------------------------------------------------------- bench
+def test_bench_vector_section_shape() -> None:
+    from swarmsearch.bench import VECTOR_VARIANTS, bench_vector, format_vector
+
+    rep = bench_vector(envs=(1, 2), workers=(1,), repeats=1)
+    assert rep is not None and rep["uavs"] == 4 and rep["episode_steps"] == 200
+    assert {r["observation"] for r in rep["rows"]} == set(VECTOR_VARIANTS)
+    assert [(r["envs"], r["workers"]) for r in rep["rows"][:2]] == [(1, 1), (2, 1)]
+    assert all(r["agent_steps_per_s"] > 0 and r["us_per_agent_step"] > 0 for r in rep["rows"])
+    assert rep["new_episode_ms"] > 0 and "agent-steps/s" in format_vector(rep)

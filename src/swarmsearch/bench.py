@@ -15,6 +15,9 @@ NumPy reference on the same episodes; the PettingZoo and Gymnasium environments'
 (:func:`bench_env`); the cost per step as the grid grows from 40² to 320² cells and the fleet
 from 1 to 64 UAVs (:func:`bench_scaling`); and, on request, the cold start: a fresh process
 with an empty numba cache compiling the simulator's kernels (:func:`bench_cold_start`).
+The vectorised env (:func:`bench_vector`, ``--vector``): agent-steps per second of
+:class:`~swarmsearch.env.vector.VectorSearchEnv`, observations included, for the full and the
+compact observation as the number of envs grows, in one process and in two.
 Figures are medians of interleaved repeats (CPU time, so other work on a shared machine
 disturbs them little).
 """
@@ -451,4 +454,119 @@ def format_comms(rep: dict[str, Any]) -> str:
     for r in rep["scaling"]:
         lines.append(f"{r['uavs']:6d} {r['shared_us_per_step']:10.1f} {r['own_us_per_step']:10.1f}"
                      f" {r['ratio']:6.2f} {r['map_bytes_per_uav'] / 1024:12.0f}")
+    return "\n".join(lines)
+
+
+# ---------------------------------------------------------------------- the vectorised env
+VECTOR_VARIANTS: dict[str, dict[str, Any]] = {
+    "full float32": {"observation": "full"},
+    "window float32": {"observation": "window"},
+    "window uint8": {"observation": "window", "dtype": "uint8"},
+}
+"""The observations ``swarmsearch bench --vector`` times (the window is 11 x 11)."""
+
+
+def _vector_run(sc: Scenario, n_envs: int, workers: int, calls: int, inner: int,
+                opts: dict[str, Any]) -> tuple[float, float, float]:
+    """Wall seconds of ``calls`` steps from just after a reset (every env's episode ends and
+    restarts once inside them when ``calls`` > the episode), the wall seconds of the first
+    ``inner`` of them (no reset), and this process's CPU seconds over all."""
+    from .env.vector import VectorSearchEnv
+
+    env = VectorSearchEnv(sc, n_envs, workers=workers, copy=False, **opts)
+    try:
+        acts = np.random.default_rng(3).integers(0, sc.fleet.turn_choices,
+                                                 (calls + 2, n_envs, len(sc.uavs)))
+        env.reset(seed=0)
+        env.step(acts[0])
+        env.step(acts[1])
+        c0, t0 = time.process_time(), time.perf_counter()
+        t_inner = t0
+        for j in range(calls):
+            env.step(acts[j + 2])
+            if j + 1 == inner:
+                t_inner = time.perf_counter()
+        t1 = time.perf_counter()
+        return t1 - t0, t_inner - t0, time.process_time() - c0
+    finally:
+        env.close()
+
+
+def bench_vector(
+    scenario: str = "paper-s2",
+    envs: Sequence[int] = (1, 4, 16, 64),
+    workers: Sequence[int] = (1, 2),
+    repeats: int = 2,
+) -> dict[str, Any] | None:
+    """Agent-steps per second of the vectorised env (None without the ``rl`` extra).
+
+    For each observation of :data:`VECTOR_VARIANTS`, each number of envs and of worker
+    processes: the best of ``repeats`` runs of one whole episode per env (the scenario's steps
+    + 1 calls after a reset and two warm-up calls, random actions drawn beforehand,
+    ``copy=False``): ``agent_steps_per_s`` counts every returned agent transition over the
+    wall time, the auto-reset of every env included; ``in_episode_agent_steps_per_s`` is the
+    same over the first three quarters of the calls (no reset); ``us_per_agent_step`` is the
+    inverse of the first.  Beside them, for where the time goes: ``Simulator.step`` alone
+    (µs per step and as agent-steps per second) and a new episode's ``Simulator`` (ms)."""
+    try:
+        from .env.vector import VectorSearchEnv  # noqa: F401
+    except ImportError:
+        return None
+    sc = load_scenario(scenario)
+    a = len(sc.uavs)
+    calls = sc.steps + 1
+    inner = (3 * sc.steps) // 4
+    rows = []
+    for label, opts in VECTOR_VARIANTS.items():
+        _vector_run(sc, 1, 1, 3, 1, opts)  # compile / load the kernels
+        for n in envs:
+            for w in workers:
+                if w > n:
+                    continue
+                runs = [_vector_run(sc, n, w, calls, inner, opts) for _ in range(repeats)]
+                wall, wall_in, cpu = min(runs)
+                steps = n * a * calls
+                rows.append({
+                    "observation": label, "envs": n, "workers": w,
+                    "agent_steps_per_s": round(steps / wall),
+                    "in_episode_agent_steps_per_s": round(n * a * inner / wall_in),
+                    "us_per_agent_step": round(wall * 1e6 / steps, 2),
+                    "cpu_share_of_this_process": round(cpu / wall, 2),
+                })
+    sim = bench_simulator(sc, steps=sc.steps, repeats=3, reference_repeats=0)
+    t0 = time.process_time()
+    for e in range(10):
+        Simulator(sc, 0, 1000 + e, record=False)
+    new_ms = (time.process_time() - t0) / 10 * 1e3
+    return {
+        "scenario": sc.name,
+        "uavs": a,
+        "grid": [sc.area.nx, sc.area.ny],
+        "episode_steps": sc.steps,
+        "window": 11,
+        "rows": rows,
+        "simulator_step_us": sim["us_per_step"],
+        "simulator_agent_steps_per_s": round(a * 1e6 / sim["us_per_step"]),
+        "new_episode_ms": round(new_ms, 2),
+    }
+
+
+def format_vector(rep: dict[str, Any]) -> str:
+    """A human-readable table of :func:`bench_vector`."""
+    lines = [
+        f"vectorised env on {rep['scenario']} ({rep['uavs']} UAVs, {rep['grid'][0]}x"
+        f"{rep['grid'][1]}, {rep['episode_steps']}-step episodes, window {rep['window']}²): "
+        "agent-steps/s (wall, auto-resets included; in-episode without them)",
+        f"{'observation':16s} {'envs':>5s} {'workers':>8s} {'agent-steps/s':>14s} "
+        f"{'in-episode':>11s} {'µs/agent-step':>14s}",
+    ]
+    for r in rep["rows"]:
+        lines.append(
+            f"{r['observation']:16s} {r['envs']:5d} {r['workers']:8d} "
+            f"{r['agent_steps_per_s']:14d} {r['in_episode_agent_steps_per_s']:11d} "
+            f"{r['us_per_agent_step']:14.2f}")
+    lines.append(
+        f"for comparison: Simulator.step alone {rep['simulator_step_us']:.1f} µs "
+        f"({rep['simulator_agent_steps_per_s']} agent-steps/s on one core); a new episode's "
+        f"Simulator {rep['new_episode_ms']:.2f} ms")
     return "\n".join(lines)

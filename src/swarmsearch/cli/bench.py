@@ -6,7 +6,15 @@ import json
 
 import click
 
-from ..bench import BENCH_DEFAULT, bench_comms, format_comms, format_report, run_bench
+from ..bench import (
+    BENCH_DEFAULT,
+    bench_comms,
+    bench_vector,
+    format_comms,
+    format_report,
+    format_vector,
+    run_bench,
+)
 from ..optimality import CONTESTANTS, format_optimality, run_optimality
 from ..planners import resolve
 
@@ -65,6 +73,12 @@ from ..planners import resolve
     "shared map, the memory per UAV map, and the scaling in UAVs on 160² (about a minute)",
 )
 @click.option(
+    "--vector",
+    is_flag=True,
+    help="also time the vectorised RL env (agent-steps/s, observations included) for the full "
+    "and the 11x11 window observation, 1..64 envs, one and two worker processes (~2 minutes)",
+)
+@click.option(
     "--optimality",
     is_flag=True,
     help="instead of timing: each optimiser's plan as a fraction of the beam reference on "
@@ -110,6 +124,7 @@ def bench(
     scaling: bool,
     cold: bool,
     comms: bool,
+    vector: bool,
     optimality: bool,
     budget: int,
     ref_budget: int,
@@ -133,9 +148,14 @@ def bench(
                     scaling=scaling, cold=cold)
     if comms:
         rep["comms"] = bench_comms(scenario)
+    if vector:
+        rep["vector"] = bench_vector(scenario)
     if as_json:
         click.echo(json.dumps(rep))
     else:
         click.echo(format_report(rep))
         if comms:
             click.echo(format_comms(rep["comms"]))
+        if vector:
+            click.echo(format_vector(rep["vector"]) if rep["vector"] else
+                       "vectorised env: not timed (needs the rl extra)")

@@ -90,8 +90,9 @@ class VectorSearchEnv(VectorEnv):
             resets that environment, ignores its actions and returns its first observation with
             reward 0) or ``"same_step"`` (the step that ends it resets it at once and returns the
             new episode's observation, the last one in ``infos["final_obs"]``, as SB3 expects).
-        copy: return new arrays each call (default); ``False`` reuses one observation buffer
-            (the next call overwrites what the last returned).
+        copy: return new observation arrays each call (default); ``False`` returns one of two
+            buffers that alternate: a call's observations stay valid through the next call
+            and are overwritten by the one after (what SB3's rollout loop needs; no copy).
         workers: processes stepping the environments (1: this process), each owning a
             contiguous block of them.
         start_method: how the workers start (``multiprocessing``'s: ``"fork"``,
@@ -185,7 +186,12 @@ class VectorSearchEnv(VectorEnv):
         self.single_action_space = spaces.MultiDiscrete(np.full(a, m.n_actions, dtype=np.int64))
         self.observation_space = spaces.Box(0, high, (e, a, *self.obs_shape), dtype=np_dtype)
         self.action_space = spaces.MultiDiscrete(np.full((e, a), m.n_actions, dtype=np.int64))
-        self._obs = np.zeros((e, a, *self.obs_shape), dtype=np_dtype) if _out is None else _out
+        # two observation buffers, alternating call by call (copy=False hands them out)
+        self._bufs = np.zeros((2, e, a, *self.obs_shape), dtype=np_dtype) if _out is None \
+            else _out
+        self._pair = [self._bufs[0], self._bufs[1]]
+        self._b = 1
+        self._obs = self._pair[self._b]
         if workers > 1:
             self._pool = _WorkerPool(self, self._spec, start_method)
             return
@@ -219,9 +225,6 @@ class VectorSearchEnv(VectorEnv):
         gather_nb(k, self._tpm[buf], sim.tpm, self._xy, sim.uav_xy, self._heading,
                   sim.uav_heading, self._alive, sim.uav_alive, self._feas, sim.feasible(),
                   self._cells, sim.sensed_cells)
-        t = sim.t
-        self._t[k] = t
-        self._tfrac[k] = min(1.0, t / self._steps)
 
     def _sync_static(self, k: int) -> None:
         """Planes 2-6 of env k (search mask, regions, threat) and its counts, after a reset or
@@ -234,13 +237,17 @@ class VectorSearchEnv(VectorEnv):
         self._all_found[k] = sim.all_found
         self._false[k] = sim.false_contacts
 
-    def _reset_env(self, k: int, seed: int | None, options: Mapping[str, Any] | None) -> None:
+    def _reset_env(self, k: int, seed: int | None, options: Mapping[str, Any] | None,
+                   buf: int) -> None:
+        """Start env k's next episode (the Session's seeding) into map buffer ``buf``."""
         self.sessions[k].reset(seed, options, self.np_random)
-        self._sync(k, self._cur)
+        self._t[k] = 0
+        self._sync(k, buf)
         self._sync_static(k)
         self._autoreset[k] = False
 
     def _views(self, envs: np.ndarray) -> None:
+        np.minimum(1.0, self._t / self._steps, out=self._tfrac)
         fill_views_nb(self._obs, envs, self._tpm[self._cur], self._static, self._xy,
                       self._heading, self._alive, self._tfrac, self._lo, self._span,
                       self._cell, self._radius, self.dtype == "uint8")
@@ -268,6 +275,15 @@ class VectorSearchEnv(VectorEnv):
             "seed": np.array([s.seed for s in self.sessions], dtype=np.int64),
             "episode": np.array([s.episode for s in self.sessions], dtype=np.int64),
         }
+
+    def _flip(self, keep: np.ndarray | None = None) -> None:
+        """Move to the other observation buffer; ``keep`` [E] bool: rows to carry over (the
+        envs a partial reset leaves as they are)."""
+        old = self._obs
+        self._b ^= 1
+        self._obs = self._pair[self._b]
+        if keep is not None and keep.any():
+            self._obs[keep] = old[keep]
 
     def _out(self) -> np.ndarray:
         return self._obs.copy() if self.copy else self._obs
@@ -300,11 +316,14 @@ class VectorSearchEnv(VectorEnv):
         self._seeded = True
         which = np.ones(self.num_envs, dtype=bool) if mask is None else \
             np.asarray(mask, dtype=bool).reshape(self.num_envs)
-        if self._pool is not None:
-            obs, infos = self._pool.reset(seeds, options, which)
-            return (obs.copy() if self.copy else obs), infos
+        if self._pool is not None:  # the workers flip their blocks of the same buffers
+            self._b ^= 1
+            self._obs = self._pair[self._b]
+            infos = self._pool.reset(seeds, options, which)
+            return self._out(), infos
+        self._flip(~which)
         for k in np.flatnonzero(which).tolist():
-            self._reset_env(k, None if seeds is None else seeds[k], options)
+            self._reset_env(k, None if seeds is None else seeds[k], options, self._cur)
         self._views(np.flatnonzero(which).astype(np.int64))
         return self._out(), self._infos()
 
@@ -336,8 +355,10 @@ class VectorSearchEnv(VectorEnv):
                 f"shape {acts.shape} dtype {acts.dtype}")
         acts = acts.astype(np.int64, copy=False)
         if self._pool is not None:
-            obs, *rest = self._pool.step(acts)
-            return (obs.copy() if self.copy else obs), *rest  # type: ignore[return-value]
+            self._b ^= 1
+            self._obs = self._pair[self._b]
+            rew, term, trunc, infos = self._pool.step(acts)
+            return self._out(), rew, term, trunc, infos
         if not self.sessions or self.sessions[0].sim is None:
             raise RuntimeError("call reset() before step()")
         cur, nxt = self._cur, 1 - self._cur
@@ -348,10 +369,7 @@ class VectorSearchEnv(VectorEnv):
         opts = self.options
         for k in range(e):
             if self._autoreset[k]:  # next_step mode: this call starts its next episode
-                self.sessions[k].reset(None, None, self.np_random)
-                self._sync(k, nxt)
-                self._sync_static(k)
-                self._autoreset[k] = False
+                self._reset_env(k, None, None, nxt)
                 stepped[k] = False
                 acted[k] = False
                 continue
@@ -363,6 +381,7 @@ class VectorSearchEnv(VectorEnv):
                 ev[k] = step_events(sim, info, self._cells[k], opts)
                 if info.new_contacts:
                     contacts.append(k)
+        self._t[stepped] += 1
         rew = self._rewards(ev, cur, stepped)
         rew[~acted] = 0.0
         # planes 2-6 change only with a contact: after the rewards, which read the old mask
@@ -375,6 +394,7 @@ class VectorSearchEnv(VectorEnv):
         term = acted & (found[:, None] | ~alive)
         trunc = acted & alive & (done & ~found)[:, None]
         over = stepped & (found | done | ~alive.any(axis=1))
+        self._flip()
         self._views(self._all)
         infos = self._infos()
         if self.autoreset_mode == AutoresetMode.NEXT_STEP:
@@ -389,9 +409,7 @@ class VectorSearchEnv(VectorEnv):
         infos["_final_info"] = over.copy()
         for k in ends.tolist():
             infos["final_obs"][k] = self._obs[k].copy()
-            self.sessions[k].reset(None, None, self.np_random)
-            self._sync(k, self._cur)
-            self._sync_static(k)
+            self._reset_env(k, None, None, self._cur)
         if ends.size:
             self._views(ends.astype(np.int64))
             fresh = self._infos()
@@ -445,7 +463,7 @@ def _worker(conn: Any, spec: dict[str, Any], scenario: Scenario, lo: int, hi: in
 def _serve(conn: Any, spec: dict[str, Any], scenario: Scenario, lo: int, hi: int,
            shm: SharedMemory, shape: tuple[int, ...], dtype: str) -> None:
     full = np.ndarray(shape, dtype=dtype, buffer=shm.buf)
-    env = VectorSearchEnv(scenario, hi - lo, copy=False, workers=1, _out=full[lo:hi], **spec)
+    env = VectorSearchEnv(scenario, hi - lo, copy=False, workers=1, _out=full[:, lo:hi], **spec)
     conn.send(("ready", None))
     while True:
         cmd, arg = conn.recv()
@@ -475,9 +493,12 @@ class _WorkerPool:
     def __init__(self, env: VectorSearchEnv, spec: dict[str, Any], start_method: str | None):
         e, w = env.num_envs, env.workers
         self.bounds = [(e * j // w, e * (j + 1) // w) for j in range(w)]
-        obs = env._obs
-        self.shm = SharedMemory(create=True, size=max(1, obs.nbytes))
-        self.obs = np.ndarray(obs.shape, dtype=obs.dtype, buffer=self.shm.buf)
+        bufs = env._bufs
+        self.shm = SharedMemory(create=True, size=max(1, bufs.nbytes))
+        self.obs = np.ndarray(bufs.shape, dtype=bufs.dtype, buffer=self.shm.buf)
+        env._bufs = self.obs
+        env._pair = [self.obs[0], self.obs[1]]
+        env._obs = env._pair[env._b]
         ctx: Any = mp.get_context(start_method)
         self.conns = []
         self.procs = []
@@ -485,7 +506,7 @@ class _WorkerPool:
         for lo, hi in self.bounds:
             parent, child = ctx.Pipe()
             p = ctx.Process(target=_worker, args=(child, opts, env.scenario, lo, hi,
-                                                  self.shm.name, obs.shape, obs.dtype.str),
+                                                  self.shm.name, bufs.shape, bufs.dtype.str),
                             daemon=True)
             p.start()
             child.close()
@@ -502,18 +523,16 @@ class _WorkerPool:
         return val
 
     def reset(self, seeds: list[int] | None, options: dict[str, Any], which: np.ndarray
-              ) -> tuple[np.ndarray, dict[str, Any]]:
+              ) -> dict[str, Any]:
         for c, (lo, hi) in zip(self.conns, self.bounds, strict=True):
             c.send(("reset", (None if seeds is None else seeds[lo:hi], options, which[lo:hi])))
-        infos = _merge([self._answer(c) for c in self.conns])
-        return self.obs, infos
+        return _merge([self._answer(c) for c in self.conns])
 
     def step(self, acts: np.ndarray) -> tuple[Any, ...]:
         for c, (lo, hi) in zip(self.conns, self.bounds, strict=True):
             c.send(("step", acts[lo:hi]))
         rest = [self._answer(c) for c in self.conns]
-        rew, term, trunc, infos = (_merge([r[j] for r in rest]) for j in range(4))
-        return self.obs, rew, term, trunc, infos
+        return tuple(_merge([r[j] for r in rest]) for j in range(4))
 
     def close(self) -> None:
         for c in self.conns:

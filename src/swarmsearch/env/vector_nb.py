@@ -21,12 +21,6 @@ from numba import njit
 
 
 @njit(cache=True)
-def _q8(v):
-    """uint8 of a float32 v in [0, 1]: round(255 · v), half up."""
-    return np.uint8(math.floor(np.float32(v) * np.float32(255.0) + np.float32(0.5)))
-
-
-@njit(cache=True)
 def _pose_values_nb(v, x, y, h, alive_i, lo, span):
     """Planes 9-13 of one agent (as :func:`~swarmsearch.env.observations._pose_planes_nb`)."""
     half = np.float32(0.5)
@@ -42,8 +36,51 @@ def _pose_values_nb(v, x, y, h, alive_i, lo, span):
 
 
 @njit(cache=True)
-def _agent_planes(pl, k, i, ox, oy, tpm, static, cm, cn, v, scale):
-    """Agent i's 15 planes of env k over the window at (ox, oy) into pl [15, W, H] float32."""
+def _full_planes(pl, k, i, tpm, static, cm, cn, v, scale):
+    """Agent i's 15 planes of env k over the whole grid into pl [15, nx, ny] float32: flat
+    loops over the cells (the map cast from float64 as NumPy casts it)."""
+    a_n = cm.shape[0]
+    nx = tpm.shape[2]
+    ny = tpm.shape[3]
+    cells = nx * ny
+    f = pl.reshape((pl.shape[0], cells))
+    zero = np.float32(0.0)
+    one = np.float32(1.0)
+    for c in range(2):
+        src = tpm[k, c].reshape(cells)
+        dst = f[c]
+        for j in range(cells):
+            dst[j] = np.float32(src[j])
+    for c in range(5):
+        src32 = static[k, c].reshape(cells)
+        dst = f[2 + c]
+        for j in range(cells):
+            dst[j] = src32[j]
+    for c in range(7, 9):
+        dst = f[c]
+        for j in range(cells):
+            dst[j] = zero
+    if cm[i] >= 0:
+        pl[7, cm[i], cn[i]] = one
+    for j in range(a_n):  # the others: their count on each cell (float32 ones) · scale
+        if j == i or cm[j] < 0:
+            continue
+        cnt = zero
+        for j2 in range(a_n):
+            if j2 != i and cm[j2] == cm[j] and cn[j2] == cn[j]:
+                cnt += one
+        pl[8, cm[j], cn[j]] = cnt * scale
+    for z in range(6):
+        val = v[z]
+        dst = f[9 + z]
+        for j in range(cells):
+            dst[j] = val
+
+
+@njit(cache=True)
+def _window_planes(pl, k, i, ox, oy, tpm, static, cm, cn, v, scale):
+    """Agent i's 15 planes of env k over the window with corner (ox, oy) into pl [15, W, H]
+    float32: zero outside the area on planes 0-8, row by row inside."""
     a_n = cm.shape[0]
     wx = pl.shape[1]
     wy = pl.shape[2]
@@ -55,18 +92,23 @@ def _agent_planes(pl, k, i, ox, oy, tpm, static, cm, cn, v, scale):
     w1 = max(min(wy, ny - oy), w0)
     for c in range(9):
         for u in range(wx):
+            row = pl[c, u]
             for w in range(wy):
-                pl[c, u, w] = zero
+                row[w] = zero
     for u in range(wx):
         m = ox + u
         if m < 0 or m >= nx:
             continue
         for c in range(2):
+            src = tpm[k, c, m]
+            row = pl[c, u]
             for w in range(w0, w1):
-                pl[c, u, w] = np.float32(tpm[k, c, m, oy + w])
+                row[w] = np.float32(src[oy + w])
         for c in range(5):
+            src32 = static[k, c, m]
+            row = pl[2 + c, u]
             for w in range(w0, w1):
-                pl[2 + c, u, w] = static[k, c, m, oy + w]
+                row[w] = src32[oy + w]
     if cm[i] >= 0:
         u = cm[i] - ox
         w = cn[i] - oy
@@ -87,8 +129,17 @@ def _agent_planes(pl, k, i, ox, oy, tpm, static, cm, cn, v, scale):
     for z in range(6):
         val = v[z]
         for u in range(wx):
+            row = pl[9 + z, u]
             for w in range(wy):
-                pl[9 + z, u, w] = val
+                row[w] = val
+
+
+@njit(cache=True)
+def _planes(pl, k, i, ox, oy, tpm, static, cm, cn, v, scale, radius):
+    if radius < 0:
+        _full_planes(pl, k, i, tpm, static, cm, cn, v, scale)
+    else:
+        _window_planes(pl, k, i, ox, oy, tpm, static, cm, cn, v, scale)
 
 
 @njit(cache=True)
@@ -122,6 +173,7 @@ def fill_views_nb(out, envs, tpm, static, xy, heading, alive, tfrac, lo, span, c
     v = np.empty(6, dtype=np.float32)
     scale = np.float32(1.0 / max(1, a_n - 1))
     pl = np.empty(out.shape[2:], dtype=np.float32)
+    size = pl.size
     for z in range(envs.shape[0]):
         k = envs[z]
         for i in range(a_n):
@@ -143,14 +195,14 @@ def fill_views_nb(out, envs, tpm, static, xy, heading, alive, tfrac, lo, span, c
             _pose_values_nb(v, xy[k, i, 0], xy[k, i, 1], heading[k, i], alive[k, i], lo, span)
             v[5] = np.float32(tfrac[k])
             if quant:
-                _agent_planes(pl, k, i, ox, oy, tpm, static, cm, cn, v, scale)
-                o = out[k, i]
-                for c in range(pl.shape[0]):
-                    for u in range(pl.shape[1]):
-                        for w in range(pl.shape[2]):
-                            o[c, u, w] = _q8(pl[c, u, w])
+                _planes(pl, k, i, ox, oy, tpm, static, cm, cn, v, scale, radius)
             else:
-                _agent_planes(out[k, i], k, i, ox, oy, tpm, static, cm, cn, v, scale)
+                _planes(out[k, i], k, i, ox, oy, tpm, static, cm, cn, v, scale, radius)
+            if quant:  # round(255 v) half up: v >= 0, so the truncating cast is the floor
+                src = pl.reshape(size)
+                o = out[k, i].reshape(size)
+                for j in range(size):
+                    o[j] = np.uint8(src[j] * np.float32(255.0) + np.float32(0.5))
 
 
 @njit(cache=True)
