@@ -3,6 +3,9 @@ the SB3 adapter."""
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
@@ -296,33 +299,46 @@ def test_two_workers_give_the_same_batches() -> None:
 
 
 # --------------------------------------------------------------------------- SB3
+_SB3_CHECK = """
+import numpy as np
+from stable_baselines3 import PPO
+
+from swarmsearch.env.sb3 import SB3VecEnv
+from swarmsearch.env.vector import VectorSearchEnv
+
+env = SB3VecEnv("paper-s2", 2, observation="window", max_steps=6)
+ref = VectorSearchEnv("paper-s2", 2, observation="window", max_steps=6,
+                      autoreset_mode="same_step")
+env.seed(4)
+obs = env.reset()
+robs, _ = ref.reset(seed=4)
+assert obs.shape == (8, 15, 11, 11) and np.array_equal(obs, robs.reshape(8, 15, 11, 11))
+for t in range(6):
+    acts = np.full(8, 1)
+    obs, rew, dones, infos = env.step(acts)
+    ro, rr, rte, rtr, rinf = ref.step(acts.reshape(2, 4))
+    assert np.array_equal(obs, ro.reshape(8, 15, 11, 11))
+    assert np.array_equal(rew, rr.reshape(8).astype(np.float32))
+    assert list(dones) == [t == 5] * 8
+    if t == 5:
+        assert all(inf["TimeLimit.truncated"] for inf in infos)
+        assert np.array_equal(infos[5]["terminal_observation"], rinf["final_obs"][1][1])
+assert len(env.env_method("action_masks")) == 8
+model = PPO("MlpPolicy", env, n_steps=8, batch_size=32, n_epochs=1, seed=0, device="cpu")
+model.learn(64)
+assert model.num_timesteps >= 64
+print("ok")
+"""
+
+
 def test_sb3_vec_env_flattens_the_agents() -> None:
+    """SB3's view: E·A one-agent envs, entry k·A + i is agent i of env k, the same batches as
+    the vector env in same_step mode, and PPO trains on it.  In a fresh process: importing
+    torch here would load its OpenMP pool into the test worker, which other tests count."""
     pytest.importorskip("stable_baselines3")
-    from stable_baselines3 import PPO
-
-    from swarmsearch.env.sb3 import SB3VecEnv
-
-    env = SB3VecEnv("paper-s2", 2, observation="window", max_steps=6)
-    ref = VectorSearchEnv("paper-s2", 2, observation="window", max_steps=6,
-                          autoreset_mode="same_step")
-    env.seed(4)
-    obs = env.reset()
-    robs, _ = ref.reset(seed=4)
-    assert obs.shape == (8, 15, 11, 11) and np.array_equal(obs, robs.reshape(8, 15, 11, 11))
-    for t in range(6):
-        acts = np.full(8, 1)
-        obs, rew, dones, infos = env.step(acts)
-        ro, rr, rte, rtr, rinf = ref.step(acts.reshape(2, 4))
-        assert np.array_equal(obs, ro.reshape(8, 15, 11, 11))
-        assert np.array_equal(rew, rr.reshape(8).astype(np.float32))
-        assert list(dones) == [t == 5] * 8
-        if t == 5:
-            assert all(inf["TimeLimit.truncated"] for inf in infos)
-            assert np.array_equal(infos[5]["terminal_observation"], rinf["final_obs"][1][1])
-    assert len(env.env_method("action_masks")) == 8
-    model = PPO("MlpPolicy", env, n_steps=8, batch_size=32, n_epochs=1, seed=0, device="cpu")
-    model.learn(64)
-    assert model.num_timesteps >= 64
+    res = subprocess.run([sys.executable, "-c", _SB3_CHECK], capture_output=True, text=True,
+                         timeout=600)
+    assert res.returncode == 0 and res.stdout.strip().endswith("ok"), res.stderr[-2000:]
 
 
 # --------------------------------------------------------------------------- bench

@@ -446,36 +446,80 @@ class VectorSearchEnv(VectorEnv):
 
 
 # ---------------------------------------------------------------------- worker processes
+_INFO_KEYS = ("action_mask", "step", "found", "false_contacts", "alive", "seed", "episode")
+_FINAL_KEYS = ("final_obs", "_final_obs", "final_info", "_final_info")
+
+
+def _small_layout(e: int, a: int, k: int) -> list[tuple[str, tuple[int, ...], str]]:
+    """The per-step arrays a worker pool passes through shared memory (name, shape, dtype)."""
+    return [
+        ("acts", (e, a), "i8"), ("rew", (e, a), "f8"), ("step", (e,), "i8"),
+        ("found", (e,), "i8"), ("false_contacts", (e,), "i8"), ("seed", (e,), "i8"),
+        ("episode", (e,), "i8"), ("action_mask", (e, a, k), "i1"), ("term", (e, a), "?"),
+        ("trunc", (e, a), "?"), ("alive", (e, a), "?"),
+    ]
+
+
+def _small_views(buf: Any, layout: list[tuple[str, tuple[int, ...], str]]
+                 ) -> dict[str, np.ndarray]:
+    out = {}
+    off = 0
+    for name, shape, dt in layout:
+        arr = np.ndarray(shape, dtype=dt, buffer=buf, offset=off)
+        out[name] = arr
+        off += -(-arr.nbytes // 8) * 8
+    return out
+
+
+def _small_bytes(layout: list[tuple[str, tuple[int, ...], str]]) -> int:
+    return sum(-(-int(np.prod(shape)) * np.dtype(dt).itemsize // 8) * 8
+               for _, shape, dt in layout)
+
+
 def _worker(conn: Any, spec: dict[str, Any], scenario: Scenario, lo: int, hi: int,
-            shm_name: str, shape: tuple[int, ...], dtype: str) -> None:
-    """One worker: a :class:`VectorSearchEnv` over envs [lo, hi) of the parent's, writing its
-    observations into the shared segment; commands and the small results go over ``conn``."""
-    shm = SharedMemory(name=shm_name)
+            names: tuple[str, str], shape: tuple[int, ...], dtype: str) -> None:
+    """One worker: a :class:`VectorSearchEnv` over envs [lo, hi) of the parent's, reading its
+    actions from and writing its observations, rewards, flags and infos into the shared
+    segments; only the commands, and the final observations of episodes that ended
+    (``same_step``), go over ``conn``."""
+    shm = SharedMemory(name=names[0])
+    small = SharedMemory(name=names[1])
     try:
-        _serve(conn, spec, scenario, lo, hi, shm, shape, dtype)
+        _serve(conn, spec, scenario, lo, hi, shm, small, shape, dtype)
     except Exception as exc:  # report to the parent rather than leave it waiting
         conn.send(("error", repr(exc)))
     finally:
         shm.close()
+        small.close()
         conn.close()
 
 
 def _serve(conn: Any, spec: dict[str, Any], scenario: Scenario, lo: int, hi: int,
-           shm: SharedMemory, shape: tuple[int, ...], dtype: str) -> None:
+           shm: SharedMemory, small: SharedMemory, shape: tuple[int, ...], dtype: str) -> None:
     full = np.ndarray(shape, dtype=dtype, buffer=shm.buf)
     env = VectorSearchEnv(scenario, hi - lo, copy=False, workers=1, _out=full[:, lo:hi], **spec)
+    sv = _small_views(small.buf, _small_layout(shape[1], env.num_agents, env.model.n_actions))
     conn.send(("ready", None))
     while True:
         cmd, arg = conn.recv()
         if cmd == "step":
-            _, *rest = env.step(arg)
-            conn.send(("ok", rest))
+            _, rew, term, trunc, infos = env.step(sv["acts"][lo:hi])
+            sv["rew"][lo:hi] = rew
+            sv["term"][lo:hi] = term
+            sv["trunc"][lo:hi] = trunc
+            for key in _INFO_KEYS:
+                sv[key][lo:hi] = infos[key]
+            ended = infos.get("_final_obs")
+            extra = {key: infos[key] for key in _FINAL_KEYS} if ended is not None \
+                and ended.any() else None
+            conn.send(("ok", extra))
         elif cmd == "reset":
             seeds, options, which = arg
             _, infos = env.reset(seed=seeds, options={**options, "reset_mask": which})
             conn.send(("ok", infos))
         else:
             break
+        del arg
 
 
 def _merge(parts: list[Any]) -> Any:
@@ -488,26 +532,30 @@ def _merge(parts: list[Any]) -> Any:
 
 class _WorkerPool:
     """W processes, each a :class:`VectorSearchEnv` over a contiguous block of the envs,
-    writing its observations into one shared-memory array."""
+    sharing the observation buffers and the per-step arrays with this process."""
 
     def __init__(self, env: VectorSearchEnv, spec: dict[str, Any], start_method: str | None):
         e, w = env.num_envs, env.workers
         self.bounds = [(e * j // w, e * (j + 1) // w) for j in range(w)]
+        self.same_step = env.autoreset_mode == AutoresetMode.SAME_STEP
         bufs = env._bufs
         self.shm = SharedMemory(create=True, size=max(1, bufs.nbytes))
         self.obs = np.ndarray(bufs.shape, dtype=bufs.dtype, buffer=self.shm.buf)
         env._bufs = self.obs
         env._pair = [self.obs[0], self.obs[1]]
         env._obs = env._pair[env._b]
+        layout = _small_layout(e, env.num_agents, env.model.n_actions)
+        self.small_shm = SharedMemory(create=True, size=_small_bytes(layout))
+        self.small = _small_views(self.small_shm.buf, layout)
         ctx: Any = mp.get_context(start_method)
         self.conns = []
         self.procs = []
         opts = dict(spec)
+        names = (self.shm.name, self.small_shm.name)
         for lo, hi in self.bounds:
             parent, child = ctx.Pipe()
-            p = ctx.Process(target=_worker, args=(child, opts, env.scenario, lo, hi,
-                                                  self.shm.name, bufs.shape, bufs.dtype.str),
-                            daemon=True)
+            p = ctx.Process(target=_worker, args=(child, opts, env.scenario, lo, hi, names,
+                                                  bufs.shape, bufs.dtype.str), daemon=True)
             p.start()
             child.close()
             self.conns.append(parent)
@@ -529,10 +577,27 @@ class _WorkerPool:
         return _merge([self._answer(c) for c in self.conns])
 
     def step(self, acts: np.ndarray) -> tuple[Any, ...]:
-        for c, (lo, hi) in zip(self.conns, self.bounds, strict=True):
-            c.send(("step", acts[lo:hi]))
-        rest = [self._answer(c) for c in self.conns]
-        return tuple(_merge([r[j] for r in rest]) for j in range(4))
+        sv = self.small
+        sv["acts"][:] = acts
+        for c in self.conns:
+            c.send(("step", None))
+        extras = [self._answer(c) for c in self.conns]
+        infos: dict[str, Any] = {key: sv[key].copy() for key in _INFO_KEYS}
+        if self.same_step:
+            e = len(sv["step"])
+            infos["final_obs"] = np.full(e, None, dtype=object)
+            infos["_final_obs"] = np.zeros(e, dtype=bool)
+            infos["final_info"] = {key: np.copy(v) for key, v in infos.items()
+                                   if not key.startswith(("final", "_final"))}
+            infos["_final_info"] = np.zeros(e, dtype=bool)
+            for (lo, hi), extra in zip(self.bounds, extras, strict=True):
+                if extra is None:
+                    continue
+                for key in ("final_obs", "_final_obs", "_final_info"):
+                    infos[key][lo:hi] = extra[key]
+                for key, v in extra["final_info"].items():
+                    infos["final_info"][key][lo:hi] = v
+        return sv["rew"].copy(), sv["term"].copy(), sv["trunc"].copy(), infos
 
     def close(self) -> None:
         for c in self.conns:
@@ -546,5 +611,7 @@ class _WorkerPool:
             c.close()
         self.conns = []
         del self.obs
-        self.shm.close()
-        self.shm.unlink()
+        self.small = {}
+        for seg in (self.shm, self.small_shm):
+            seg.close()
+            seg.unlink()
