@@ -130,6 +130,23 @@ def test_lost_uavs_terminate_and_stay_in_the_batch() -> None:
     assert lost > 0
 
 
+def test_the_simulators_update_the_bound_arrays_in_place() -> None:
+    """The vector env gathers poses, alive flags and feasible actions from each simulator's own
+    arrays, bound at reset: they must stay the arrays the steps write."""
+    vec = VectorSearchEnv("paper-s2", 2, max_steps=30)
+    vec.reset(seed=0)
+    rng = np.random.default_rng(1)
+    for _ in range(30):
+        vec.step(rng.integers(0, 3, (2, 4)))
+        for k, sess in enumerate(vec.sessions):
+            sim = sess.sim
+            assert np.shares_memory(vec._lxy[k], sim.uav_xy)
+            assert np.shares_memory(vec._lfeas[k], sim.feasible())
+            assert np.shares_memory(vec._lal[k], sim.uav_alive)
+            assert np.shares_memory(vec._lh[k], sim.uav_heading)
+            assert np.array_equal(vec._xy[k], sim.uav_xy)
+
+
 def test_reset_seeds_and_episodes() -> None:
     vec = VectorSearchEnv("paper-s2", 3, max_steps=5)
     _, inf = vec.reset(seed=[4, 9, 2])

@@ -48,6 +48,7 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
+from numba.typed import List
 
 from ..config import Scenario
 from ..core import kinematics as kin
@@ -55,7 +56,7 @@ from .observations import AGENT_CHANNELS
 from .options import EnvOptions, parse_options
 from .rewards import step_events
 from .session import Session, check_reset_args, resolve_scenario
-from .vector_nb import fill_views_nb, gather_nb, jp_rewards_nb
+from .vector_nb import fill_views_nb, gather_nb, gather_poses_nb, gather_step_nb, jp_rewards_nb
 
 OBSERVATIONS = ("full", "window")
 DTYPES = ("float32", "uint8")
@@ -216,6 +217,12 @@ class VectorSearchEnv(VectorEnv):
         self._all = np.arange(e, dtype=np.int64)
         self._steps = self.scenario.steps
         self._cell = float(m.cell_km)
+        # each simulator's pose, alive and feasibility arrays, updated in place by its steps
+        # (bound at every reset): gathered for all envs in one call after the step loop
+        self._lxy = List([np.zeros((a, 2)) for _ in range(e)])
+        self._lh = List([np.zeros(a) for _ in range(e)])
+        self._lal = List([np.zeros(a, dtype=bool) for _ in range(e)])
+        self._lfeas = List([np.zeros((a, m.n_actions), dtype=bool) for _ in range(e)])
 
     # ----------------------------------------------------------------- state into buffers
     def _sync(self, k: int, buf: int) -> None:
@@ -225,6 +232,16 @@ class VectorSearchEnv(VectorEnv):
         gather_nb(k, self._tpm[buf], sim.tpm, self._xy, sim.uav_xy, self._heading,
                   sim.uav_heading, self._alive, sim.uav_alive, self._feas, sim.feasible(),
                   self._cells, sim.sensed_cells)
+
+    def _bind(self, k: int) -> None:
+        """Point env k's entries of the pose lists at its new simulator's arrays (which its
+        steps update in place: tests/test_env_vector.py checks that they stay the same)."""
+        sim = self.sessions[k].sim
+        assert sim is not None
+        self._lxy[k] = sim.uav_xy
+        self._lh[k] = sim.uav_heading
+        self._lal[k] = sim.uav_alive
+        self._lfeas[k] = sim.feasible()
 
     def _sync_static(self, k: int) -> None:
         """Planes 2-6 of env k (search mask, regions, threat) and its counts, after a reset or
@@ -242,6 +259,7 @@ class VectorSearchEnv(VectorEnv):
         """Start env k's next episode (the Session's seeding) into map buffer ``buf``."""
         self.sessions[k].reset(seed, options, self.np_random)
         self._t[k] = 0
+        self._bind(k)
         self._sync(k, buf)
         self._sync_static(k)
         self._autoreset[k] = False
@@ -367,6 +385,7 @@ class VectorSearchEnv(VectorEnv):
         stepped = np.ones(e, dtype=bool)
         contacts: list[int] = []
         opts = self.options
+        tpm_nxt = self._tpm[nxt]
         for k in range(e):
             if self._autoreset[k]:  # next_step mode: this call starts its next episode
                 self._reset_env(k, None, None, nxt)
@@ -376,11 +395,13 @@ class VectorSearchEnv(VectorEnv):
             sim = self.sessions[k].sim
             assert sim is not None
             info = sim.step(acts[k])
-            self._sync(k, nxt)
+            gather_step_nb(k, tpm_nxt, sim.tpm, self._cells, sim.sensed_cells)
             if info.new_contacts or info.lost:
                 ev[k] = step_events(sim, info, self._cells[k], opts)
                 if info.new_contacts:
                     contacts.append(k)
+        gather_poses_nb(self._lxy, self._lh, self._lal, self._lfeas, self._xy, self._heading,
+                        self._alive, self._feas)
         self._t[stepped] += 1
         rew = self._rewards(ev, cur, stepped)
         rew[~acted] = 0.0

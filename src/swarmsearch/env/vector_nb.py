@@ -219,6 +219,27 @@ def gather_nb(k, tpm_b, tpm, xy_b, xy, h_b, h, al_b, al, feas_b, feas, cells_b, 
 
 
 @njit(cache=True)
+def gather_step_nb(k, tpm_b, tpm, cells_b, cells):
+    """Env k's new map and footprints after its step into the batch buffers."""
+    tpm_b[k] = tpm
+    cells_b[k] = cells
+
+
+@njit(cache=True)
+def gather_poses_nb(lxy, lh, lal, lfeas, xy_b, h_b, al_b, feas_b):
+    """Every env's poses, alive flags and feasible actions (typed lists of the simulators'
+    own arrays) into the batch buffers."""
+    for k in range(len(lxy)):
+        xy_b[k] = lxy[k]
+        h_b[k] = lh[k]
+        al_b[k] = lal[k]
+        f = lfeas[k]
+        for i in range(f.shape[0]):
+            for j in range(f.shape[1]):
+                feas_b[k, i, j] = 1 if f[i, j] else 0
+
+
+@njit(cache=True)
 def _block_nb(a, lo, n):
     """NumPy's ``pairwise_sum`` of a[lo : lo + n] for n <= 128 (no split)."""
     if n < 8:
