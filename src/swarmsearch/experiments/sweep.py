@@ -138,24 +138,29 @@ def task_payload(spec: SweepSpec, task: Task) -> dict[str, Any]:
     }
 
 
-_BLAS: Any = None
-
-
 @contextlib.contextmanager
 def one_blas_thread() -> Iterator[None]:
-    """BLAS and OpenMP limited to one thread while a task runs (threadpoolctl).
+    """BLAS and OpenMP (and torch's threads, when torch is imported) limited to one thread
+    while a task runs (threadpoolctl).
 
     Every worker is one process per core already; OpenBLAS's own threads (one per core by
     default) would only contend with the other workers on a shared machine.  The limit is
     lifted afterwards, so the inline backend leaves the driver's process as it found it.
     """
-    global _BLAS
-    if _BLAS is None:
-        from threadpoolctl import ThreadpoolController
+    from threadpoolctl import ThreadpoolController
 
-        _BLAS = ThreadpoolController()
-    with _BLAS.limit(limits=1):
-        yield
+    # a new controller each task: it sees the libraries loaded since the last (torch's OpenMP
+    # pool once a planner such as `learned`'s training stack is imported)
+    torch = sys.modules.get("torch")
+    before = torch.get_num_threads() if torch is not None else None
+    try:
+        if torch is not None:
+            torch.set_num_threads(1)
+        with ThreadpoolController().limit(limits=1):
+            yield
+    finally:
+        if torch is not None and before is not None:
+            torch.set_num_threads(before)
 
 
 def run_task(payload: Mapping[str, Any]) -> dict[str, Any]:
