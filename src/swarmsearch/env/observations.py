@@ -354,20 +354,30 @@ class ObservationBuilder:
 
 
 @njit(cache=True)
-def _pose_planes_nb(o, x, y, h, alive_i, lo, span, tf):
-    """Planes 9–14 of one agent's observation ``o``: its position over the airspace, its
-    heading's cosine and sine mapped to [0, 1], alive, and the time fraction (float32)."""
+def pose_values_nb(v, x, y, h, alive_i, lo, span):
+    """The values of planes 9–13 of one agent into ``v`` [5] float32: its position over the
+    airspace, its heading's cosine and sine mapped to [0, 1], and alive, each clipped to [0, 1]
+    (shared by :func:`_pose_planes_nb` and the vectorised env's views)."""
     half = np.float32(0.5)
     one = np.float32(1.0)
     zero = np.float32(0.0)
-    v = np.empty(5, dtype=np.float32)
     v[0] = np.float32((x - lo[0]) / span[0])
     v[1] = np.float32((y - lo[1]) / span[1])
     v[2] = np.float32(np.float32(np.float32(math.cos(h)) + one) * half)
     v[3] = np.float32(np.float32(np.float32(math.sin(h)) + one) * half)
     v[4] = one if alive_i else zero
     for z in range(5):
-        o[9 + z] = min(max(v[z], zero), one)
+        v[z] = min(max(v[z], zero), one)
+
+
+@njit(cache=True)
+def _pose_planes_nb(o, x, y, h, alive_i, lo, span, tf):
+    """Planes 9–14 of one agent's observation ``o``: :func:`pose_values_nb`, then the time
+    fraction (float32)."""
+    v = np.empty(5, dtype=np.float32)
+    pose_values_nb(v, x, y, h, alive_i, lo, span)
+    for z in range(5):
+        o[9 + z] = v[z]
     o[14] = tf
 
 

@@ -19,20 +19,7 @@ import math
 import numpy as np
 from numba import njit
 
-
-@njit(cache=True)
-def _pose_values_nb(v, x, y, h, alive_i, lo, span):
-    """Planes 9-13 of one agent (as :func:`~swarmsearch.env.observations._pose_planes_nb`)."""
-    half = np.float32(0.5)
-    one = np.float32(1.0)
-    zero = np.float32(0.0)
-    v[0] = np.float32((x - lo[0]) / span[0])
-    v[1] = np.float32((y - lo[1]) / span[1])
-    v[2] = np.float32(np.float32(np.float32(math.cos(h)) + one) * half)
-    v[3] = np.float32(np.float32(np.float32(math.sin(h)) + one) * half)
-    v[4] = one if alive_i else zero
-    for z in range(5):
-        v[z] = min(max(v[z], zero), one)
+from .observations import pose_values_nb
 
 
 @njit(cache=True)
@@ -192,7 +179,7 @@ def fill_views_nb(out, envs, tpm, static, xy, heading, alive, tfrac, lo, span, c
             else:
                 ox = np.int64(math.floor(xy[k, i, 0] / cell)) - radius
                 oy = np.int64(math.floor(xy[k, i, 1] / cell)) - radius
-            _pose_values_nb(v, xy[k, i, 0], xy[k, i, 1], heading[k, i], alive[k, i], lo, span)
+            pose_values_nb(v, xy[k, i, 0], xy[k, i, 1], heading[k, i], alive[k, i], lo, span)
             v[5] = np.float32(tfrac[k])
             if quant:
                 _planes(pl, k, i, ox, oy, tpm, static, cm, cn, v, scale, radius)
