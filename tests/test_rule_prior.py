@@ -148,3 +148,54 @@ def test_every_true_warship_contact_fires_the_guard_ring(planner):
                 assert (k, "line-bisector") in fired
     if planner == "oracle":
         assert tot >= 4 and second >= 2  # the case that main got wrong is exercised
+
+
+# ---------------------------------------------------------------- the convolutions, bit for bit
+def test_same_conv_is_scipys_fftconvolve_bit_for_bit():
+    """The rule prior's convolution with kept transforms (rules._SameConv) gives SciPy's
+    fftconvolve(mode="same") bits, over random grids, masks and operands."""
+    from scipy.signal import fftconvolve
+
+    from swarmsearch.core.rules import _SameConv
+
+    rng = np.random.default_rng(0)
+    for _ in range(60):
+        nx, ny = (int(v) for v in rng.integers(3, 70, 2))
+        k = 2 * int(rng.integers(1, 14)) + 1
+        a = rng.random((nx, ny)) * (rng.random((nx, ny)) < 0.4)
+        m = rng.random((k, k)) < 0.5
+        plan = _SameConv((nx, ny), k)
+        got = plan.conv(plan.fft(a), plan.mask_fft(m))
+        np.testing.assert_array_equal(got, fftconvolve(a, m.astype(float), mode="same"))
+        np.testing.assert_array_equal(plan.conv(plan.fft(a), plan.mask_fft(m)), got)  # kept
+
+
+class _ScipyConv:
+    """initial_rule_map's convolutions by scipy.signal.fftconvolve itself (the reference)."""
+
+    def __init__(self, shape, k):
+        pass
+
+    def fft(self, a):
+        return np.asarray(a, dtype=float)
+
+    def mask_fft(self, mask):
+        return np.asarray(mask, dtype=float)
+
+    def conv(self, a, m):
+        from scipy.signal import fftconvolve
+
+        return fftconvolve(a, m, mode="same")
+
+
+@pytest.mark.parametrize("name", ["paper-s1", "paper-s2", "paper-s3"])
+def test_every_scenarios_prior_equals_the_one_scipys_fftconvolve_gives(name, monkeypatch):
+    from swarmsearch.config import load_scenario
+    from swarmsearch.core import rules
+    from swarmsearch.core.sim import Simulator
+
+    sc = load_scenario(name)
+    fast = [Simulator(sc, 7, e, record=False).prior for e in range(3)]
+    monkeypatch.setattr(rules, "_SameConv", _ScipyConv)
+    for e, p in enumerate(fast):
+        np.testing.assert_array_equal(p, Simulator(sc, 7, e, record=False).prior)

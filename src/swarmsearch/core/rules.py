@@ -187,6 +187,46 @@ def apply_rule(
     return np.clip(out, 0.0, 1.0)
 
 
+class _SameConv:
+    """``scipy.signal.fftconvolve(a, mask, mode="same")`` of [nx, ny] arrays with odd k × k
+    masks, computed as SciPy computes it (real transforms of the same padded shape, the product,
+    the inverse, the centred slice: the same bits, tested against SciPy), with the transforms
+    kept: a mask's for the process (:data:`_MASK_FFT`), an operand's when the caller reuses it.
+    Each episode's rule prior convolves the same few masks (SciPy's Python layer was 58 % of
+    building a :class:`~swarmsearch.core.sim.Simulator`)."""
+
+    def __init__(self, shape: tuple[int, int], k: int):
+        from scipy import fft as sp_fft
+
+        self._fft = sp_fft
+        self.shape = shape
+        self.full = (shape[0] + k - 1, shape[1] + k - 1)
+        self.fshape = [sp_fft.next_fast_len(n, True) for n in self.full]
+        self.start = ((self.full[0] - shape[0]) // 2, (self.full[1] - shape[1]) // 2)
+
+    def fft(self, a: np.ndarray) -> np.ndarray:
+        return self._fft.rfftn(np.asarray(a, dtype=float), self.fshape, axes=(0, 1))
+
+    def mask_fft(self, mask: np.ndarray) -> np.ndarray:
+        m = np.asarray(mask, dtype=bool)
+        key = (self.shape, tuple(self.fshape), m.shape, m.tobytes())
+        got = _MASK_FFT.get(key)
+        if got is None:
+            if len(_MASK_FFT) >= 256:
+                _MASK_FFT.clear()
+            got = _MASK_FFT[key] = self.fft(m.astype(float))
+        return got
+
+    def conv(self, fa: np.ndarray, fm: np.ndarray) -> np.ndarray:
+        ret = self._fft.irfftn(fa * fm, self.fshape, axes=(0, 1))
+        s0, s1 = self.start
+        return ret[s0:s0 + self.shape[0], s1:s1 + self.shape[1]]
+
+
+_MASK_FFT: dict[tuple, np.ndarray] = {}
+"""The masks' transforms (:class:`_SameConv`), kept for the process (at most 256)."""
+
+
 def initial_rule_map(
     p: np.ndarray,
     rule: RuleSpec,
@@ -215,8 +255,6 @@ def initial_rule_map(
         the warship's position (normalised here).  p_c: confidence in the warship (the role of
         the contact's posterior).  cell_km: cell size.
     """
-    from scipy.signal import fftconvolve
-
     c, nx, ny = p.shape
     w = np.asarray(where, dtype=float)
     total = float(w.sum())
@@ -230,11 +268,13 @@ def initial_rule_map(
     kern = rule_regions(rule, centre, None, k, k, cell_km)  # [C, k, k] codes around the centre
     factors: dict[str, float] = {reg.kind: _factor(reg, spec) for reg in rule.regions}
     ones = np.ones((nx, ny))
+    plan = _SameConv((nx, ny), k)
+    fw = plan.fft(w)  # the report's transform, shared by every region's convolution
 
-    def conv(a: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    def conv(a: np.ndarray, mask: np.ndarray, fa: np.ndarray | None = None) -> np.ndarray:
         # out(y) = sum_a a(a)·mask(y - a), zero outside the area (odd kernel: "same" is centred);
         # FFT round-off (~1e-17) is clipped away from below
-        out = fftconvolve(a, mask.astype(float), mode="same")
+        out = plan.conv(plan.fft(a) if fa is None else fa, plan.mask_fft(mask))
         return np.clip(np.where(np.abs(out) < 1e-13, 0.0, out), 0.0, None)
 
     out = p.copy()
@@ -243,7 +283,7 @@ def initial_rule_map(
         if not codes.any():
             continue
         q = p[layer]
-        prob = {kind: conv(w, codes == code) if kind in factors else np.zeros_like(q)
+        prob = {kind: conv(w, codes == code, fw) if kind in factors else np.zeros_like(q)
                 for kind, code in KIND_CODE.items()}
         if spec.mode == "paper":
             keep = 1.0 - prob["hp"] - prob["lp"] - prob["mp"]
