@@ -81,6 +81,18 @@ def resolve_scenario(
     return sc
 
 
+def positive_ints(text: str, option: str, what: str) -> list[int]:
+    """Comma-separated whole numbers >= 1, e.g. ``40,120``; BadInput naming ``option`` and the
+    item otherwise (``what``: the message's example, e.g. ``steps like 40,120``)."""
+    out = []
+    for item in text.split(","):
+        item = item.strip()
+        if not item.isdigit() or int(item) < 1:
+            raise BadInput(f"{option}: expected {what}, got {item!r} in {text!r}")
+        out.append(int(item))
+    return out
+
+
 def check_output_dir(path: str | Path, option: str) -> Path:
     """Refuse an output directory that cannot be created or written, before any work starts.
 

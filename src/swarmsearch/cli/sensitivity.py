@@ -19,21 +19,14 @@ from .common import (
     check_output_dir,
     check_scheduler,
     parse_planners,
+    positive_ints,
     resolve_scenario,
     sweep_into,
 )
 
 
 def _steps_list(text: str | None, option: str) -> list[int] | None:
-    if text is None:
-        return None
-    out = []
-    for item in text.split(","):
-        item = item.strip()
-        if not item.isdigit() or int(item) < 1:
-            raise BadInput(f"{option}: expected steps like 40,120, got {item!r} in {text!r}")
-        out.append(int(item))
-    return out
+    return None if text is None else positive_ints(text, option, "steps like 40,120")
 
 
 @click.command()

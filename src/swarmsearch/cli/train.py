@@ -8,17 +8,7 @@ import sys
 
 import click
 
-from .common import MAX_SEED, BadInput, resolve_scenario
-
-
-def _widths(text: str) -> tuple[int, ...]:
-    out = []
-    for item in text.split(","):
-        item = item.strip()
-        if not item.isdigit() or int(item) < 1:
-            raise BadInput(f"--hidden: expected widths like 256,256, got {item!r} in {text!r}")
-        out.append(int(item))
-    return tuple(out)
+from .common import MAX_SEED, BadInput, positive_ints, resolve_scenario
 
 
 @click.command()
@@ -64,10 +54,11 @@ def train(scenario: str, algo: str, expert: str, steps: int, out: str,
     from ..train import train as run_train
 
     sc = resolve_scenario(scenario)
+    widths = tuple(positive_ints(hidden, "--hidden", "widths like 256,256"))
     try:
         cfg = TrainConfig(scenario=scenario, algo=algo, expert=expert, steps=steps,
                           episode_steps=episode_steps, episodes_per_iter=episodes_per_iter,
-                          hidden=_widths(hidden), epochs=epochs, batch=batch, lr=float(lr),
+                          hidden=widths, epochs=epochs, batch=batch, lr=float(lr),
                           beta_decay=float(beta_decay), eval_episodes=eval_episodes, seed=seed,
                           threads=threads).check()
         check_resume(cfg, out)
