@@ -302,7 +302,8 @@ def predict_headings_nb(tpm, layers, usum, courant, n_sub, pred):
     cells), every heading of a block before the next block, so that a block's shares and its sum
     stay in cache.  ``pred`` [C, nx, ny] gets the sum over headings (in order) capped at 1, and
     ``usum`` [C, nx, ny] the uncapped sum (the next call's record of which cells changed; NaN
-    before the first call).  ``pred`` may be any array but ``tpm`` (the simulator passes the
+    before the first call).  ``pred`` may be ``tpm`` itself: the sync reads the whole map before
+    any move writes ``pred`` (own beliefs predict each map in place; the shared step passes the
     step's new map).
 
     The shares and ``usum`` may be float64 or float32 (``tpm.shares``): the moves and the sums
