@@ -9,7 +9,8 @@ install PyTorch's CPU build first, docs/rl.md).
   seed s + k in env k, the vector env's rule; without it, each env's next episode.
 * ``step`` returns ``dones = terminated | truncated`` per agent, and each entry's info dict:
   ``TimeLimit.truncated``, ``action_mask``, and, where the episode ended (the env resets at
-  once, SB3's convention), ``terminal_observation``.  A UAV lost to a threat is done on that
+  once, SB3's convention), ``terminal_observation`` and ``episode_found`` (the targets the
+  episode declared).  A UAV lost to a threat is done on that
   step; until its episode ends it stays in the batch with reward 0 and its alive plane 0.
 * ``env_method("action_masks")`` gives each entry's mask (what sb3-contrib's ``MaskablePPO``
   asks for).
@@ -88,6 +89,7 @@ class SB3VecEnv(VecEnv):
             k, i = divmod(j, a_n)
             if ended is not None and ended[k]:
                 out[j]["terminal_observation"] = infos["final_obs"][k][i]
+                out[j]["episode_found"] = int(infos["final_info"]["found"][k])
             else:  # a UAV lost while its episode goes on
                 out[j]["terminal_observation"] = flat_obs[j].copy()
         return flat_obs, rew.reshape(n).astype(np.float32), dones, out

@@ -36,7 +36,7 @@ import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -308,9 +308,13 @@ def _plot(rows: list[dict[str, Any]], path: Path, cfg: TrainConfig,
     atomic_write_bytes(path, buf.getvalue())
 
 
-def check_resume(cfg: TrainConfig, out: str | Path) -> bool:
+class _RunConfig(Protocol):
+    def to_json(self) -> dict[str, Any]: ...
+
+
+def check_resume(cfg: _RunConfig, out: str | Path) -> bool:
     """True when ``out`` holds a run of this configuration (it will be resumed), False when it
-    holds none; TrainError when it holds another one."""
+    holds none; TrainError when it holds another one (a :class:`TrainConfig` or a PPO one)."""
     cfg_file = Path(out) / "train.json"
     if not cfg_file.exists():
         return False
