@@ -11,7 +11,13 @@ import pytest
 from click.testing import CliRunner
 
 from swarmsearch.cli import main
-from swarmsearch.env.learned import SHIPPED, FeatureGeometry, agent_features, load_checkpoint
+from swarmsearch.env.learned import (
+    IMITATION,
+    SHIPPED,
+    FeatureGeometry,
+    agent_features,
+    load_checkpoint,
+)
 
 pytest.importorskip("torch")
 pytest.importorskip("sb3_contrib")
@@ -70,13 +76,17 @@ def test_ppo_warms_the_critic_is_deterministic_and_resumes_to_the_same_bits(tmp_
     cfg = _cfg()
     row = train_ppo(cfg, tmp_path / "a")
     assert row["chunk"] == 1 and row["agent_steps"] == 64
-    net = load_checkpoint(SHIPPED)
+    net = load_checkpoint(IMITATION)  # the default --init
     warm = load_checkpoint(tmp_path / "a" / "checkpoints" / "chunk-000.npz")
     for x, y in zip(net.weights + net.biases, warm.weights + warm.biases, strict=True):
         np.testing.assert_array_equal(x, y)  # chunk 0 trains the critic only
     ref = load_checkpoint(tmp_path / "a" / "policy.npz")
     assert any(not np.array_equal(x, y) for x, y in zip(net.weights, ref.weights, strict=True))
     assert ref.meta["trained"]["config"]["algo"] == "ppo"
+    cmd = ref.meta["trained"]["command"]  # every option off its default, as the CLI spells it
+    assert cmd.startswith("swarmsearch train paper-s2 --algo ppo --steps 64 ")
+    assert "--episode-steps 3" in cmd and "--rollout 4" in cmd and cmd.endswith("--seed 0")
+    assert "--clip" not in cmd
     assert ref.meta["trained"]["init"] == net.meta["trained"]  # where it started
     train_ppo(cfg, tmp_path / "b")
 

@@ -22,9 +22,10 @@ from .common import MAX_SEED, BadInput, positive_ints, resolve_scenario
               help="dagger/bc: the planner imitated, never one that sees the truth "
                    "[default: lookahead]")
 @click.option("--init", "init", type=click.Path(dir_okay=False),
-              help="ppo: the checkpoint to fine-tune [default: the shipped one]")
+              help="ppo: the checkpoint to fine-tune [default: the shipped imitation one]")
 @click.option("--steps", type=click.IntRange(min=1), default=64_000, show_default=True,
-              help="environment steps of data collection in all")
+              help="dagger/bc: environment steps of data in all; ppo: agent-steps (one per UAV "
+                   "per env step)")
 @click.option("--out", "out", required=True, type=click.Path(file_okay=False),
               help="run directory (a run with the same options there is resumed)")
 @click.option("--episode-steps", type=click.IntRange(min=1),
@@ -70,7 +71,7 @@ def train(scenario: str, algo: str, expert: str | None, init: str | None, steps:
           found_bonus: float, eval_episodes: int, seed: int, threads: int, quiet: bool) -> None:
     """Train a policy for the planner `learned` by imitating EXPERT in SCENARIO's RL env.
 
-    With --algo ppo, fine-tunes a checkpoint (--init; the shipped one by default) with
+    With --algo ppo, fine-tunes a checkpoint (--init; the shipped imitation one by default) with
     sb3-contrib's MaskablePPO over the vectorised env, one policy for every UAV.
 
     Writes DIR/policy.npz (play it with `--set 'planners.learned.checkpoint="DIR/policy.npz"'`),

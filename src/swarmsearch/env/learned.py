@@ -22,9 +22,10 @@ with ``allow_pickle=False``.  The forward pass (:meth:`MLPPolicy.logits`) is Num
 training framework's (torch, ``swarmsearch train``) is tested equal to it.  The action is the
 best-scoring one the mask allows.
 
-The shipped checkpoint (``swarmsearch/env/data/learned-paper-s2.npz``) and how it was trained:
-docs/rl.md, "The learned contestant".  ``[planners.learned] checkpoint = "path.npz"`` (or
-``--set 'planners.learned.checkpoint="..."'``) plays another one.
+The shipped checkpoint (``swarmsearch/env/data/learned-paper-s2.npz``; the imitation one it was
+fine-tuned from beside it) and how it was trained: docs/rl.md, "The learned contestant".
+``[planners.learned] checkpoint = "path.npz"`` (or ``--set
+'planners.learned.checkpoint="..."'``) plays another one.
 """
 
 from __future__ import annotations
@@ -49,7 +50,11 @@ FORMAT = "swarmsearch-mlp-1"
 """The checkpoint format this module reads and writes."""
 
 SHIPPED = Path(__file__).parent / "data" / "learned-paper-s2.npz"
-"""The checkpoint ``learned`` plays by default."""
+"""The checkpoint ``learned`` plays by default (imitation of ``lookahead``, then PPO)."""
+
+IMITATION = Path(__file__).parent / "data" / "learned-paper-s2-dagger.npz"
+"""The imitation checkpoint (DAgger from ``lookahead``) that PPO fine-tuned into
+:data:`SHIPPED`: ``swarmsearch train --algo ppo``'s default ``--init``."""
 
 DEFAULT_FEATURES: dict[str, Any] = {
     "patch_behind": 2,

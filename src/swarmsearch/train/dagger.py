@@ -308,6 +308,22 @@ def _plot(rows: list[dict[str, Any]], path: Path, cfg: TrainConfig,
     atomic_write_bytes(path, buf.getvalue())
 
 
+def eval_means(ev: list[dict[str, Any]]) -> dict[str, float]:
+    """The held-out episodes' mean targets declared and return (NaN without episodes)."""
+    return {"eval_found": float(np.mean([r["found"] for r in ev])) if ev else math.nan,
+            "eval_reward": round(float(np.mean([r["reward"] for r in ev])), 6) if ev
+            else math.nan}
+
+
+def write_progress(path: Path, rows: list[dict[str, Any]], fields: tuple[str, ...]) -> None:
+    """The progress log, rewritten whole and atomically (a kill leaves the old one)."""
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=fields)
+    w.writeheader()
+    w.writerows(rows)
+    atomic_write_bytes(path, buf.getvalue().encode())
+
+
 class _RunConfig(Protocol):
     def to_json(self) -> dict[str, Any]: ...
 
@@ -443,16 +459,11 @@ def train(cfg: TrainConfig, out: str | Path, *,
             "samples": int(sum(len(y) for y in ys)), "train_loss": round(loss, 6),
             "train_accuracy": round(acc, 6), "rollout_found": float(np.mean(found)),
             "rollout_reward": round(float(np.mean(rewards)), 6),
-            "eval_found": float(np.mean([r["found"] for r in ev])) if ev else math.nan,
-            "eval_reward": round(float(np.mean([r["reward"] for r in ev])), 6) if ev else math.nan,
+            **eval_means(ev),
             "cpu_s": round(time.process_time() - cpu0, 2),
         }
         rows.append(row)
-        buf = io.StringIO()
-        w = csv.DictWriter(buf, fieldnames=PROGRESS_FIELDS)
-        w.writeheader()
-        w.writerows(rows)
-        atomic_write_bytes(out / "progress.csv", buf.getvalue().encode())
+        write_progress(out / "progress.csv", rows, PROGRESS_FIELDS)
         _plot(rows, out / "learning_curve.png", cfg, expert_found)
         write_json(state_file, {"done": it, "iterations": iters})
         if progress:

@@ -2,7 +2,8 @@
 vectorised env, one policy shared by every UAV.
 
 The policy starts from a checkpoint (:func:`swarmsearch.env.learned.load_checkpoint`; by default
-the shipped one, trained by imitation in :mod:`.dagger`): its layers become the actor of an
+the shipped imitation one, :data:`~swarmsearch.env.learned.IMITATION`, trained by :mod:`.dagger`):
+its layers become the actor of an
 sb3-contrib ``MaskablePPO`` ``MlpPolicy`` (the same widths, ReLU), whose critic is fresh.  The
 env is :class:`~swarmsearch.env.sb3.SB3VecEnv` (``num_envs`` episodes of the vectorised env,
 E·A entries, SuperSuit's parameter-sharing layout) behind :class:`FeatureVecEnv`, which turns
@@ -31,7 +32,7 @@ import json
 import math
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any
 
@@ -39,7 +40,7 @@ import numpy as np
 
 from .. import __version__
 from ..env.learned import (
-    SHIPPED,
+    IMITATION,
     FeatureGeometry,
     MLPPolicy,
     agent_features,
@@ -48,7 +49,15 @@ from ..env.learned import (
     save_checkpoint,
 )
 from ..io import atomic_write_bytes, write_json
-from .dagger import EVAL_SEED0, TrainError, _episode, _torch, check_resume
+from .dagger import (
+    EVAL_SEED0,
+    TrainError,
+    _episode,
+    _torch,
+    check_resume,
+    eval_means,
+    write_progress,
+)
 
 PPO_SEED0 = 500_000
 """Chunk c's env k flies root seed ``PPO_SEED0 + 1000·seed + c·num_envs + k``."""
@@ -66,8 +75,9 @@ class PPOConfig:
 
     Attributes:
         scenario: a built-in name or a scenario file.  init: the checkpoint to start from
-        (empty: the shipped one).  steps: agent-steps in all (SB3's timesteps: one per UAV per
-        env step); chunks = ceil(steps / (chunk · rollout · num_envs · UAVs)).
+        (empty: the shipped imitation checkpoint, ``IMITATION``).  steps: agent-steps in all
+        (SB3's timesteps: one per UAV per env step); chunks = ceil(steps / (chunk · rollout ·
+        num_envs · UAVs)).
         episode_steps: override the scenario's steps (None: its own).  num_envs: episodes
         stepped together.  rollout: vector steps per PPO rollout.  chunk: rollouts between
         checkpoints.  epochs, batch, lr, clip, ent, vf_coef, gamma, gae_lambda: PPO's.
@@ -102,7 +112,7 @@ class PPOConfig:
 
     @property
     def init_path(self) -> Path:
-        return Path(self.init) if self.init else SHIPPED
+        return Path(self.init) if self.init else IMITATION
 
     def check(self) -> PPOConfig:
         if self.algo != "ppo":
@@ -140,6 +150,22 @@ class PPOConfig:
         if self.reward not in REWARDS:
             raise TrainError(f"--reward: must be one of {REWARDS}, got {self.reward!r}")
         return self
+
+    def command(self) -> str:
+        """The ``swarmsearch train`` command of this run (every option not at its default)."""
+        parts = [f"swarmsearch train {self.scenario} --algo ppo"]
+        if self.init:
+            parts.append(f"--init {self.init}")
+        parts.append(f"--steps {self.steps}")
+        default = PPOConfig()
+        for f in fields(self):
+            if f.name in ("scenario", "algo", "init", "steps", "seed"):
+                continue
+            v = getattr(self, f.name)
+            if v != getattr(default, f.name):
+                parts.append(f"--{f.name.replace('_', '-')} {v}")
+        parts.append(f"--seed {self.seed}")
+        return " ".join(parts)
 
     def to_json(self) -> dict[str, Any]:
         d = asdict(self)
@@ -242,24 +268,43 @@ def _plot(rows: list[dict[str, Any]], path: Path, cfg: PPOConfig, init_found: fl
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(1, 2, figsize=(10, 4.2), dpi=110)
-    xs = [int(r["agent_steps"]) for r in rows]
-    ax[0].plot(xs, [float(r["eval_found"]) for r in rows], "o-", label="PPO actor, held-out")
-    ax[0].plot(xs, [float(r["rollout_found"]) for r in rows], "s--", alpha=0.7,
-               label="training episodes (sampled actions)")
+    xs = np.array([int(r["agent_steps"]) for r in rows])
+    win = max(1, min(10, len(rows) // 5))  # 8 episodes a chunk are noisy: a running mean too
+
+    def smooth(v: np.ndarray) -> np.ndarray:
+        c = np.cumsum(np.insert(np.nan_to_num(v), 0, 0.0))
+        n = np.arange(1, len(v) + 1)
+        lo = np.maximum(0, n - win)
+        return (c[n] - c[lo]) / (n - lo)
+
+    series = (("eval_found", "C0", "o", "PPO actor, held-out episodes"),
+              ("rollout_found", "C1", "s", "training episodes (sampled actions)"))
+    for key, colour, mark, label in series:
+        v = np.array([float(r[key]) for r in rows])
+        ax[0].plot(xs, v, mark, color=colour, alpha=0.3, ms=3.5)
+        ax[0].plot(xs, smooth(v), "-", color=colour, lw=2,
+                   label=f"{label}, mean of the last {win} chunks")
     if init_found is not None:
         ax[0].axhline(init_found, color="0.3", ls=":",
                       label="the initial checkpoint, the same held-out episodes")
     ax[0].set_xlabel("agent-steps of PPO")
     ax[0].set_ylabel("targets declared per episode")
-    ax[0].legend(fontsize=7.5, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=2,
+    ax[0].legend(fontsize=7.5, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=1,
                  frameon=False)
     ax[0].grid(alpha=0.3)
-    ax[1].plot(xs, [float(r["rollout_reward"]) for r in rows], "o-", color="C2")
+    ret = np.array([float(r["rollout_reward"]) for r in rows])
+    ax[1].plot(xs, ret, "o", color="C2", alpha=0.3, ms=3.5)
+    ax[1].plot(xs, smooth(ret), "-", color="C2", lw=2)
     ax[1].set_xlabel("agent-steps of PPO")
     ax[1].set_ylabel("return per agent (training episodes)")
     ax[1].grid(alpha=0.3)
+    from matplotlib.ticker import FuncFormatter
+
+    for a in ax:  # 100k, not 100000 (the labels ran together)
+        a.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v / 1000:.0f}k"))
     fig.suptitle(f"swarmsearch train {cfg.scenario} --algo ppo --steps {cfg.steps} "
-                 f"(seed {cfg.seed}; from {cfg.init_path.name})", fontsize=9)
+                 f"--reward {cfg.reward} (seed {cfg.seed}; from {cfg.init_path.name})",
+                 fontsize=9)
     fig.tight_layout()
     buf = io.BytesIO()
     fig.savefig(buf, format="png")
@@ -333,8 +378,7 @@ def train_ppo(cfg: PPOConfig, out: str | Path, *,
     hidden = [int(w.shape[1]) for w in net0.weights[:-1]]
     meta = {**{k_: v for k_, v in net0.meta.items() if k_ not in ("format",)},
             "scenario": sc.name, "n_actions": k, "features": net0.features, "trained": {
-                "command": f"swarmsearch train {cfg.scenario} --algo ppo --steps {cfg.steps} "
-                           f"--seed {cfg.seed}" + (f" --init {cfg.init}" if cfg.init else ""),
+                "command": cfg.command(),
                 "config": cfg_json, "version": __version__,
                 "init": net0.meta.get("trained")}}
     state_file = out / "state.json"
@@ -417,17 +461,12 @@ def train_ppo(cfg: PPOConfig, out: str | Path, *,
             "rollout_found": float(np.mean([s["found"] for s in seen])) if seen else math.nan,
             "rollout_reward": (round(float(np.mean([s["reward"] for s in seen])), 6)
                                if seen else math.nan),
-            "eval_found": float(np.mean([r["found"] for r in ev])) if ev else math.nan,
-            "eval_reward": round(float(np.mean([r["reward"] for r in ev])), 6) if ev else math.nan,
+            **eval_means(ev),
             "critic_only": int(critic_only),
             "cpu_s": round(time.process_time() - cpu0, 2),
         }
         rows.append(row)
-        sbuf = io.StringIO()
-        w = csv.DictWriter(sbuf, fieldnames=PROGRESS_FIELDS)
-        w.writeheader()
-        w.writerows(rows)
-        atomic_write_bytes(out / "progress.csv", sbuf.getvalue().encode())
+        write_progress(out / "progress.csv", rows, PROGRESS_FIELDS)
         _plot(rows, out / "learning_curve.png", cfg, init_found)
         write_json(state_file, {"done": c, "chunks": chunks})
         if progress:
