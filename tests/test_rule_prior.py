@@ -168,13 +168,21 @@ def test_same_conv_is_scipys_fftconvolve_bit_for_bit():
         got = plan.conv(plan.fft(a), plan.mask_fft(m))
         np.testing.assert_array_equal(got, fftconvolve(a, m.astype(float), mode="same"))
         np.testing.assert_array_equal(plan.conv(plan.fft(a), plan.mask_fft(m)), got)  # kept
+        # a stack of operands in one call: the same bits as one call each
+        b = rng.random((3, nx, ny))
+        many = plan.conv(plan.fft(np.stack([a, *b])), plan.mask_fft(m))
+        for x, y in zip(many, [a, *b], strict=True):
+            np.testing.assert_array_equal(x, fftconvolve(y, m.astype(float), mode="same"))
+        np.testing.assert_array_equal(plan.ones_conv(m),
+                                      fftconvolve(np.ones((nx, ny)), m.astype(float), "same"))
 
 
 class _ScipyConv:
-    """initial_rule_map's convolutions by scipy.signal.fftconvolve itself (the reference)."""
+    """initial_rule_map's convolutions by scipy.signal.fftconvolve itself (the reference), one
+    operand at a time: a stack [n, nx, ny] is convolved slice by slice."""
 
     def __init__(self, shape, k):
-        pass
+        self.shape = shape
 
     def fft(self, a):
         return np.asarray(a, dtype=float)
@@ -185,7 +193,12 @@ class _ScipyConv:
     def conv(self, a, m):
         from scipy.signal import fftconvolve
 
-        return fftconvolve(a, m, mode="same")
+        if a.ndim == 2:
+            return fftconvolve(a, m, mode="same")
+        return np.stack([fftconvolve(x, y, mode="same") for x, y in zip(a, m, strict=True)])
+
+    def ones_conv(self, mask):
+        return self.conv(np.ones(self.shape), self.mask_fft(mask))
 
 
 @pytest.mark.parametrize("name", ["paper-s1", "paper-s2", "paper-s3"])

@@ -205,11 +205,17 @@ class _SameConv:
         self.start = ((self.full[0] - shape[0]) // 2, (self.full[1] - shape[1]) // 2)
 
     def fft(self, a: np.ndarray) -> np.ndarray:
-        return self._fft.rfftn(np.asarray(a, dtype=float), self.fshape, axes=(0, 1))
+        """The transform of one [nx, ny] operand, or of a stack [n, nx, ny] in one call (the
+        same bits per operand: pocketfft transforms each one alone)."""
+        a = np.asarray(a, dtype=float)
+        return self._fft.rfftn(a, self.fshape, axes=(a.ndim - 2, a.ndim - 1))
+
+    def _key(self, m: np.ndarray) -> tuple:
+        return (self.shape, tuple(self.fshape), m.shape, m.tobytes())
 
     def mask_fft(self, mask: np.ndarray) -> np.ndarray:
         m = np.asarray(mask, dtype=bool)
-        key = (self.shape, tuple(self.fshape), m.shape, m.tobytes())
+        key = self._key(m)
         got = _MASK_FFT.get(key)
         if got is None:
             if len(_MASK_FFT) >= 256:
@@ -218,10 +224,46 @@ class _SameConv:
         return got
 
     def conv(self, fa: np.ndarray, fm: np.ndarray) -> np.ndarray:
-        ret = self._fft.irfftn(fa * fm, self.fshape, axes=(0, 1))
+        """The centred "same" slice of the inverse of ``fa·fm``: one product [.., nx, ny] or a
+        stack of them [n, ...] in one call (the same bits per product)."""
+        prod = fa * fm
+        ret = self._fft.irfftn(prod, self.fshape, axes=(prod.ndim - 2, prod.ndim - 1))
         s0, s1 = self.start
-        return ret[s0:s0 + self.shape[0], s1:s1 + self.shape[1]]
+        return ret[..., s0:s0 + self.shape[0], s1:s1 + self.shape[1]]
 
+    def ones_conv(self, mask: np.ndarray) -> np.ndarray:
+        """``conv`` of an all-ones operand with ``mask`` (how many of a cell's shifted mask
+        cells lie inside the area), kept for the process beside the masks' transforms."""
+        m = np.asarray(mask, dtype=bool)
+        key = ("ones", *self._key(m))
+        got = _MASK_FFT.get(key)
+        if got is None:
+            if len(_MASK_FFT) >= 256:
+                _MASK_FFT.clear()
+            got = _MASK_FFT[key] = self.conv(self.fft(np.ones(self.shape)), self.mask_fft(m))
+        return got
+
+
+def _rule_kernel(rule: RuleSpec, cell_km: float) -> tuple[int, np.ndarray]:
+    """k and the [C, k, k] region codes of a one-contact rule around the centre of a k × k
+    kernel (the same for every report: kept for the process, keyed by the rule itself)."""
+    key = (id(rule), float(cell_km))
+    got = _KERNELS.get(key)
+    if got is not None and got[0] is rule:
+        return got[1], got[2]
+    reach = max(r.outer_km for r in rule.regions)
+    half = int(np.ceil(reach / cell_km)) + 1
+    k = 2 * half + 1
+    centre = np.array([(half + 0.5) * cell_km, (half + 0.5) * cell_km])
+    kern = rule_regions(rule, centre, None, k, k, cell_km)
+    kern.setflags(write=False)
+    if len(_KERNELS) >= 256:
+        _KERNELS.clear()
+    _KERNELS[key] = (rule, k, kern)  # holding the rule keeps its id from being reused
+    return k, kern
+
+
+_KERNELS: dict[tuple[int, float], tuple[RuleSpec, int, np.ndarray]] = {}
 
 _MASK_FFT: dict[tuple, np.ndarray] = {}
 """The masks' transforms (:class:`_SameConv`), kept for the process (at most 256)."""
@@ -261,33 +303,40 @@ def initial_rule_map(
     if total <= 0.0:
         return p.copy()
     w = w / total
-    reach = max(r.outer_km for r in rule.regions)
-    half = int(np.ceil(reach / cell_km)) + 1
-    k = 2 * half + 1
-    centre = np.array([(half + 0.5) * cell_km, (half + 0.5) * cell_km])
-    kern = rule_regions(rule, centre, None, k, k, cell_km)  # [C, k, k] codes around the centre
+    k, kern = _rule_kernel(rule, cell_km)  # [C, k, k] codes around the kernel's centre
     factors: dict[str, float] = {reg.kind: _factor(reg, spec) for reg in rule.regions}
-    ones = np.ones((nx, ny))
     plan = _SameConv((nx, ny), k)
-    fw = plan.fft(w)  # the report's transform, shared by every region's convolution
+    layers = [layer for layer in range(c) if kern[layer].any()]
+    paper = spec.mode == "paper"
+    top_up = not paper and "hp" in factors  # mass: hp needs conv(q, hp) per layer
+    # one transform call for the report and every layer's map, one inverse call per layer for
+    # all its region probabilities (and conv(q, hp)): the same bits as one call each (tested)
+    ft = plan.fft(np.stack([w, *(p[layer] for layer in layers)]) if top_up else w[None])
+    fw = ft[0]  # the report's transform, shared by every region's convolution
 
-    def conv(a: np.ndarray, mask: np.ndarray, fa: np.ndarray | None = None) -> np.ndarray:
+    def clean(out: np.ndarray) -> np.ndarray:
         # out(y) = sum_a a(a)·mask(y - a), zero outside the area (odd kernel: "same" is centred);
         # FFT round-off (~1e-17) is clipped away from below
-        out = plan.conv(plan.fft(a) if fa is None else fa, plan.mask_fft(mask))
         return np.clip(np.where(np.abs(out) < 1e-13, 0.0, out), 0.0, None)
 
     out = p.copy()
-    for layer in range(c):
+    for i, layer in enumerate(layers):
         codes = kern[layer]
-        if not codes.any():
-            continue
         q = p[layer]
-        prob = {kind: conv(w, codes == code, fw) if kind in factors else np.zeros_like(q)
-                for kind, code in KIND_CODE.items()}
-        if spec.mode == "paper":
-            keep = 1.0 - prob["hp"] - prob["lp"] - prob["mp"]
-            add = p_c * sum(factors.get(kd, 0.0) * prob[kd] for kd in KIND_CODE)
+        # paper mode reads every kind's probability; mass mode only lp's and mp's
+        kinds = [kd for kd in KIND_CODE if kd in factors and (paper or kd != "hp")]
+        fa = [fw] * len(kinds)
+        fm = [plan.mask_fft(codes == KIND_CODE[kd]) for kd in kinds]
+        if top_up:
+            hp = codes == KIND_CODE["hp"]
+            fa.append(ft[1 + i])
+            fm.append(plan.mask_fft(hp))
+        got = clean(plan.conv(np.stack(fa), np.stack(fm))) if fa else np.zeros((0, nx, ny))
+        prob = {kd: got[j] for j, kd in enumerate(kinds)}
+        if paper:
+            zero = np.zeros_like(q)
+            keep = 1.0 - prob.get("hp", zero) - prob.get("lp", zero) - prob.get("mp", zero)
+            add = p_c * sum(factors.get(kd, 0.0) * prob.get(kd, zero) for kd in KIND_CODE)
             out[layer] = q * np.clip(keep, 0.0, 1.0) + add
             continue
         scale: float | np.ndarray = 1.0
@@ -296,12 +345,11 @@ def initial_rule_map(
         if "mp" in factors:
             scale = scale - (1.0 - factors["mp"]) * prob["mp"]
         new = q * scale
-        if "hp" in factors:
-            hp = codes == KIND_CODE["hp"]
-            s = conv(ones, hp)
-            held = conv(q, hp)
+        if top_up:
+            s = clean(plan.ones_conv(hp))
+            held = got[-1]
             deficit = np.maximum(0.0, factors["hp"] * p_c - held)
             alpha = np.where(s > 0, np.minimum(1.0, deficit / np.maximum(s, 1e-300)), 0.0)
-            new = new + (1.0 - q) * conv(w * alpha, hp)
+            new = new + (1.0 - q) * clean(plan.conv(plan.fft(w * alpha), plan.mask_fft(hp)))
         out[layer] = new
     return np.clip(out, 0.0, 1.0)

@@ -61,6 +61,21 @@ class StepInfo:
     lost: list[int] = field(default_factory=list)
 
 
+_WORLD_KEYS: dict[int, tuple[Scenario, int]] = {}
+
+
+def _world_key(sc: Scenario) -> int:
+    """``sc.world_key()``, kept per scenario object (a frozen model: the key cannot change;
+    hashing its JSON is a tenth of a new episode's simulator)."""
+    got = _WORLD_KEYS.get(id(sc))
+    if got is not None and got[0] is sc:
+        return got[1]
+    if len(_WORLD_KEYS) >= 64:
+        _WORLD_KEYS.clear()
+    key = _WORLD_KEYS[id(sc)] = (sc, sc.world_key())  # holding sc keeps its id from reuse
+    return key[1]
+
+
 class Simulator:
     """One episode of a scenario.
 
@@ -115,7 +130,7 @@ class Simulator:
         if self.steps < 1:
             raise ValueError(f"steps must be >= 1 (got {self.steps})")
         self.record = record
-        key = scenario.world_key()
+        key = _world_key(scenario)
         self._rng_targets = rngmod.stream(seed, key, episode, "targets")
         self._rng_prior = rngmod.stream(seed, key, episode, "prior")
         # readings: counter-based uniforms keyed by (episode, step, UAV, class, cell)
