@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 import sys
+from collections.abc import Callable
 from typing import Any
 
 import click
@@ -108,12 +109,8 @@ def train(scenario: str, algo: str, expert: str | None, init: str | None, steps:
         raise BadInput(str(exc)) from None
     per = episodes_per_iter * (episode_steps or sc.steps)
     iters = math.ceil(steps / per)
-    bar = None
-    if not quiet:
-        from tqdm import tqdm
-
-        bar = tqdm(total=iters * episodes_per_iter, unit="ep", file=sys.stderr,
-                   desc=f"train {sc.name}", dynamic_ncols=True)
+    bar = _progress_bar(quiet, iters * episodes_per_iter, "ep", f"train {sc.name}", out,
+                        episodes_per_iter)
 
     def on_episode(ev: dict) -> None:
         if bar is not None:
@@ -127,23 +124,42 @@ def train(scenario: str, algo: str, expert: str | None, init: str | None, steps:
                       f"agreement {row['train_accuracy']:.3f}, {row['samples']} samples, "
                       f"{row['cpu_s']:.0f} CPU-s")
 
-    try:
-        if bar is not None:
-            import json
-            from pathlib import Path
+    _run(lambda: run_train(cfg, out, progress=on_row, on_episode=on_episode), bar, quiet, out,
+         "iteration")
 
-            state = Path(out) / "state.json"
-            if state.exists():
-                bar.update(min(iters, json.loads(state.read_text())["done"] + 1)
-                           * episodes_per_iter)
-        row = run_train(cfg, out, progress=on_row, on_episode=on_episode)
+
+def _progress_bar(quiet: bool, total: int, unit: str, desc: str, out: str,
+                  per_done: int) -> Any:
+    """A tqdm bar on stderr (None when quiet), advanced past the units a resumed run in ``out``
+    has done (``per_done`` a finished iteration or chunk)."""
+    if quiet:
+        return None
+    import json
+    from pathlib import Path
+
+    from tqdm import tqdm
+
+    bar = tqdm(total=total, unit=unit, file=sys.stderr, desc=desc, dynamic_ncols=True)
+    state = Path(out) / "state.json"
+    if state.exists():
+        bar.update(min(total, (json.loads(state.read_text())["done"] + 1) * per_done))
+    return bar
+
+
+def _run(train_fn: Callable[[], dict[str, Any]], bar: Any, quiet: bool, out: str,
+         unit: str) -> None:
+    """Run a training (its errors exit 2), close the bar, and say where the policy is."""
+    from ..train import TrainError
+
+    try:
+        row = train_fn()
     except TrainError as exc:
         raise BadInput(str(exc)) from None
     finally:
         if bar is not None:
             bar.close()
     if not quiet:
-        click.echo(f"{out}/policy.npz: iteration {row.get('iteration')}, held-out declared "
+        click.echo(f"{out}/policy.npz: {unit} {row.get(unit)}, held-out declared "
                    f"{row.get('eval_found')}, {row.get('cpu_s')} CPU-s")
 
 
@@ -167,18 +183,7 @@ def _ppo(scenario: str, sc: Any, init: str | None, steps: int, out: str,
         raise BadInput(str(exc)) from None
     per = chunk * rollout * num_envs * len(sc.uavs)
     chunks = math.ceil(steps / per)
-    bar = None
-    if not quiet:
-        import json
-        from pathlib import Path
-
-        from tqdm import tqdm
-
-        bar = tqdm(total=chunks, unit="chunk", file=sys.stderr, desc=f"ppo {sc.name}",
-                   dynamic_ncols=True)
-        state = Path(out) / "state.json"
-        if state.exists():
-            bar.update(min(chunks, json.loads(state.read_text())["done"] + 1))
+    bar = _progress_bar(quiet, chunks, "chunk", f"ppo {sc.name}", out, 1)
 
     def on_episode(ev: dict) -> None:
         if bar is not None:
@@ -191,13 +196,5 @@ def _ppo(scenario: str, sc: Any, init: str | None, steps: int, out: str,
                       f"episodes declared {row['rollout_found']:.2f}, held-out declared "
                       f"{row['eval_found']:.2f}, {row['cpu_s']:.0f} CPU-s")
 
-    try:
-        row = train_ppo(cfg, out, progress=on_row, on_episode=on_episode)
-    except TrainError as exc:
-        raise BadInput(str(exc)) from None
-    finally:
-        if bar is not None:
-            bar.close()
-    if not quiet:
-        click.echo(f"{out}/policy.npz: chunk {row.get('chunk')}, held-out declared "
-                   f"{row.get('eval_found')}, {row.get('cpu_s')} CPU-s")
+    _run(lambda: train_ppo(cfg, out, progress=on_row, on_episode=on_episode), bar, quiet, out,
+         "chunk")
