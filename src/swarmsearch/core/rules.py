@@ -28,6 +28,7 @@ per reported warship, averaged over where the report says the warship may be.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -215,13 +216,7 @@ class _SameConv:
 
     def mask_fft(self, mask: np.ndarray) -> np.ndarray:
         m = np.asarray(mask, dtype=bool)
-        key = self._key(m)
-        got = _MASK_FFT.get(key)
-        if got is None:
-            if len(_MASK_FFT) >= 256:
-                _MASK_FFT.clear()
-            got = _MASK_FFT[key] = self.fft(m.astype(float))
-        return got
+        return _kept(self._key(m), lambda: self.fft(m.astype(float)))
 
     def conv(self, fa: np.ndarray, fm: np.ndarray) -> np.ndarray:
         """The centred "same" slice of the inverse of ``fa·fm``: one product [.., nx, ny] or a
@@ -235,13 +230,8 @@ class _SameConv:
         """``conv`` of an all-ones operand with ``mask`` (how many of a cell's shifted mask
         cells lie inside the area), kept for the process beside the masks' transforms."""
         m = np.asarray(mask, dtype=bool)
-        key = ("ones", *self._key(m))
-        got = _MASK_FFT.get(key)
-        if got is None:
-            if len(_MASK_FFT) >= 256:
-                _MASK_FFT.clear()
-            got = _MASK_FFT[key] = self.conv(self.fft(np.ones(self.shape)), self.mask_fft(m))
-        return got
+        return _kept(("ones", *self._key(m)),
+                     lambda: self.conv(self.fft(np.ones(self.shape)), self.mask_fft(m)))
 
 
 def _rule_kernel(rule: RuleSpec, cell_km: float) -> tuple[int, np.ndarray]:
@@ -266,7 +256,18 @@ def _rule_kernel(rule: RuleSpec, cell_km: float) -> tuple[int, np.ndarray]:
 _KERNELS: dict[tuple[int, float], tuple[RuleSpec, int, np.ndarray]] = {}
 
 _MASK_FFT: dict[tuple, np.ndarray] = {}
-"""The masks' transforms (:class:`_SameConv`), kept for the process (at most 256)."""
+"""The masks' transforms and all-ones convolutions (:class:`_SameConv`), kept for the process
+(at most 256)."""
+
+
+def _kept(key: tuple, make: Callable[[], np.ndarray]) -> np.ndarray:
+    """``_MASK_FFT[key]``, made on first use (the store is emptied when it holds 256)."""
+    got = _MASK_FFT.get(key)
+    if got is None:
+        if len(_MASK_FFT) >= 256:
+            _MASK_FFT.clear()
+        got = _MASK_FFT[key] = make()
+    return got
 
 
 def initial_rule_map(

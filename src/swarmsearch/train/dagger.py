@@ -315,6 +315,19 @@ def eval_means(ev: list[dict[str, Any]]) -> dict[str, float]:
             else math.nan}
 
 
+def read_progress(out: Path, unit: str) -> tuple[int, list[dict[str, Any]]]:
+    """A run directory's last finished ``unit`` (iteration or chunk; -1: none) from
+    ``state.json``, and its progress rows up to it (a kill after the log, before the state,
+    leaves one row too many: it is dropped and redone)."""
+    state = out / "state.json"
+    done = json.loads(state.read_text())["done"] if state.exists() else -1
+    rows: list[dict[str, Any]] = []
+    if (out / "progress.csv").exists() and done >= 0:
+        with open(out / "progress.csv", newline="") as fh:
+            rows = [r for r in csv.DictReader(fh) if int(r[unit]) <= done]
+    return done, rows
+
+
 def write_progress(path: Path, rows: list[dict[str, Any]], fields: tuple[str, ...]) -> None:
     """The progress log, rewritten whole and atomically (a kill leaves the old one)."""
     buf = io.StringIO()
@@ -383,11 +396,7 @@ def train(cfg: TrainConfig, out: str | Path, *,
     n_in = feature_count(spec, k)
     iters = math.ceil(cfg.steps / (cfg.episodes_per_iter * sc.steps))
     state_file = out / "state.json"
-    done = json.loads(state_file.read_text())["done"] if state_file.exists() else -1
-    rows: list[dict[str, Any]] = []
-    if (out / "progress.csv").exists() and done >= 0:
-        with open(out / "progress.csv", newline="") as fh:
-            rows = [r for r in csv.DictReader(fh) if int(r["iteration"]) <= done]
+    done, rows = read_progress(out, "iteration")
     meta = {"scenario": sc.name, "n_actions": k, "features": spec, "trained": {
         "command": f"swarmsearch train {cfg.scenario} --algo {cfg.algo} --expert {cfg.expert} "
                    f"--steps {cfg.steps} --seed {cfg.seed}", "config": cfg_json,

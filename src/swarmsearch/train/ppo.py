@@ -25,7 +25,6 @@ reset with its own seeds and the generators are restored, a run killed at any mo
 
 from __future__ import annotations
 
-import csv
 import hashlib
 import io
 import json
@@ -56,6 +55,7 @@ from .dagger import (
     _torch,
     check_resume,
     eval_means,
+    read_progress,
     write_progress,
 )
 
@@ -382,11 +382,7 @@ def train_ppo(cfg: PPOConfig, out: str | Path, *,
                 "config": cfg_json, "version": __version__,
                 "init": net0.meta.get("trained")}}
     state_file = out / "state.json"
-    done = json.loads(state_file.read_text())["done"] if state_file.exists() else -1
-    rows: list[dict[str, Any]] = []
-    if (out / "progress.csv").exists() and done >= 0:
-        with open(out / "progress.csv", newline="") as fh:
-            rows = [r for r in csv.DictReader(fh) if int(r["chunk"]) <= done]
+    done, rows = read_progress(out, "chunk")
 
     def evaluate(pol: MLPPolicy) -> list[dict[str, Any]]:
         return [_episode(eval_env, None, EVAL_SEED0 + j, geo, net0.features, pol, 0.0,
