@@ -466,6 +466,15 @@ class BeliefMap:
         return a.astype(np.int64)
 
 
+def _links(links: object, n: int) -> np.ndarray:
+    """``links`` as an [n, n] bool array, or the ValueError naming what it is instead."""
+    lk = np.asarray(links)
+    if lk.shape != (n, n) or lk.dtype != bool:
+        raise ValueError(f"links must be an [{n}, {n}] bool array, got {lk.dtype} array of "
+                         f"shape {lk.shape}")
+    return lk
+
+
 def fuse_consensus(beliefs: Sequence[BeliefMap], links: Any) -> None:
     """One consensus round over a fleet's maps, in place: the simulator's ``fusion =
     "consensus"`` (docs/model.md, "Communication"; Hu, Xie, Lum and Xu 2013).
@@ -492,10 +501,7 @@ def fuse_consensus(beliefs: Sequence[BeliefMap], links: Any) -> None:
     shapes = {b.layers.shape for b in beliefs}
     if len(shapes) != 1:
         raise ValueError(f"beliefs must share one shape, got {sorted(shapes)}")
-    lk = np.asarray(links)
-    if lk.shape != (n, n) or lk.dtype != bool:
-        raise ValueError(f"links must be an [{n}, {n}] bool array, got {lk.dtype} array of "
-                         f"shape {lk.shape}")
+    lk = _links(links, n)
     if (lk != lk.T).any() or lk.diagonal().any():
         raise ValueError("links must be symmetric with a False diagonal (a link is two-way)")
     stack = np.stack([b.layers for b in beliefs])
@@ -574,10 +580,7 @@ class ReadingsFusion:
         if len(cells) != n or len(readings) != n:
             raise ValueError(f"cells and readings must hold one entry per UAV ({n}), got "
                              f"{len(cells)} and {len(readings)}")
-        lk = np.asarray(links)
-        if lk.shape != (n, n) or lk.dtype != bool:
-            raise ValueError(f"links must be an [{n}, {n}] bool array, got {lk.dtype} array of "
-                             f"shape {lk.shape}")
+        lk = _links(links, n)
         if lk.diagonal().any():
             raise ValueError("links must be False on the diagonal (a UAV holds its own)")
         c = self.beliefs[0].layers.shape[0]
