@@ -44,6 +44,12 @@ def later_ok(x, y, nh, kmax, cos_r, sin_r, st, r, rc, x0, x1, y0, y1):
     sufficient form of kinematics.safe)."""
     if not inside_box(x, y, x0, x1, y0, y1):
         return False
+    # deep inside: every circle from here lies inside, whatever the heading.  Its centre is at
+    # most 0.5·st + rc from (x, y) (|c|, |s| <= 1), so a depth above that plus r (and 1e-9 km
+    # for rounding) answers as the exact test below would, without its two tests
+    deep = 0.5 * st + rc + r + 1e-9
+    if x - x0 > deep and x1 - x > deep and y - y0 > deep and y1 - y > deep:
+        return True
     if circle_inside(x, y, cos_r[nh + kmax], sin_r[nh + kmax], st, r, rc, 1.0, x0, x1, y0, y1):
         return True
     return circle_inside(x, y, cos_r[nh - kmax], sin_r[nh - kmax], st, r, rc, -1.0, x0, x1, y0, y1)

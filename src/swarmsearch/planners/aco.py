@@ -22,13 +22,14 @@ for every cell (floored when no rule is active, where eq 24 would be 0).
 
 from __future__ import annotations
 
+import math
 from typing import Literal
 
 import numpy as np
 from pydantic import Field
 
 from ..core.state import Observation
-from ..core.utility import Context, look_values, smooth_value, utility_floor, value_to_go
+from ..core.utility import Context, blend_heuristic_nb, utility_floor, value_to_go
 from .aco_search import AcoConfig, AcoMaps, aco_search_nb, aco_search_np, typed_config
 from .base import register
 from .fleet import score_warm_nb, score_warm_np
@@ -137,38 +138,22 @@ def revenue_heuristic(
     probability mass nearby (``sum`` kernel at terminal_scale_km), whatever the utility, so the
     ants are drawn across empty water towards the mass even when the utility has no value to go.
     """
-    m = planner.model
     spec = planner.planning.utility
-    tpm = np.asarray(obs.tpm, dtype=float)
-    val = look_values(
-        m,
-        tpm,
-        np.asarray(obs.search_mask),
-        np.zeros_like(obs.regions),
-        spec,
-        0.0,
-        0.0,
-        weighted=False,
-    ).reshape(tpm.shape[0], -1)
-    vsum = np.einsum("nk,kc->nc", ctx.carries.astype(float), val)  # no BLAS threads
+    vsum = ctx.vraw  # the look values without rule weights, on the observation's mask
     eta = np.empty_like(vsum)
     share = ctx.zeta if smooth is None else smooth
     done: dict[bytes, np.ndarray] = {}
     for i in range(vsum.shape[0]):
         key = ctx.carries[i].tobytes()  # UAVs with the same sensors share one map
         if key not in done:
-            top = vsum[i].max()
-            v = vsum[i] / top if top > 0 else vsum[i]
-            grid = vsum[i].reshape(ctx.nx, ctx.ny)
             if smooth is None:
-                sm = value_to_go(grid, ctx.cell, spec).reshape(-1)
-            elif share > 0.0:
-                sm = smooth_value(grid, ctx.cell, spec.terminal_scale_km, "sum").reshape(-1)
-                top_s = sm.max()
-                sm = sm / top_s if top_s > 0 else sm
-            else:
-                sm = np.zeros_like(v)
-            done[key] = floor + (1.0 - share) * v + share * sm
+                top = vsum[i].max()
+                v = vsum[i] / top if top > 0 else vsum[i]
+                sm = value_to_go(vsum[i].reshape(ctx.nx, ctx.ny), ctx.cell, spec).reshape(-1)
+                done[key] = floor + (1.0 - share) * v + share * sm
+            else:  # one compiled call: the same expression, the sum smoothing normalised
+                r = math.exp(-ctx.cell / spec.terminal_scale_km)
+                done[key] = blend_heuristic_nb(vsum[i], ctx.nx, ctx.ny, r, floor, share)
         eta[i] = done[key]
     return eta
 

@@ -91,11 +91,23 @@ class AcoConfig(NamedTuple):
     elite: float
 
 
+_KINDS = {"int": int, "float": float, "bool": bool}
+_FIELD_KIND = [
+    _KINDS[str(getattr(t, "__forward_arg__", t))] for t in AcoConfig.__annotations__.values()
+]
+_TYPED: dict[tuple, AcoConfig] = {}
+
+
 def typed_config(cfg: AcoConfig) -> AcoConfig:
-    """The config with every field of its declared type (one compiled signature for all)."""
-    kinds = {"int": int, "float": float, "bool": bool}
-    ann = {f: str(getattr(t, "__forward_arg__", t)) for f, t in AcoConfig.__annotations__.items()}
-    return AcoConfig(*[kinds[ann[f]](v) for f, v in zip(cfg._fields, cfg, strict=True)])
+    """The config with every field of its declared type (one compiled signature for all);
+    a planner makes the same few configs again and again, so they are kept."""
+    key = tuple((type(v), v) for v in cfg)  # 1 and 1.0 (and True) are equal keys otherwise
+    got = _TYPED.get(key)
+    if got is None:
+        got = AcoConfig(*[kind(v) for kind, v in zip(_FIELD_KIND, cfg, strict=True)])
+        if len(_TYPED) < 4096:
+            _TYPED[key] = got
+    return got
 
 
 class AcoMaps(NamedTuple):
@@ -151,10 +163,11 @@ next_rho_nb = njit(cache=True)(next_rho)
 
 # --------------------------------------------------------------------------- compiled kernel
 @njit_norc  # allocates nothing: no reference counts
-def construct_ants_nb(ctx, cfg, maps, tau, i, u, acts, pos, hid, cells, vis, wts, wcache, stamp,
-                      token):
+def construct_ants_nb(ctx, cfg, maps, tau, i, u, acts, pos, hid, cells, vis, kbuf, kc, wcache,
+                      stamp, token):
     """The M ants of colony i build their plans with the uniforms u [M, H] (roulette, eq 23);
-    ``cells`` [M, H] receives their cells (-1 in the turning margin).
+    ``cells`` [M, H] receives their cells (-1 in the turning margin).  ``kbuf`` [3, K] and
+    ``kc`` [K] are scratch: each move's weight, position and cell at the current step.
 
     A cell's weight depends on the pheromone (fixed while the ants run) and on how often the
     ant has been there, so its parts are computed once per call at the first ant that looks at
@@ -191,6 +204,9 @@ def construct_ants_nb(ctx, cfg, maps, tau, i, u, acts, pos, hid, cells, vis, wts
     use_lam = cfg.use_lambda
     alpha = cfg.alpha
     gamma = cfg.gamma
+    wts = kbuf[0]
+    kx = kbuf[1]
+    ky = kbuf[2]
     base = wcache[0]
     inh = wcache[1]
     w0 = wcache[2]
@@ -207,6 +223,8 @@ def construct_ants_nb(ctx, cfg, maps, tau, i, u, acts, pos, hid, cells, vis, wts
                     nh = hidx + hu[k]
                     cx = x + sa[k] * cos_r[nh]
                     cy = y + sa[k] * sin_r[nh]
+                    kx[k] = cx
+                    ky[k] = cy
                     wk = 0.0
                     if h == 0:
                         ok = feas[k]
@@ -214,6 +232,7 @@ def construct_ants_nb(ctx, cfg, maps, tau, i, u, acts, pos, hid, cells, vis, wts
                         ok = later_ok(cx, cy, nh, km, cos_r, sin_r, st, rr, rc, x0, x1, y0, y1)
                     else:
                         ok = inside_box(cx, cy, x0, x1, y0, y1)
+                    c = -2  # not computed
                     if ok:
                         c = cell_of(cx, cy, cell, inv, nx, ny)
                         if c < 0:
@@ -247,6 +266,7 @@ def construct_ants_nb(ctx, cfg, maps, tau, i, u, acts, pos, hid, cells, vis, wts
                                 if use_lam:
                                     wk = wk * lam_s[c]
                     wts[k] = wk
+                    kc[k] = c
                     wsum += wk
             chosen = -1
             if wsum > 0.0:
@@ -264,14 +284,17 @@ def construct_ants_nb(ctx, cfg, maps, tau, i, u, acts, pos, hid, cells, vis, wts
                     chosen = last
             else:  # nothing allowed: stay deepest inside, like the simulator
                 chosen = deepest_action(x, y, sa, hidx, hu, cos_r, sin_r, x0, x1, y0, y1)
+            # the chosen candidate's position and cell, as computed above (the same numbers)
             hidx = hidx + hu[chosen]
-            x = x + sa[chosen] * cos_r[hidx]
-            y = y + sa[chosen] * sin_r[hidx]
+            x = kx[chosen]
+            y = ky[chosen]
             acts[a, h] = chosen
             pos[a, h, 0] = x
             pos[a, h, 1] = y
             hid[a, h] = hidx
-            c = cell_of(x, y, cell, inv, nx, ny)
+            c = kc[chosen]
+            if c == -2:
+                c = cell_of(x, y, cell, inv, nx, ny)
             cells[a, h] = c
             if c >= 0:
                 vis[c] += 1
@@ -356,7 +379,8 @@ def aco_search_nb(ctx, cfg, maps, tau, warm, unif):
     vis = utility_scratch(ctx)
     seen = np.zeros(ctx.nx * ctx.ny, dtype=np.int64)
     buf = np.empty(max(1, ctx.foot_size), dtype=np.int64)
-    wts = np.empty(ctx.n_actions)
+    kbuf = np.empty((3, ctx.n_actions))
+    kc = np.empty(ctx.n_actions, dtype=np.int64)
     wcache = np.empty((3, ctx.nx * ctx.ny))
     stamp = np.zeros(ctx.nx * ctx.ny, dtype=np.int64)
     one_j = np.empty(1)
@@ -390,7 +414,7 @@ def aco_search_nb(ctx, cfg, maps, tau, warm, unif):
                 occ_add_nb(ctx, occ, pos, hid, i, -1, buf)
             evals += 1
             construct_ants_nb(ctx, cfg, maps, tau, i, unif[t, i], a_acts, a_pos, a_hid, a_cells,
-                              vis, wts, wcache, stamp, t * n + i + 1)
+                              vis, kbuf, kc, wcache, stamp, t * n + i + 1)
             utility_many_nb(ctx, i, a_pos, a_hid, a_acts, occ, pos, oon[i], vis, buf, a_j, a_t)
             evals += m
             best = -1

@@ -70,6 +70,7 @@ class SwarmPlanner(Planner):
     def reset(self) -> None:
         super().reset()
         self._prev_plan: np.ndarray | None = None
+        self._schedule: tuple[tuple, tuple[int, int]] | None = None
 
     # ----------------------------------------------------------------- hooks
     def population(self) -> int:
@@ -90,7 +91,15 @@ class SwarmPlanner(Planner):
         """(population, iterations) that fit the budget with the final scoring pass.
 
         The population shrinks when the budget cannot pay for one iteration at full size.
+        It depends on the parameters only, so it is worked out once an episode.
         """
+        key = (self.planning.budget, self.model.n_uavs, id(self.params))
+        got = getattr(self, "_schedule", None)
+        if got is None or got[0] != key:
+            got = self._schedule = (key, self._work_out_schedule())
+        return got[1]
+
+    def _work_out_schedule(self) -> tuple[int, int]:
         n = self.model.n_uavs
         budget = self.planning.budget
         pop = self.population()
@@ -119,9 +128,13 @@ class SwarmPlanner(Planner):
         alive = np.asarray(obs.uav_alive, dtype=bool)
         xy0 = np.asarray(obs.uav_xy, dtype=float)
         paths = np.concatenate([xy0[:, None, :], res.pos], axis=1)
-        paths[~alive] = xy0[~alive][:, None, :]
-        acts = np.where(alive, res.plan[:, 0], m.straight_action)
-        util = float(res.utility[alive].mean()) if res.evaluations and alive.any() else None
+        if alive.all():  # the common case, without the masked copies (the same numbers)
+            acts = res.plan[:, 0].copy()
+            util = float(res.utility.mean()) if res.evaluations else None
+        else:
+            paths[~alive] = xy0[~alive][:, None, :]
+            acts = np.where(alive, res.plan[:, 0], m.straight_action)
+            util = float(res.utility[alive].mean()) if res.evaluations and alive.any() else None
         return Decision(
             actions=acts,
             paths=paths,

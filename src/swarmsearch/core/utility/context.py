@@ -14,7 +14,7 @@ from .. import kinematics as kin
 from ..model import SearchModel
 from ..state import Observation
 from .declare import declare_table_nb, declare_tail
-from .values import explained_cells, look_values, value_to_go
+from .values import explained_cells, look_tables_nb, look_weights, value_to_go
 
 FOOT_CELL, FOOT_SWATH = 0, 1
 THREAT_HINGE, THREAT_PAPER = 0, 1
@@ -61,6 +61,7 @@ class Context(NamedTuple):
     vnorm: np.ndarray  # [N] normaliser of the in-horizon revenue
     phi: np.ndarray  # [N, ncell] smoothed value beyond the horizon, max 1
     vsum: np.ndarray  # [N, ncell] value of a look summed over carried classes
+    vraw: np.ndarray  # [N, ncell] the same without rule weights, on the observation's mask
     vmax: np.ndarray  # [N] max of vsum
     rulecell: np.ndarray  # [ncell] bool, hp or lp in a layer some UAV carries
     hpcell: np.ndarray  # [ncell] bool, hp
@@ -133,6 +134,10 @@ class ModelTables(NamedTuple):
     grid: bool
     stay: bool
     disc_pow: dict  # horizon -> [C, looks]
+    pd: np.ndarray  # [C] float
+    pf: np.ndarray  # [C] float
+    static: dict  # (spec, horizon, C, nx, ny) -> a Context's fields that do not change
+    all_cells: dict  # ncell -> [ncell] True (the overlap mask of every cell)
 
 
 def model_tables(model: SearchModel) -> ModelTables:
@@ -170,6 +175,10 @@ def model_tables(model: SearchModel) -> ModelTables:
         grid=grid,
         stay=stay,
         disc_pow={},
+        pd=np.ascontiguousarray(model.pd, dtype=float),
+        pf=np.ascontiguousarray(model.pf, dtype=float),
+        static={},
+        all_cells={},
     )
     model.__dict__["_context_tables"] = tables
     return tables
@@ -189,16 +198,27 @@ def build_context(
     n = model.n_uavs
     tpm = np.asarray(obs.tpm, dtype=float)
     c, nx, ny = tpm.shape
-    mask = np.asarray(obs.search_mask, dtype=bool)
+    mask_raw = np.asarray(obs.search_mask, dtype=bool)
+    mask = mask_raw
     regions = np.asarray(obs.regions)
     if spec.objective == "declare" and spec.explain_radius_km > 0 and obs.contacts:
         mask = mask & ~explained_cells(model, obs, spec.explain_radius_km, c, nx, ny)
-    val = look_values(model, tpm, mask, regions, spec, tau_hp, tau_lp)
     carries = tb.carries[:, :c]
-    vflat = val.reshape(c, -1)
-    vsum = np.einsum("nk,kc->nc", tb.carries_f[:, :c], vflat).reshape(n, -1)  # no BLAS
-    vmax = vsum.max(axis=1) if vsum.size else np.zeros(n)
-    vnorm = horizon * tb.cells_across * np.maximum(vmax, 1e-12)
+    w_hp, w_lp, two_sums = look_weights(spec, tau_hp, tau_lp)
+    vflat, vsum, vraw, hpcell, rulecell, vmax, vnorm = look_tables_nb(
+        tpm.reshape(c, -1),
+        mask.reshape(c, -1),
+        mask_raw.reshape(c, -1),
+        regions.reshape(c, -1),
+        tb.pd[:c],
+        tb.pf[:c],
+        tb.carries_f[:, :c],
+        w_hp,
+        w_lp,
+        two_sums,
+        spec.revenue == "paper",
+        horizon * tb.cells_across,
+    )
     declare = spec.objective == "declare"
     n_looks = int(spec.max_looks) if declare else 1
     if declare:
@@ -241,33 +261,66 @@ def build_context(
             if key not in cache:
                 cache[key] = value_to_go(vsum[i].reshape(nx, ny), model.cell_km, spec).reshape(-1)
             phi[i] = cache[key]
+    ovmask = rulecell if spec.overlap_cells == "rules" else tb.all_cells.get(nx * ny)
+    if ovmask is None:
+        ovmask = tb.all_cells.setdefault(nx * ny, np.ones(nx * ny, dtype=bool))
+    heading = np.asarray(obs.uav_heading, dtype=float)
+    cos_t, sin_t, joff = heading_tables(heading, model.max_turn_rad, k, horizon)
+    if tb.grid:  # exact cell offsets (√2 on a diagonal); a grid move costs no turning
+        cos_t, sin_t = kin.grid_step_tables(heading, k, joff, model.motion)
+    vals = list(_static_fields(model, tb, spec, horizon, c, nx, ny))
+    for f, v in (
+        (_XY0, np.ascontiguousarray(np.asarray(obs.uav_xy, dtype=float))),
+        (_COS, cos_t),
+        (_SIN, sin_t),
+        (_FEAS, np.ascontiguousarray(np.asarray(obs.feasible, dtype=bool))),
+        (_ALIVE, np.asarray(obs.uav_alive, dtype=bool).copy()),
+        (_VAL, vflat),
+        (_VNORM, vnorm),
+        (_PHI, phi),
+        (_VSUM, vsum),
+        (_VRAW, vraw),
+        (_VMAX, vmax),
+        (_RULE, rulecell),
+        (_HP, hpcell),
+        (_OVMASK, ovmask),
+        (_THREATS, np.ascontiguousarray(np.asarray(obs.threats, dtype=float).reshape(-1, 3))),
+        (_VTAB, np.ascontiguousarray(vtab)),
+    ):
+        vals[f] = v
+    return Context._make(vals)
+
+
+_FIELD = {f: j for j, f in enumerate(Context._fields)}
+_XY0, _COS, _SIN = (_FIELD[f] for f in ("xy0", "cos_t", "sin_t"))
+_FEAS, _ALIVE = _FIELD["feasible0"], _FIELD["alive"]
+_VAL, _VNORM, _PHI, _VSUM, _VRAW = (_FIELD[f] for f in ("val", "vnorm", "phi", "vsum", "vraw"))
+_VMAX, _RULE, _HP, _OVMASK = (_FIELD[f] for f in ("vmax", "rulecell", "hpcell", "ovmask"))
+_THREATS, _VTAB = _FIELD["threats"], _FIELD["vtab"]
+
+
+def _static_fields(
+    model: SearchModel, tb: ModelTables, spec: UtilitySpec, horizon: int, c: int, nx: int, ny: int
+) -> tuple:
+    """The fields of a decision's :class:`Context` that do not change between decisions (the
+    model's, the utility's, the horizon's; the rest None), kept on the model's tables: building
+    them is ~60 conversions, a tenth of a swarm decision (issue 25)."""
+    key = (spec, horizon, c, nx, ny)
+    got = tb.static.get(key)
+    if got is not None:
+        return got
+    k = tb.k
+    declare = spec.objective == "declare"
     disc_pow = tb.disc_pow.get((horizon, c))
     if disc_pow is None:
         pd = np.asarray(model.pd, dtype=float)[:c]
         looks = horizon * model.footprint_size + 1
         disc_pow = np.ascontiguousarray((1.0 - pd)[:, None] ** np.arange(looks)[None, :])
         tb.disc_pow[(horizon, c)] = disc_pow
-    carried_layers = carries.any(axis=0)
-    reg_c = regions[carried_layers] if carried_layers.any() else regions[:0]
-    hpcell = (reg_c == 1).any(axis=0).reshape(-1) if reg_c.size else np.zeros(nx * ny, bool)
-    rulecell = ((reg_c == 1) | (reg_c == 2)).any(axis=0).reshape(-1) if reg_c.size else hpcell
-    ovmask = rulecell.copy() if spec.overlap_cells == "rules" else np.ones(nx * ny, dtype=bool)
-    cos_t, sin_t, joff = heading_tables(
-        np.asarray(obs.uav_heading, dtype=float), model.max_turn_rad, k, horizon
-    )
-    grid = tb.grid
-    stay = tb.stay
-    hu = tb.hu
-    if grid:  # exact cell offsets (√2 on a diagonal); a grid move costs no turning
-        cos_t, sin_t = kin.grid_step_tables(
-            np.asarray(obs.uav_heading, dtype=float), k, joff, model.motion
-        )
     x0, x1, y0, y1 = model.airspace
-    th = np.asarray(obs.threats, dtype=float).reshape(-1, 3)
-    fk = FOOT_CELL if model.footprint_kind == "cell" else FOOT_SWATH
-    r = (int(math.isqrt(model.footprint_size)) - 1) // 2
     comm = model.comm_range_km
-    return Context(
+    fields = dict.fromkeys(Context._fields)
+    fields.update(
         nx=nx,
         ny=ny,
         cell=float(model.cell_km),
@@ -277,11 +330,11 @@ def build_context(
         y0=float(y0),
         y1=float(y1),
         horizon=int(horizon),
-        n_uavs=n,
+        n_uavs=model.n_uavs,
         n_actions=k,
-        joff=joff,
-        hu=hu,
-        stay_action=kin.STAY_ACTION if stay else -1,
+        joff=(horizon + 1) * (k - 1),
+        hu=tb.hu,
+        stay_action=kin.STAY_ACTION if tb.stay else -1,
         turn_abs=tb.turn_abs,
         max_turn=float(model.max_turn_rad),
         kmax=k - 1,
@@ -289,24 +342,11 @@ def build_context(
         step_a=tb.step_a,
         loop_r=tb.loop_r,
         loop_rc=tb.loop_rc,
-        xy0=np.ascontiguousarray(np.asarray(obs.uav_xy, dtype=float)),
-        cos_t=cos_t,
-        sin_t=sin_t,
-        feasible0=np.ascontiguousarray(np.asarray(obs.feasible, dtype=bool)),
-        alive=np.asarray(obs.uav_alive, dtype=bool).copy(),
-        carries=np.ascontiguousarray(carries),
-        val=np.ascontiguousarray(vflat),
+        carries=np.ascontiguousarray(tb.carries[:, :c]),
         disc_pow=disc_pow,
-        vnorm=vnorm.astype(float),
-        phi=phi,
-        vsum=np.ascontiguousarray(vsum),
-        vmax=vmax.astype(float),
-        rulecell=np.ascontiguousarray(rulecell),
-        hpcell=np.ascontiguousarray(hpcell),
-        ovmask=ovmask,
         ov_window=int(spec.overlap_window),
-        foot_kind=fk,
-        foot_r=r,
+        foot_kind=FOOT_CELL if model.footprint_kind == "cell" else FOOT_SWATH,
+        foot_r=(int(math.isqrt(model.footprint_size)) - 1) // 2,
         foot_size=int(model.footprint_size),
         half_swath=tb.half_swath,
         zeta=float(spec.terminal_share),
@@ -319,15 +359,16 @@ def build_context(
         c_sep=float(spec.separation_coef),
         sep2=float(model.min_separation_km) ** 2,
         comm2=(float(comm) ** 2 if math.isfinite(comm) else math.inf),
-        threats=np.ascontiguousarray(th),
         threat_form=THREAT_HINGE if spec.threat_form == "hinge" else THREAT_PAPER,
         w_threat=float(spec.threat_coef),
         objective=OBJ_DECLARE if declare else OBJ_PAPER,
-        vtab=np.ascontiguousarray(vtab),
-        n_looks=n_looks,
+        n_looks=int(spec.max_looks) if declare else 1,
         cost_scale=float(spec.cost_scale),
         occ_len=nx * ny * (1 + c),
     )
+    got = tuple(fields.values())
+    tb.static[key] = got
+    return got
 
 
 def utility_floor(ctx: Context) -> float:

@@ -63,6 +63,109 @@ def look_values(
     return np.where(search_mask, v, 0.0)
 
 
+def look_weights(spec: UtilitySpec, tau_hp: float, tau_lp: float) -> tuple[float, float, bool]:
+    """(hp weight, lp weight, whether a rule cell carries two of eq 17's +pf sums) of
+    :func:`region_weights` and :func:`look_values`, as :func:`look_tables_nb` takes them."""
+    if spec.rule_terms == "none":
+        return 1.0, 1.0, False
+    w_lp = (1.0 + tau_lp) if spec.rule_terms == "paper" else tau_lp
+    return 1.0 + tau_hp, w_lp, spec.rule_terms == "paper"
+
+
+@njit(cache=True)
+def look_tables_nb(tpm, mask, mask_raw, regions, pd, pf, cf, w_hp, w_lp, two_sums, paper_rev,
+                   looks):
+    """One pass for a decision's look values: :func:`look_values` with its region weights
+    (``val`` [C, ncell], on ``mask``), the same without them on ``mask_raw`` (the ants'
+    heuristic), both summed over the classes each UAV carries (``cf`` [N, C] 0/1: ``vsum``,
+    ``vraw`` [N, ncell]), the hp and rule (hp or lp) cells of the carried layers, each UAV's
+    best ``vsum`` (``vmax``) and the revenue's normaliser ``vnorm`` = looks·max(vmax, 1e-12)
+    (``looks`` [N]: the horizon times the cells a footprint has across).
+
+    The same operations in the same order as the NumPy expressions they replace
+    (``(pd - pf)·p·w + pf·n_sums``, then ``np.where``; the sums over classes in class order),
+    without their ~20 array temporaries (issue 25)."""
+    ncls, ncell = tpm.shape
+    n = cf.shape[0]
+    val = np.empty((ncls, ncell))
+    raw = np.empty((ncls, ncell))
+    carried = np.zeros(ncls, dtype=np.bool_)
+    for k in range(ncls):
+        for j in range(n):
+            if cf[j, k] != 0.0:
+                carried[k] = True
+    hpcell = np.zeros(ncell, dtype=np.bool_)
+    rulecell = np.zeros(ncell, dtype=np.bool_)
+    wt = np.empty(4)  # by region code: none, hp, lp, mp
+    ns = np.empty(4)
+    for k in range(ncls):
+        dpf = pd[k] - pf[k]
+        wt[0] = 1.0
+        wt[1] = w_hp
+        wt[2] = w_lp
+        wt[3] = 1.0
+        ns[0] = pf[k] * 1.0
+        ns[1] = pf[k] * (2.0 if two_sums else 1.0)
+        ns[2] = ns[1]
+        ns[3] = ns[0]
+        vk = val[k]
+        rk = raw[k]
+        tk = tpm[k]
+        gk = regions[k]
+        mk = mask[k]
+        mr = mask_raw[k]
+        for c in range(ncell):
+            g = gk[c]
+            base = dpf * tk[c]
+            v = base * wt[g]
+            vr = base * 1.0
+            if paper_rev:
+                v = v + ns[g]
+                vr = vr + ns[0]
+            vk[c] = v if mk[c] else 0.0
+            rk[c] = vr if mr[c] else 0.0
+        if carried[k]:
+            for c in range(ncell):
+                g = gk[c]
+                if g == 1:
+                    hpcell[c] = True
+                    rulecell[c] = True
+                elif g == 2:
+                    rulecell[c] = True
+    vsum = np.zeros((n, ncell))
+    vraw = np.zeros((n, ncell))
+    for j in range(n):
+        same = -1  # an earlier UAV with the same sensors has the same sums
+        for j2 in range(j):
+            eq = True
+            for k in range(ncls):
+                if cf[j2, k] != cf[j, k]:
+                    eq = False
+            if eq:
+                same = j2
+                break
+        if same >= 0:
+            vsum[j] = vsum[same]
+            vraw[j] = vraw[same]
+            continue
+        a = vsum[j]
+        b = vraw[j]
+        for k in range(ncls):  # class order, from 0.0, as the sum over classes was
+            f = cf[j, k]
+            vk = val[k]
+            rk = raw[k]
+            for c in range(ncell):
+                a[c] += f * vk[c]
+                b[c] += f * rk[c]
+    vmax = np.zeros(n)
+    vnorm = np.empty(n)
+    for j in range(n):
+        if ncell > 0:
+            vmax[j] = vsum[j].max()
+        vnorm[j] = looks[j] * max(vmax[j], 1e-12)
+    return val, vsum, vraw, hpcell, rulecell, vmax, vnorm
+
+
 def smooth_value(
     vsum: np.ndarray, cell_km: float, scale_km: float, kernel: str = "sum"
 ) -> np.ndarray:
@@ -104,6 +207,34 @@ def smooth_l1_nb(v, r, use_max):
     return smooth_rows_nb(np.ascontiguousarray(along_y.T), r, use_max).T.copy()
 
 
+@njit(cache=True)
+def smooth_norm_nb(v, r, use_max):
+    """:func:`smooth_l1_nb` divided by its maximum (when positive): ``norm(smooth_value(...))``
+    of :func:`value_to_go` in one compiled call."""
+    out = smooth_l1_nb(v, r, use_max)
+    top = out.max()
+    if top > 0:
+        out /= top
+    return out
+
+
+@njit(cache=True)
+def blend_heuristic_nb(vrow, nx, ny, r, floor, share):
+    """The ants' heuristic of :func:`swarmsearch.planners.aco.revenue_heuristic` from one UAV's
+    look values ``vrow`` [ncell]: floor + (1 - share)·v/max v + share·(the ``sum`` smoothing
+    divided by its maximum), in the order of its NumPy expression."""
+    top = vrow.max()
+    v = vrow / top if top > 0 else vrow
+    if share > 0.0:
+        sm = smooth_norm_nb(vrow.reshape(nx, ny), r, False).reshape(-1)
+    else:
+        sm = np.zeros_like(v)
+    out = np.empty_like(v)
+    for c in range(v.shape[0]):
+        out[c] = floor + (1.0 - share) * v[c] + share * sm[c]
+    return out
+
+
 def smooth_value_dense(
     vsum: np.ndarray, cell_km: float, scale_km: float, kernel: str = "sum"
 ) -> np.ndarray:
@@ -120,18 +251,18 @@ def smooth_value_dense(
 def value_to_go(v: np.ndarray, cell_km: float, spec: UtilitySpec) -> np.ndarray:
     """[nx, ny] the value beyond the horizon read at a plan's end, max 1 (see UtilitySpec)."""
 
-    def norm(a: np.ndarray) -> np.ndarray:
-        top = a.max()
-        return a / top if top > 0 else a
+    def norm_smooth(scale_km: float, use_max: bool) -> np.ndarray:
+        r = math.exp(-cell_km / scale_km)
+        return smooth_norm_nb(np.ascontiguousarray(v, dtype=float), r, use_max)
 
     if spec.terminal_share == 0.0:
         return np.zeros_like(v)
     if spec.terminal_kernel == "sum":
-        return norm(smooth_value(v, cell_km, spec.terminal_scale_km, "sum"))
-    near = norm(smooth_value(v, cell_km, spec.terminal_local_km, "max"))
+        return norm_smooth(spec.terminal_scale_km, False)
+    near = norm_smooth(spec.terminal_local_km, True)
     if spec.terminal_kernel == "max":
         return near
-    return 0.5 * (norm(smooth_value(v, cell_km, spec.terminal_scale_km, "sum")) + near)
+    return 0.5 * (norm_smooth(spec.terminal_scale_km, False) + near)
 
 
 def explained_cells(

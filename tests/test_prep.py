@@ -1,0 +1,151 @@
+"""A decision's preparation in few compiled calls (issue 25): each fused helper against the plain
+NumPy expressions it replaced, bit for bit, and the shortcuts against the tests they skip."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from swarmsearch.config import UtilitySpec
+from swarmsearch.core.paths import circle_inside, later_ok
+from swarmsearch.core.utility import (
+    blend_heuristic_nb,
+    look_tables_nb,
+    look_weights,
+    region_weights,
+    smooth_norm_nb,
+    smooth_value,
+    smooth_value_dense,
+)
+from swarmsearch.planners.aco_search import AcoConfig, typed_config
+
+
+def numpy_look_values(tpm, mask, regions, pd, pf, spec, tau_hp, tau_lp, weighted):
+    """:func:`swarmsearch.core.utility.look_values` written out (it takes a model)."""
+    w = region_weights(regions, tau_hp, tau_lp, spec.rule_terms) if weighted else 1.0
+    v = (pd - pf)[:, None, None] * tpm * w
+    if spec.revenue == "paper":
+        n_sums = 1.0
+        if weighted and spec.rule_terms == "paper":
+            n_sums = 1.0 + ((regions == 1) | (regions == 2))
+        v = v + pf[:, None, None] * n_sums
+    return np.where(mask, v, 0.0)
+
+
+@pytest.mark.parametrize("revenue", ["detection", "paper"])
+@pytest.mark.parametrize("rule_terms", ["weight", "paper", "none"])
+@pytest.mark.parametrize("seed", [0, 1])
+def test_look_tables_equal_the_numpy_expressions(revenue, rule_terms, seed):
+    rng = np.random.default_rng(seed)
+    c, nx, ny = 2, 7, 5
+    tpm = rng.random((c, nx, ny))
+    mask_raw = rng.random((c, nx, ny)) > 0.2
+    mask = mask_raw & (rng.random((c, nx, ny)) > 0.2)  # a declare objective's explained cells
+    regions = rng.integers(0, 4, size=(c, nx, ny)).astype(np.int8)
+    pd = np.array([0.89, 0.7])
+    pf = np.array([0.05, 0.1])
+    carries = np.array([[True, False], [True, True], [True, False]])
+    cf = carries.astype(float)
+    spec = UtilitySpec(revenue=revenue, rule_terms=rule_terms)
+    w_hp, w_lp, two = look_weights(spec, 1.0, 0.5)
+    looks = 6.0 * np.array([1.0, 3.0, 1.0])
+    val, vsum, vraw, hp, rule, vmax, vnorm = look_tables_nb(
+        tpm.reshape(c, -1), mask.reshape(c, -1), mask_raw.reshape(c, -1),
+        regions.reshape(c, -1), pd, pf, cf, w_hp, w_lp, two, revenue == "paper", looks,
+    )
+    ref = numpy_look_values(tpm, mask, regions, pd, pf, spec, 1.0, 0.5, True).reshape(c, -1)
+    raw = numpy_look_values(
+        tpm, mask_raw, np.zeros_like(regions), pd, pf, spec, 0.0, 0.0, False
+    ).reshape(c, -1)
+    np.testing.assert_array_equal(val, ref)
+    np.testing.assert_array_equal(vsum, np.einsum("nk,kc->nc", cf, ref))
+    np.testing.assert_array_equal(vraw, np.einsum("nk,kc->nc", cf, raw))
+    layers = carries.any(axis=0)
+    reg = regions.reshape(c, -1)[layers]
+    np.testing.assert_array_equal(hp, (reg == 1).any(axis=0))
+    np.testing.assert_array_equal(rule, ((reg == 1) | (reg == 2)).any(axis=0))
+    np.testing.assert_array_equal(vmax, vsum.max(axis=1))
+    np.testing.assert_array_equal(vnorm, looks * np.maximum(vsum.max(axis=1), 1e-12))
+    # a hand-computed cell: class 0, hp, unmasked, weight 1 + tau_hp
+    k, cell = 0, int(np.flatnonzero((regions[0].reshape(-1) == 1) & mask[0].reshape(-1))[0])
+    expect = (0.89 - 0.05) * tpm[0].reshape(-1)[cell] * (2.0 if rule_terms != "none" else 1.0)
+    if revenue == "paper":
+        expect += 0.05 * (2.0 if rule_terms == "paper" else 1.0)
+    assert val[k, cell] == pytest.approx(expect, rel=1e-15)
+
+
+def test_look_tables_uncarried_layers_have_no_rule_cells():
+    tpm = np.full((2, 4), 0.5)
+    regions = np.array([[0, 0, 0, 0], [1, 2, 0, 0]], dtype=np.int8)
+    ones = np.ones((2, 4), dtype=bool)
+    cf = np.array([[1.0, 0.0]])  # the subsurface layer's regions are not carried
+    out = look_tables_nb(tpm, ones, ones, regions, np.array([0.9, 0.9]), np.array([0.1, 0.1]),
+                         cf, 2.0, 0.5, False, False, np.array([6.0]))
+    assert not out[3].any() and not out[4].any()
+    cf = np.array([[0.0, 1.0]])
+    out = look_tables_nb(tpm, ones, ones, regions, np.array([0.9, 0.9]), np.array([0.1, 0.1]),
+                         cf, 2.0, 0.5, False, False, np.array([6.0]))
+    assert out[3].tolist() == [True, False, False, False]
+    assert out[4].tolist() == [True, True, False, False]
+    assert out[1][0].tolist() == pytest.approx([0.8, 0.2, 0.4, 0.4])  # 0.8·0.5·(2, 0.5, 1, 1)
+
+
+@pytest.mark.parametrize("use_max", [False, True])
+def test_smooth_norm_is_the_normalised_dense_smoothing(use_max):
+    rng = np.random.default_rng(3)
+    v = rng.random((9, 6))
+    got = smooth_norm_nb(v, math.exp(-0.5 / 2.0), use_max)
+    dense = smooth_value_dense(v, 0.5, 2.0, "max" if use_max else "sum")
+    np.testing.assert_allclose(got, dense / dense.max(), rtol=1e-12)
+    fast = smooth_value(v, 0.5, 2.0, "max" if use_max else "sum")
+    np.testing.assert_array_equal(got, fast / fast.max())
+    np.testing.assert_array_equal(smooth_norm_nb(np.zeros((3, 3)), 0.5, use_max), 0.0)
+
+
+@pytest.mark.parametrize("share", [0.0, 0.3])
+def test_blend_heuristic_is_the_numpy_expression(share):
+    rng = np.random.default_rng(4)
+    nx, ny = 8, 5
+    vrow = rng.random(nx * ny)
+    r = math.exp(-0.5 / 4.0)
+    got = blend_heuristic_nb(vrow, nx, ny, r, 0.05, share)
+    v = vrow / vrow.max()
+    sm = smooth_value(vrow.reshape(nx, ny), 0.5, 4.0, "sum").reshape(-1)
+    sm = sm / sm.max() if share > 0 else np.zeros_like(v)
+    np.testing.assert_array_equal(got, 0.05 + (1.0 - share) * v + share * sm)
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    x=st.floats(-1.0, 21.0),
+    y=st.floats(-1.0, 21.0),
+    ang=st.floats(0.0, 2 * math.pi),
+    st_km=st.floats(0.05, 2.0),
+    turn=st.sampled_from([math.pi / 8, math.pi / 4, math.pi / 2]),
+)
+def test_later_ok_deep_shortcut_agrees_with_the_circle_tests(x, y, ang, st_km, turn):
+    """later_ok answers deep inside without the two circle tests: it must answer as they do."""
+    r = st_km / (2.0 * math.sin(turn / 2.0))
+    rc = st_km / (2.0 * math.tan(turn / 2.0))
+    cos_r = np.array([math.cos(ang - turn), math.cos(ang), math.cos(ang + turn)])
+    sin_r = np.array([math.sin(ang - turn), math.sin(ang), math.sin(ang + turn)])
+    box = (0.0, 20.0, 0.0, 20.0)
+    inside = 0.0 <= x <= 20.0 and 0.0 <= y <= 20.0
+    exact = inside and (
+        circle_inside(x, y, cos_r[2], sin_r[2], st_km, r, rc, 1.0, *box)
+        or circle_inside(x, y, cos_r[0], sin_r[0], st_km, r, rc, -1.0, *box)
+    )
+    assert later_ok(x, y, 1, 1, cos_r, sin_r, st_km, r, rc, *box) == exact
+
+
+def test_typed_config_keeps_types_apart():
+    base = dict(zip(AcoConfig._fields, [1] * len(AcoConfig._fields), strict=True))
+    a = typed_config(AcoConfig(**base))
+    b = typed_config(AcoConfig(**{**base, "alpha": 1.5}))
+    assert isinstance(a.ants, int) and isinstance(a.alpha, float) and isinstance(a.inhibit, bool)
+    assert b.alpha == 1.5 and a.alpha == 1.0
+    assert typed_config(AcoConfig(**base)) is a  # kept
