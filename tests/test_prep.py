@@ -149,3 +149,82 @@ def test_typed_config_keeps_types_apart():
     assert isinstance(a.ants, int) and isinstance(a.alpha, float) and isinstance(a.inhibit, bool)
     assert b.alpha == 1.5 and a.alpha == 1.0
     assert typed_config(AcoConfig(**base)) is a  # kept
+
+
+@pytest.mark.parametrize("use_max", [False, True])
+@pytest.mark.parametrize("shape", [(7, 5), (1, 4), (6, 1)])
+def test_smooth_without_transposes_is_the_filter_of_the_transposed_rows(use_max, shape):
+    """smooth_l1_nb runs down the columns in place of filtering the transpose's rows: the same
+    numbers, bit for bit."""
+    from swarmsearch.core.utility import smooth_l1_nb, smooth_rows_nb
+
+    v = np.random.default_rng(5).random(shape)
+    along_y = smooth_rows_nb(v, 0.7, use_max)
+    ref = smooth_rows_nb(np.ascontiguousarray(along_y.T), 0.7, use_max).T
+    np.testing.assert_array_equal(smooth_l1_nb(v, 0.7, use_max), ref)
+
+
+def _peaks_reference(g, sm, cell, radius, most):
+    """The greedy peaks written plainly: every cell tested at every step."""
+    nx, ny = g.shape
+    cx = (np.arange(nx) + 0.5) * cell
+    cy = (np.arange(ny) + 0.5) * cell
+    free = np.ones((nx, ny), dtype=bool)
+    top = sm.max()
+    peaks, mass = [], []
+    while len(peaks) < most and top > 0.0:
+        cand = np.where(free, sm, -1.0)
+        a, b = np.unravel_index(int(np.argmax(cand)), cand.shape)  # the first maximum
+        if cand[a, b] <= 0.05 * top:
+            break
+        px, py = cx[a], cy[b]
+        d2 = (cx[:, None] - px) * (cx[:, None] - px) + (cy[None, :] - py) * (cy[None, :] - py)
+        tot = 0.0
+        for aa in range(nx):  # the kernel's order of the sum
+            for bb in range(ny):
+                if d2[aa, bb] <= radius * radius and free[aa, bb]:
+                    tot += g[aa, bb]
+        free &= ~(d2 <= 4.0 * radius * radius)
+        peaks.append((px, py))
+        mass.append(tot)
+    return np.array(peaks).reshape(-1, 2), np.array(mass)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_peaks_in_bounding_boxes_equal_the_full_scans(seed):
+    from swarmsearch.planners.lookahead import peaks_nb
+
+    rng = np.random.default_rng(seed)
+    nx, ny = int(rng.integers(5, 30)), int(rng.integers(5, 30))
+    g = rng.random((nx, ny)) ** 4
+    sm = smooth_value(g, 0.5, 1.0, "sum")
+    radius = float(rng.choice([0.3, 1.0, 2.2, 3.0]))
+    got = peaks_nb(g, sm, 0.5, radius, 6)
+    ref = _peaks_reference(g, sm, 0.5, radius, 6)
+    np.testing.assert_array_equal(got[0], ref[0])
+    np.testing.assert_array_equal(got[1], ref[1])
+
+
+def test_cluster_shares_equal_their_definition():
+    from swarmsearch.planners.lookahead import cluster_shares_nb
+
+    rng = np.random.default_rng(7)
+    nx = ny = 12
+    peaks = rng.random((4, 2)) * 6.0
+    owner = np.array([0, 2, 2, -1, 3])
+    keep = np.ones((5, nx * ny))
+    wval = np.ones((5, nx * ny))
+    cluster_shares_nb(owner, peaks, nx, ny, 0.5, 1.5**2, 0.3, keep, wval)
+    cx = ((np.arange(nx) + 0.5) * 0.5)[:, None].repeat(ny, 1).reshape(-1)
+    cy = ((np.arange(ny) + 0.5) * 0.5)[None, :].repeat(nx, 0).reshape(-1)
+    inside = (cx[None] - peaks[:, :1]) ** 2 + (cy[None] - peaks[:, 1:]) ** 2 <= 1.5**2
+    for i, j in enumerate(owner):
+        if j < 0:
+            assert (keep[i] == 1).all() and (wval[i] == 1).all()
+            continue
+        theirs = np.zeros(nx * ny, dtype=bool)
+        for o, jo in enumerate(owner):
+            if o != i and jo >= 0 and jo != j:
+                theirs |= inside[jo]
+        np.testing.assert_array_equal(keep[i], inside[j].astype(float))
+        np.testing.assert_array_equal(wval[i], np.where(~inside[j] & theirs, 0.3, 1.0))

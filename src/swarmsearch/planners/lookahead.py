@@ -56,12 +56,14 @@ import numpy as np
 from numba import njit
 from pydantic import Field
 
+from ..config import UtilitySpec
 from ..core.paths import circle_inside, decode_many_nb, later_ok
 from ..core.state import Observation
 from ..core.utility import (
     FOOT_SWATH,
     build_context,
     cell_at,
+    cell_of,
     declare_table_nb,
     explained_cells,
     njit_norc,
@@ -315,8 +317,8 @@ def beam_uav_nb(ctx, i, h_len, width, val, dpow, occ_t, tail, kp, ktab, self_w, 
 
     Scores exactly as :func:`score_plan_nb` (its look value and own-tail terms are written out
     here: helpers that take arrays cost a reference count per array per call).  ``stamp``
-    [(ncell + 1)·(2·joff + 1)] int64 scratch of zeros for the end-state dedup (a level tags the
-    states it keeps with -(level + 1) and clears them again, so it is left zero).
+    [(ncell + 1)·(2·joff + 1)] int64 scratch of zeros for the end-state dedup (a level writes
+    each end state's best child + 1 and clears them again, so it is left zero).
     Returns (score, children scored).
     """
     kk = ctx.n_actions
@@ -371,6 +373,12 @@ def beam_uav_nb(ctx, i, h_len, width, val, dpow, occ_t, tail, kp, ktab, self_w, 
     c_gain = np.empty((m_max, fs))
     keep = np.empty(m_max, dtype=np.int64)
     buf = np.empty(fs, dtype=np.int64)
+    row = np.empty(nx * ny, dtype=np.int64)  # a cell's row: c // ny without the division
+    for ix in range(nx):
+        for iy in range(ny):
+            row[ix * ny + iy] = ix
+    inv = ctx.cell_inv
+    deep = 0.5 * st + rc + rr + 1e-9  # paths.later_ok's depth beyond which no circle leaves
     cur = 0
     n_b = 1
     bx[0, 0] = ctx.xy0[i, 0]
@@ -393,15 +401,17 @@ def beam_uav_nb(ctx, i, h_len, width, val, dpow, occ_t, tail, kp, ktab, self_w, 
                 if lev == 0:
                     if anyf and not feas[k]:
                         continue
-                else:  # paths.later_ok, written out
+                else:  # paths.later_ok, written out (deep inside: no circle tests)
                     if not (x0 <= x and x <= x1 and y0 <= y and y <= y1):
                         continue
-                    if not circle_inside(x, y, cos_r[nh + km], sin_r[nh + km], st, rr, rc, 1.0,
-                                         x0, x1, y0, y1):
-                        if not circle_inside(x, y, cos_r[nh - km], sin_r[nh - km], st, rr, rc,
-                                             -1.0, x0, x1, y0, y1):
-                            continue
-                ce = cell_at(x, y, cell, nx, ny)
+                    if not (x - x0 > deep and x1 - x > deep and y - y0 > deep
+                            and y1 - y > deep):
+                        if not circle_inside(x, y, cos_r[nh + km], sin_r[nh + km], st, rr, rc,
+                                             1.0, x0, x1, y0, y1):
+                            if not circle_inside(x, y, cos_r[nh - km], sin_r[nh - km], st, rr,
+                                                 rc, -1.0, x0, x1, y0, y1):
+                                continue
+                ce = cell_of(x, y, cell, inv, nx, ny)
                 if swath:
                     nf = swath_cells(x, y, cos_r[nh], sin_r[nh], cell, nx, ny, foot_r, hs, buf)
                 else:
@@ -443,18 +453,18 @@ def beam_uav_nb(ctx, i, h_len, width, val, dpow, occ_t, tail, kp, ktab, self_w, 
                 tl = 0.0
                 if ce >= 0:
                     tl = tail[ce]
-                    if self_w > 0.0:  # own_tail_nb, written out
-                        ix = ce // ny
+                    if self_w > 0.0:  # own_tail_nb, written out (rows by table: no division)
+                        ix = row[ce]
                         iy = ce - ix * ny
                         own = 0.0
                         for e in range(pnc):
                             cf = bcells[cur, b, e]
-                            jx = cf // ny
+                            jx = row[cf]
                             own += (bgain[cur, b, e] * ktab[abs(jx - ix)]
                                     * ktab[abs(cf - jx * ny - iy)])
                         for f in range(nf):
                             cf = c_cells[m, f]
-                            jx = cf // ny
+                            jx = row[cf]
                             own += (c_gain[m, f] * ktab[abs(jx - ix)]
                                     * ktab[abs(cf - jx * ny - iy)])
                         tl -= self_w * own
@@ -471,19 +481,33 @@ def beam_uav_nb(ctx, i, h_len, width, val, dpow, occ_t, tail, kp, ktab, self_w, 
         scored += m
         if m == 0:
             break
-        order = np.argsort(-c_s[:m], kind="mergesort")  # stable: ties keep the lower index
+        # the beam's next level: the first ``width`` children of a stable sort by descending
+        # score, skipping a child whose end state an earlier one already has (dedup).  The
+        # same children in the same order, without the sort: per end state the best child (the
+        # first in that order), then those best children inserted in index order into the
+        # kept list, which stays sorted (a tie goes after: the stable order) and drops its last
+        if dedup:
+            for q in range(m):
+                k = c_key[q]
+                s0 = stamp[k]  # 0: no child in this state yet, else its best child + 1
+                if s0 == 0 or c_s[q] > c_s[s0 - 1]:
+                    stamp[k] = q + 1
         n_new = 0
-        tag = -(lev + 1)
-        for r in range(m):
-            q = order[r]
-            if dedup:
-                if stamp[c_key[q]] == tag:
-                    continue
-                stamp[c_key[q]] = tag
-            keep[n_new] = q
-            n_new += 1
+        for q in range(m):
+            if dedup and stamp[c_key[q]] != q + 1:
+                continue
+            v = c_s[q]
             if n_new == width:
-                break
+                if not v > c_s[keep[width - 1]]:
+                    continue
+                j = width - 1
+            else:
+                j = n_new
+                n_new += 1
+            while j > 0 and c_s[keep[j - 1]] < v:
+                keep[j] = keep[j - 1]
+                j -= 1
+            keep[j] = q
         if dedup:  # leave the scratch clean for the next level and the next call
             for r in range(m):
                 stamp[c_key[r]] = 0
@@ -692,6 +716,8 @@ class LookaheadPlanner(Planner):
         self._stamp: np.ndarray | None = None
         self._assigned: np.ndarray | None = None
         self._consts: tuple | None = None
+        self._spec: UtilitySpec | None = None
+        self._threats: tuple[bytes, np.ndarray] | None = None
 
     def plan_horizon(self) -> int:
         return int(self.params.horizon)  # type: ignore[attr-defined]
@@ -711,10 +737,11 @@ class LookaheadPlanner(Planner):
         m = self.model
         p = self.params
         h = int(p.horizon)  # type: ignore[attr-defined]
-        # the context's kinematics only: none of the eq 17-21 maps it would also smooth
-        spec = self.planning.utility.model_copy(update={"terminal_share": 0.0,
-                                                        "objective": "paper"})
-        ctx = build_context(m, obs, spec, h, m.tau_hp, m.tau_lp)
+        # the context's kinematics only: none of the eq 17-21 maps (values=False)
+        if self._spec is None:
+            self._spec = self.planning.utility.model_copy(update={"terminal_share": 0.0,
+                                                                  "objective": "paper"})
+        ctx = build_context(m, obs, self._spec, h, m.tau_hp, m.tau_lp, values=False)
         n = m.n_uavs
         width = self.width()
         if width == 0:
@@ -732,7 +759,10 @@ class LookaheadPlanner(Planner):
         val = np.ascontiguousarray(val)
         pd, miss_pow, dpow, tail = self._constants(ctx, ncls)
         lam, tail_sum, r_tail, ktab, r_near, r_far, local_w, r_local = tail
-        thrcell = threat_cells(obs.threats, m.cell_km, ctx.nx, ctx.ny)
+        key = np.asarray(obs.threats, dtype=float).tobytes()  # they change with a declaration
+        if self._threats is None or self._threats[0] != key:
+            self._threats = (key, threat_cells(obs.threats, m.cell_km, ctx.nx, ctx.ny))
+        thrcell = self._threats[1]
         nst = ncell * (2 * ctx.joff + 1) + 2 * ctx.joff + 1
         if self._stamp is None or self._stamp.shape[0] < nst:
             self._stamp = np.zeros(nst, dtype=np.int64)
@@ -898,6 +928,15 @@ def find_clusters(g: np.ndarray, cell_km: float, scale_km: float, radius_km: flo
 
 
 @njit(cache=True)
+def box_rows(p, radius, cell, n):
+    """[lo, hi): the rows whose centres (a + 0.5)·cell can lie within ``radius`` of p, with a
+    row of margin each side, clipped to [0, n)."""
+    lo = int(math.floor((p - radius) / cell - 0.5)) - 1
+    hi = int(math.ceil((p + radius) / cell - 0.5)) + 2
+    return max(lo, 0), min(hi, n)
+
+
+@njit(cache=True)
 def peaks_nb(g, sm, cell_km, radius_km, most):
     """:func:`find_clusters` after the smoothing: greedy peaks, none under 5 % of the best, a
     peak's disk of ``radius_km`` its mass, nothing within 2 x ``radius_km`` of it a later peak."""
@@ -924,17 +963,23 @@ def peaks_nb(g, sm, cell_km, radius_km, most):
         py = (by + 0.5) * cell_km
         peaks[j, 0] = px
         peaks[j, 1] = py
+        # the disks' cells lie in their bounding boxes (one cell of margin each side; the
+        # test is the same, so the same cells are summed in the same order)
         tot = 0.0
-        for a in range(nx):
+        a0, a1 = box_rows(px, radius_km, cell_km, nx)
+        b0, b1 = box_rows(py, radius_km, cell_km, ny)
+        for a in range(a0, a1):
             dx = (a + 0.5) * cell_km - px
-            for b in range(ny):
+            for b in range(b0, b1):
                 dy = (b + 0.5) * cell_km - py
                 d2 = dx * dx + dy * dy
                 if d2 <= r2 and free[a, b]:
                     tot += g[a, b]
-        for a in range(nx):
+        a0, a1 = box_rows(px, 2.0 * radius_km, cell_km, nx)
+        b0, b1 = box_rows(py, 2.0 * radius_km, cell_km, ny)
+        for a in range(a0, a1):
             dx = (a + 0.5) * cell_km - px
-            for b in range(ny):
+            for b in range(b0, b1):
                 dy = (b + 0.5) * cell_km - py
                 if dx * dx + dy * dy <= 4.0 * r2:
                     free[a, b] = False
@@ -989,18 +1034,25 @@ def cluster_shares_nb(owner, peaks, nx, ny, cell, r2, poach, keep, wval):
             for b in range(ny):
                 dy = (b + 0.5) * cell - peaks[j, 1]
                 inside[j, a * ny + b] = dx * dx + dy * dy <= r2
+    # another UAV's cluster (owner[o] != owner[i], so o != i) covers a cell outside UAV i's
+    # own exactly when some owned cluster covers it: count them once per cell
+    owned = np.zeros(nj, dtype=np.bool_)
+    for o in range(n):
+        if owner[o] >= 0:
+            owned[owner[o]] = True
+    covered = np.zeros(ncell, dtype=np.bool_)
+    for j in range(nj):
+        if owned[j]:
+            for c in range(ncell):
+                if inside[j, c]:
+                    covered[c] = True
     for i in range(n):
         j = owner[i]
         if j < 0:
             continue
         for c in range(ncell):
             mine = inside[j, c]
-            theirs = False
-            if not mine:
-                for o in range(n):
-                    if o != i and owner[o] >= 0 and owner[o] != j and inside[owner[o], c]:
-                        theirs = True
-                        break
+            theirs = not mine and covered[c]
             keep[i, c] = 1.0 if mine else 0.0
             wval[i, c] = poach if theirs else 1.0
 
@@ -1017,22 +1069,27 @@ def threat_cells(threats, cell_km: float, nx: int, ny: int) -> np.ndarray:
     return out.reshape(-1)
 
 
-@njit(cache=True)
 def decode_paths(ctx, plans, xy0):
     """[N, H+1, 2] the planned positions (index 0 the current one), for the trace and viewer."""
+    return decode_paths_nb(plans, xy0, ctx.joff, ctx.hu, ctx.step_a, ctx.cos_t, ctx.sin_t)
+
+
+@njit(cache=True)
+def decode_paths_nb(plans, xy0, joff, hu, step_a, cos_t, sin_t):
+    """:func:`decode_paths` with the few arrays it reads (a Context costs ~6 µs a call)."""
     n, h = plans.shape
     out = np.zeros((n, h + 1, 2))
     for i in range(n):
         x = xy0[i, 0]
         y = xy0[i, 1]
-        hidx = ctx.joff
+        hidx = joff
         out[i, 0, 0] = x
         out[i, 0, 1] = y
         for t in range(h):
             a = plans[i, t]
-            hidx += ctx.hu[a]
-            x += ctx.step_a[i, a] * ctx.cos_t[i, hidx]
-            y += ctx.step_a[i, a] * ctx.sin_t[i, hidx]
+            hidx += hu[a]
+            x += step_a[i, a] * cos_t[i, hidx]
+            y += step_a[i, a] * sin_t[i, hidx]
             out[i, t + 1, 0] = x
             out[i, t + 1, 1] = y
     return out

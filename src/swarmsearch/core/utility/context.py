@@ -137,6 +137,7 @@ class ModelTables(NamedTuple):
     pd: np.ndarray  # [C] float
     pf: np.ndarray  # [C] float
     static: dict  # (spec, horizon, C, nx, ny) -> a Context's fields that do not change
+    zeros: dict  # (C, N, ncell) -> the value maps of a Context without values
     all_cells: dict  # ncell -> [ncell] True (the overlap mask of every cell)
 
 
@@ -178,6 +179,7 @@ def model_tables(model: SearchModel) -> ModelTables:
         pd=np.ascontiguousarray(model.pd, dtype=float),
         pf=np.ascontiguousarray(model.pf, dtype=float),
         static={},
+        zeros={},
         all_cells={},
     )
     model.__dict__["_context_tables"] = tables
@@ -191,12 +193,74 @@ def build_context(
     horizon: int,
     tau_hp: float = 1.0,
     tau_lp: float = 0.5,
+    values: bool = True,
 ) -> Context:
-    """Gather the arrays of one decision (NumPy; shared by the kernels and the reference)."""
+    """Gather the arrays of one decision (NumPy; shared by the kernels and the reference).
+
+    ``values`` False: the kinematics and the grid only, the value maps zeros (a planner that
+    computes its own values, lookahead, saves their ~30 µs)."""
     tb = model_tables(model)
     k = tb.k
     n = model.n_uavs
     tpm = np.asarray(obs.tpm, dtype=float)
+    c, nx, ny = tpm.shape
+    if values:
+        vflat, vsum, vraw, hpcell, rulecell, vmax, vnorm, vtab, phi = _value_fields(
+            model, tb, obs, spec, horizon, tau_hp, tau_lp, tpm
+        )
+    else:  # the kinematics only (lookahead): zeros of the right shapes, kept
+        z = tb.zeros.get((c, n, nx * ny))
+        if z is None:
+            z = tb.zeros.setdefault((c, n, nx * ny), (
+                np.zeros((c, nx * ny)), np.zeros((n, nx * ny)), np.zeros(nx * ny, dtype=bool),
+                np.zeros(n), np.ones(n), np.zeros((c, 1, 1)),
+            ))
+        vflat, vsum, hpcell, vmax, vnorm, vtab = z
+        vraw = phi = vsum
+        rulecell = hpcell
+    ovmask = rulecell if spec.overlap_cells == "rules" else tb.all_cells.get(nx * ny)
+    if ovmask is None:
+        ovmask = tb.all_cells.setdefault(nx * ny, np.ones(nx * ny, dtype=bool))
+    heading = np.asarray(obs.uav_heading, dtype=float)
+    cos_t, sin_t, joff = heading_tables(heading, model.max_turn_rad, k, horizon)
+    if tb.grid:  # exact cell offsets (√2 on a diagonal); a grid move costs no turning
+        cos_t, sin_t = kin.grid_step_tables(heading, k, joff, model.motion)
+    vals = list(_static_fields(model, tb, spec, horizon, c, nx, ny))
+    for f, v in (
+        (_XY0, np.ascontiguousarray(np.asarray(obs.uav_xy, dtype=float))),
+        (_COS, cos_t),
+        (_SIN, sin_t),
+        (_FEAS, np.ascontiguousarray(np.asarray(obs.feasible, dtype=bool))),
+        (_ALIVE, np.asarray(obs.uav_alive, dtype=bool).copy()),
+        (_VAL, vflat),
+        (_VNORM, vnorm),
+        (_PHI, phi),
+        (_VSUM, vsum),
+        (_VRAW, vraw),
+        (_VMAX, vmax),
+        (_RULE, rulecell),
+        (_HP, hpcell),
+        (_OVMASK, ovmask),
+        (_THREATS, np.ascontiguousarray(np.asarray(obs.threats, dtype=float).reshape(-1, 3))),
+        (_VTAB, np.ascontiguousarray(vtab)),
+    ):
+        vals[f] = v
+    return Context._make(vals)
+
+
+def _value_fields(
+    model: SearchModel,
+    tb: ModelTables,
+    obs: Observation,
+    spec: UtilitySpec,
+    horizon: int,
+    tau_hp: float,
+    tau_lp: float,
+    tpm: np.ndarray,
+) -> tuple:
+    """The value maps of a decision's Context: (val, vsum, vraw, hpcell, rulecell, vmax,
+    vnorm, vtab, phi)."""
+    n = model.n_uavs
     c, nx, ny = tpm.shape
     mask_raw = np.asarray(obs.search_mask, dtype=bool)
     mask = mask_raw
@@ -261,34 +325,7 @@ def build_context(
             if key not in cache:
                 cache[key] = value_to_go(vsum[i].reshape(nx, ny), model.cell_km, spec).reshape(-1)
             phi[i] = cache[key]
-    ovmask = rulecell if spec.overlap_cells == "rules" else tb.all_cells.get(nx * ny)
-    if ovmask is None:
-        ovmask = tb.all_cells.setdefault(nx * ny, np.ones(nx * ny, dtype=bool))
-    heading = np.asarray(obs.uav_heading, dtype=float)
-    cos_t, sin_t, joff = heading_tables(heading, model.max_turn_rad, k, horizon)
-    if tb.grid:  # exact cell offsets (√2 on a diagonal); a grid move costs no turning
-        cos_t, sin_t = kin.grid_step_tables(heading, k, joff, model.motion)
-    vals = list(_static_fields(model, tb, spec, horizon, c, nx, ny))
-    for f, v in (
-        (_XY0, np.ascontiguousarray(np.asarray(obs.uav_xy, dtype=float))),
-        (_COS, cos_t),
-        (_SIN, sin_t),
-        (_FEAS, np.ascontiguousarray(np.asarray(obs.feasible, dtype=bool))),
-        (_ALIVE, np.asarray(obs.uav_alive, dtype=bool).copy()),
-        (_VAL, vflat),
-        (_VNORM, vnorm),
-        (_PHI, phi),
-        (_VSUM, vsum),
-        (_VRAW, vraw),
-        (_VMAX, vmax),
-        (_RULE, rulecell),
-        (_HP, hpcell),
-        (_OVMASK, ovmask),
-        (_THREATS, np.ascontiguousarray(np.asarray(obs.threats, dtype=float).reshape(-1, 3))),
-        (_VTAB, np.ascontiguousarray(vtab)),
-    ):
-        vals[f] = v
-    return Context._make(vals)
+    return vflat, vsum, vraw, hpcell, rulecell, vmax, vnorm, vtab, phi
 
 
 _FIELD = {f: j for j, f in enumerate(Context._fields)}

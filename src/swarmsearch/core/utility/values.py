@@ -201,10 +201,38 @@ def smooth_rows_nb(v, r, use_max):
 
 
 @njit(cache=True)
+def smooth_l1_into_nb(v, r, use_max, out, tmp):
+    """:func:`smooth_l1_nb` into ``out`` [nx, ny] with the scratch ``tmp`` [nx, ny] (and no
+    other allocation): :func:`smooth_rows_nb` along y into ``tmp``, then the same recursion
+    down each column of ``tmp`` into ``out`` — the operations of filtering the transpose's
+    rows, in the same order, without the two transposed copies."""
+    nx, ny = v.shape
+    for m in range(nx):
+        acc = 0.0
+        for n in range(ny):
+            acc = max(v[m, n], r * acc) if use_max else v[m, n] + r * acc
+            out[m, n] = acc  # the forward pass, for now
+        acc = 0.0
+        for n in range(ny - 1, -1, -1):
+            acc = max(v[m, n], r * acc) if use_max else v[m, n] + r * acc
+            tmp[m, n] = max(out[m, n], acc) if use_max else out[m, n] + acc - v[m, n]
+    for n in range(ny):
+        acc = 0.0
+        for m in range(nx):
+            acc = max(tmp[m, n], r * acc) if use_max else tmp[m, n] + r * acc
+            out[m, n] = acc
+        acc = 0.0
+        for m in range(nx - 1, -1, -1):
+            acc = max(tmp[m, n], r * acc) if use_max else tmp[m, n] + r * acc
+            out[m, n] = max(out[m, n], acc) if use_max else out[m, n] + acc - tmp[m, n]
+    return out
+
+
+@njit(cache=True)
 def smooth_l1_nb(v, r, use_max):
     """:func:`smooth_value`'s two-pass filter: along y, then along x."""
-    along_y = smooth_rows_nb(v, r, use_max)
-    return smooth_rows_nb(np.ascontiguousarray(along_y.T), r, use_max).T.copy()
+    nx, ny = v.shape
+    return smooth_l1_into_nb(v, r, use_max, np.empty((nx, ny)), np.empty((nx, ny)))
 
 
 @njit(cache=True)
