@@ -228,3 +228,25 @@ def test_cluster_shares_equal_their_definition():
                 theirs |= inside[jo]
         np.testing.assert_array_equal(keep[i], inside[j].astype(float))
         np.testing.assert_array_equal(wval[i], np.where(~inside[j] & theirs, 0.3, 1.0))
+
+
+@pytest.mark.parametrize("stay", [-1, 0])
+def test_warm_motion_is_the_table_lookup(stay):
+    """The compiled warm start reads the heading tables as the NumPy expression did."""
+    from swarmsearch.planners.motion import warm_motion_nb
+
+    rng = np.random.default_rng(8)
+    n, h, k, joff = 3, 5, 3, 12
+    hu = np.array([-1, 0, 1]) if stay < 0 else np.array([0, -1, 1])
+    acts = rng.integers(0, k, size=(n, h))
+    ang = rng.random((n, 1)) + np.arange(2 * joff + 1)[None, :] * 0.3
+    cos_t, sin_t = np.cos(ang), np.sin(ang)
+    hid = joff + np.cumsum(hu[acts], axis=1)
+    ref = np.empty((n, 2 * h))
+    for i in range(n):
+        ref[i, 0::2] = cos_t[i, hid[i]]
+        ref[i, 1::2] = sin_t[i, hid[i]]
+    if stay >= 0:
+        ref[:, 0::2][acts == stay] = 0.0
+        ref[:, 1::2][acts == stay] = 0.0
+    np.testing.assert_array_equal(warm_motion_nb(acts, joff, hu, cos_t, sin_t, stay), ref)

@@ -56,6 +56,14 @@ def later_ok(x, y, nh, kmax, cos_r, sin_r, st, r, rc, x0, x1, y0, y1):
 
 
 @njit(cache=True)
+def deep_box(st, r, rc, x0, x1, y0, y1):
+    """The box inside which :func:`later_ok` is true whatever the heading (its deep-inside
+    shortcut, with the depth added to the bounds once instead of at every test)."""
+    deep = 0.5 * st + rc + r + 1e-9
+    return x0 + deep, x1 - deep, y0 + deep, y1 - deep
+
+
+@njit(cache=True)
 def inside_box(x, y, x0, x1, y0, y1):
     """True where (x, y) lies in the closed airspace box."""
     return x0 <= x and x <= x1 and y0 <= y and y <= y1
@@ -101,6 +109,7 @@ def decode_many_nb(ctx, i, acts_in, acts_out, pos, hid):
     rc = ctx.loop_rc[i]
     km = ctx.kmax
     x0, x1, y0, y1 = ctx.x0, ctx.x1, ctx.y0, ctx.y1
+    dx0, dx1, dy0, dy1 = deep_box(st, rr, rc, x0, x1, y0, y1)
     for q in range(n_p):
         x = ctx.xy0[i, 0]
         y = ctx.xy0[i, 1]
@@ -122,7 +131,9 @@ def decode_many_nb(ctx, i, acts_in, acts_out, pos, hid):
                         if h == 0:
                             ok = feas[b]
                         elif level == 0:
-                            ok = later_ok(cx, cy, nh, km, cos_r, sin_r, st, rr, rc, x0, x1, y0, y1)
+                            ok = (dx0 < cx and cx < dx1 and dy0 < cy and cy < dy1) or later_ok(
+                                cx, cy, nh, km, cos_r, sin_r, st, rr, rc, x0, x1, y0, y1
+                            )
                         else:
                             ok = inside_box(cx, cy, x0, x1, y0, y1)
                         if ok:

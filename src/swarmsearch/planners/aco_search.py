@@ -35,7 +35,14 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from ..core.paths import deepest_action, inside_box, inside_np, later_ok, later_ok_np
+from ..core.paths import (
+    deep_box,
+    deepest_action,
+    inside_box,
+    inside_np,
+    later_ok,
+    later_ok_np,
+)
 from ..core.utility import (
     Context,
     cell_at,
@@ -196,6 +203,7 @@ def construct_ants_nb(ctx, cfg, maps, tau, i, u, acts, pos, hid, cells, vis, kbu
     rr = ctx.loop_r[i]
     rc = ctx.loop_rc[i]
     km = ctx.kmax
+    dx0, dx1, dy0, dy1 = deep_box(st, rr, rc, x0, x1, y0, y1)
     n_o = 0
     for j in range(n_col):
         if j != i and alive[j]:
@@ -229,7 +237,9 @@ def construct_ants_nb(ctx, cfg, maps, tau, i, u, acts, pos, hid, cells, vis, kbu
                     if h == 0:
                         ok = feas[k]
                     elif level == 0:
-                        ok = later_ok(cx, cy, nh, km, cos_r, sin_r, st, rr, rc, x0, x1, y0, y1)
+                        ok = (dx0 < cx and cx < dx1 and dy0 < cy and cy < dy1) or later_ok(
+                            cx, cy, nh, km, cos_r, sin_r, st, rr, rc, x0, x1, y0, y1
+                        )
                     else:
                         ok = inside_box(cx, cy, x0, x1, y0, y1)
                     c = -2  # not computed

@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 
 from ..core.paths import to_action_nb, to_action_np
 from ..core.utility import Context, njit_norc
@@ -38,17 +39,26 @@ to stay; :func:`warm_motion` writes a stay as (0, 0)."""
 def warm_motion(ctx: Context, acts: np.ndarray) -> np.ndarray:
     """[N, 2H] plans as motion vectors: the unit vector of the heading after each step ((0, 0)
     for a grid's stay)."""
-    acts = np.asarray(acts, dtype=np.int64)
-    hid = ctx.joff + np.cumsum(ctx.hu[acts], axis=1)
-    n, h = hid.shape
+    acts = np.ascontiguousarray(acts, dtype=np.int64)
+    return warm_motion_nb(acts, ctx.joff, ctx.hu, ctx.cos_t, ctx.sin_t, ctx.stay_action)
+
+
+@njit(cache=True)
+def warm_motion_nb(acts, joff, hu, cos_t, sin_t, stay):
+    """:func:`warm_motion` compiled (table lookups only: the same numbers)."""
+    n, h = acts.shape
     out = np.empty((n, 2 * h))
     for i in range(n):
-        out[i, 0::2] = ctx.cos_t[i, hid[i]]
-        out[i, 1::2] = ctx.sin_t[i, hid[i]]
-    if ctx.stay_action >= 0:
-        hover = acts == ctx.stay_action
-        out[:, 0::2][hover] = 0.0
-        out[:, 1::2][hover] = 0.0
+        hid = joff
+        for t in range(h):
+            a = acts[i, t]
+            hid += hu[a]
+            if stay >= 0 and a == stay:
+                out[i, 2 * t] = 0.0
+                out[i, 2 * t + 1] = 0.0
+            else:
+                out[i, 2 * t] = cos_t[i, hid]
+                out[i, 2 * t + 1] = sin_t[i, hid]
     return out
 
 

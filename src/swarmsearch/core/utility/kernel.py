@@ -67,6 +67,20 @@ def clamped_at(x, y, cell, nx, ny):
 
 
 @njit(cache=True)
+def clamped_of(x, y, cell, inv, nx, ny):
+    """:func:`clamped_at` multiplying by an exact ``inv`` = 1 / cell, as :func:`cell_of`."""
+    if inv > 0.0:
+        m = math.floor(x * inv)
+        n = math.floor(y * inv)
+    else:
+        m = math.floor(x / cell)
+        n = math.floor(y / cell)
+    m = min(max(m, 0), nx - 1)
+    n = min(max(n, 0), ny - 1)
+    return m * ny + n
+
+
+@njit(cache=True)
 def swath_cells(x, y, ux, uy, cell, nx, ny, r, half_swath, buf):
     """Cells of the swath footprint (eq 16) at (x, y), heading (ux, uy), into ``buf``.
 
@@ -200,7 +214,7 @@ def utility_many_nb(ctx, i, pos, hid, acts, occ, opos, oon, vis, buf, out_j, out
                 vis[c] = nlook + 1
         for e in range(n_seen):  # leave the scratch clean for the next plan
             vis[seen[e]] = 0
-        tail = phi[clamped_at(pos[q, h_len - 1, 0], pos[q, h_len - 1, 1], cell, nx, ny)]
+        tail = phi[clamped_of(pos[q, h_len - 1, 0], pos[q, h_len - 1, 1], cell, inv, nx, ny)]
         if declare:
             jp = rev + tail
         else:
@@ -247,12 +261,16 @@ def utility_many_nb(ctx, i, pos, hid, acts, occ, opos, oon, vis, buf, out_j, out
                 for m in range(nth):
                     dx = pos[q, h, 0] - th[m, 0]
                     dy = pos[q, h, 1] - th[m, 1]
-                    dist = math.sqrt(dx * dx + dy * dy)
+                    d2 = dx * dx + dy * dy
                     ls = th[m, 2]
-                    if hinge:
-                        if ls > 0.0 and dist < ls:
-                            s += 1.0 - dist / ls
-                    elif ls > 0.0:
+                    if hinge:  # far outside the disk: no square root (it adds nothing)
+                        if ls > 0.0 and d2 < ls * ls * 1.000001:
+                            dist = math.sqrt(d2)
+                            if dist < ls:
+                                s += 1.0 - dist / ls
+                        continue
+                    dist = math.sqrt(d2)
+                    if ls > 0.0:
                         s = max(s, ls / (dist + ls))
                 wsum += min(s, 1.0)
         wc = ctx.w_threat * wsum / h_len
