@@ -23,6 +23,7 @@ from swarmsearch.planners.aco_search import (
     construct_ants_np,
     next_rho,
     next_rho_nb,
+    prefix_scratch,
     update_pheromone_nb,
     update_pheromone_np,
 )
@@ -153,6 +154,7 @@ def test_eq23_transition_one_ant_one_step():
             np.zeros(ncell, np.int64),
             np.empty((3, 3)),
             np.empty(3, np.int64),
+            prefix_scratch(3, 2),
             np.empty((3, ncell)),
             np.zeros(ncell, np.int64),
             1,

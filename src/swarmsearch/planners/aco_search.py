@@ -169,12 +169,42 @@ next_rho_nb = njit(cache=True)(next_rho)
 
 
 # --------------------------------------------------------------------------- compiled kernel
+class PrefixScratch(NamedTuple):
+    """The moves after each short prefix of an ant's plan (:func:`construct_ants_nb`)."""
+
+    f: np.ndarray  # [3, nodes, K] weight, x, y of each move
+    c: np.ndarray  # [nodes, K] its cell (-2: not computed)
+    w: np.ndarray  # [nodes] the weights' sum
+    ok: np.ndarray  # [nodes] the call (token) that filled the node
+    off: np.ndarray  # [D] first node of each depth: (K^h - 1) / (K - 1)
+
+
+@njit(cache=True)
+def prefix_scratch(kk, h_len):
+    """Zeroed :class:`PrefixScratch` for the prefixes of up to 3 steps (at most 12 ants share
+    longer ones rarely enough)."""
+    depth = min(3, h_len)
+    off = np.zeros(max(1, depth), dtype=np.int64)
+    nodes = 0
+    width = 1
+    for h in range(depth):
+        off[h] = nodes
+        nodes += width
+        width *= kk
+    nodes = max(1, nodes)
+    return PrefixScratch(np.zeros((3, nodes, kk)), np.zeros((nodes, kk), dtype=np.int64),
+                         np.zeros(nodes), np.zeros(nodes, dtype=np.int64), off[:depth])
+
+
 @njit_norc  # allocates nothing: no reference counts
-def construct_ants_nb(ctx, cfg, maps, tau, i, u, acts, pos, hid, cells, vis, kbuf, kc, wcache,
-                      stamp, token):
+def construct_ants_nb(ctx, cfg, maps, tau, i, u, acts, pos, hid, cells, vis, kbuf, kc, pre,
+                      wcache, stamp, token):
     """The M ants of colony i build their plans with the uniforms u [M, H] (roulette, eq 23);
     ``cells`` [M, H] receives their cells (-1 in the turning margin).  ``kbuf`` [3, K] and
-    ``kc`` [K] are scratch: each move's weight, position and cell at the current step.
+    ``kc`` [K] are scratch: each move's weight, position and cell at the current step.  Ants
+    whose first moves are the same stand at the same pose with the same visits, so they see
+    the same next moves: for the first steps these are kept per prefix in ``pre``
+    (:func:`prefix_scratch`) and computed once.
 
     A cell's weight depends on the pheromone (fixed while the ants run) and on how often the
     ant has been there, so its parts are computed once per call at the first ant that looks at
@@ -215,6 +245,14 @@ def construct_ants_nb(ctx, cfg, maps, tau, i, u, acts, pos, hid, cells, vis, kbu
     wts = kbuf[0]
     kx = kbuf[1]
     ky = kbuf[2]
+    # the moves seen after each prefix of the first n_pre steps (node pre_off[h] + the prefix
+    # in base K), valid where pre_ok == token
+    pre_f = pre.f
+    pre_c = pre.c
+    pre_w = pre.w
+    pre_ok = pre.ok
+    pre_off = pre.off
+    n_pre = min(pre_off.shape[0], h_len)
     base = wcache[0]
     inh = wcache[1]
     w0 = wcache[2]
@@ -222,62 +260,83 @@ def construct_ants_nb(ctx, cfg, maps, tau, i, u, acts, pos, hid, cells, vis, kbu
         x = ctx.xy0[i, 0]
         y = ctx.xy0[i, 1]
         hidx = ctx.joff
+        code = 0  # the ant's moves so far, in base K (while they are a kept prefix)
         for h in range(h_len):
             wsum = 0.0
-            for level in range(2):  # the allowed moves; at later steps, failing that, inside ones
-                if level == 1 and (h == 0 or wsum > 0.0):
-                    break
+            node = -1
+            if h < n_pre:  # ants with the same first moves see the same next moves
+                node = pre_off[h] + code
+            if node >= 0 and pre_ok[node] == token:
                 for k in range(kk):
-                    nh = hidx + hu[k]
-                    cx = x + sa[k] * cos_r[nh]
-                    cy = y + sa[k] * sin_r[nh]
-                    kx[k] = cx
-                    ky[k] = cy
-                    wk = 0.0
-                    if h == 0:
-                        ok = feas[k]
-                    elif level == 0:
-                        ok = (dx0 < cx and cx < dx1 and dy0 < cy and cy < dy1) or later_ok(
-                            cx, cy, nh, km, cos_r, sin_r, st, rr, rc, x0, x1, y0, y1
-                        )
-                    else:
-                        ok = inside_box(cx, cy, x0, x1, y0, y1)
-                    c = -2  # not computed
-                    if ok:
-                        c = cell_of(cx, cy, cell, inv, nx, ny)
-                        if c < 0:
-                            wk = margin_w
+                    wts[k] = pre_f[0, node, k]
+                    kx[k] = pre_f[1, node, k]
+                    ky[k] = pre_f[2, node, k]
+                    kc[k] = pre_c[node, k]
+                wsum = pre_w[node]
+            else:
+                # the allowed moves; at later steps, failing that, the inside ones
+                for level in range(2):
+                    if level == 1 and (h == 0 or wsum > 0.0):
+                        break
+                    for k in range(kk):
+                        nh = hidx + hu[k]
+                        cx = x + sa[k] * cos_r[nh]
+                        cy = y + sa[k] * sin_r[nh]
+                        kx[k] = cx
+                        ky[k] = cy
+                        wk = 0.0
+                        if h == 0:
+                            ok = feas[k]
+                        elif level == 0:
+                            ok = (dx0 < cx and cx < dx1 and dy0 < cy and cy < dy1) or later_ok(
+                                cx, cy, nh, km, cos_r, sin_r, st, rr, rc, x0, x1, y0, y1
+                            )
                         else:
-                            if stamp[c] != token:  # this cell's parts, once per call
-                                stamp[c] = token
-                                t = tau[i, c]
-                                b0 = pw(t, alpha) * eta_b[c]
-                                base[c] = b0
-                                wv = b0 * disc[0]
-                                if inhibit:
-                                    sj = 0.0
-                                    for j in range(n_col):
-                                        if j != i and alive[j]:
-                                            sj += tau[j, c]
-                                    phi = min(max(sj / (n_o * t), cfg.phi_min), cfg.phi_max)
-                                    f = pw(phi, -gamma)
-                                    inh[c] = f
-                                    wv = wv * f
-                                if use_lam:
-                                    wv = wv * lam_s[c]
-                                w0[c] = wv
-                            nv = vis[c]
-                            if nv == 0:
-                                wk = w0[c]
+                            ok = inside_box(cx, cy, x0, x1, y0, y1)
+                        c = -2  # not computed
+                        if ok:
+                            c = cell_of(cx, cy, cell, inv, nx, ny)
+                            if c < 0:
+                                wk = margin_w
                             else:
-                                wk = base[c] * disc[nv]
-                                if inhibit:
-                                    wk = wk * inh[c]
-                                if use_lam:
-                                    wk = wk * lam_s[c]
-                    wts[k] = wk
-                    kc[k] = c
-                    wsum += wk
+                                if stamp[c] != token:  # this cell's parts, once per call
+                                    stamp[c] = token
+                                    t = tau[i, c]
+                                    b0 = pw(t, alpha) * eta_b[c]
+                                    base[c] = b0
+                                    wv = b0 * disc[0]
+                                    if inhibit:
+                                        sj = 0.0
+                                        for j in range(n_col):
+                                            if j != i and alive[j]:
+                                                sj += tau[j, c]
+                                        phi = min(max(sj / (n_o * t), cfg.phi_min), cfg.phi_max)
+                                        f = pw(phi, -gamma)
+                                        inh[c] = f
+                                        wv = wv * f
+                                    if use_lam:
+                                        wv = wv * lam_s[c]
+                                    w0[c] = wv
+                                nv = vis[c]
+                                if nv == 0:
+                                    wk = w0[c]
+                                else:
+                                    wk = base[c] * disc[nv]
+                                    if inhibit:
+                                        wk = wk * inh[c]
+                                    if use_lam:
+                                        wk = wk * lam_s[c]
+                        wts[k] = wk
+                        kc[k] = c
+                        wsum += wk
+                if node >= 0:  # kept for the other ants with this prefix (the same numbers)
+                    for k in range(kk):
+                        pre_f[0, node, k] = wts[k]
+                        pre_f[1, node, k] = kx[k]
+                        pre_f[2, node, k] = ky[k]
+                        pre_c[node, k] = kc[k]
+                    pre_w[node] = wsum
+                    pre_ok[node] = token
             chosen = -1
             if wsum > 0.0:
                 target = u[a, h] * wsum
@@ -299,6 +358,8 @@ def construct_ants_nb(ctx, cfg, maps, tau, i, u, acts, pos, hid, cells, vis, kbu
             x = kx[chosen]
             y = ky[chosen]
             acts[a, h] = chosen
+            if h + 1 < n_pre:
+                code = code * kk + chosen
             pos[a, h, 0] = x
             pos[a, h, 1] = y
             hid[a, h] = hidx
@@ -391,6 +452,7 @@ def aco_search_nb(ctx, cfg, maps, tau, warm, unif):
     buf = np.empty(max(1, ctx.foot_size), dtype=np.int64)
     kbuf = np.empty((3, ctx.n_actions))
     kc = np.empty(ctx.n_actions, dtype=np.int64)
+    pre = prefix_scratch(ctx.n_actions, h_len)
     wcache = np.empty((3, ctx.nx * ctx.ny))
     stamp = np.zeros(ctx.nx * ctx.ny, dtype=np.int64)
     one_j = np.empty(1)
@@ -424,7 +486,7 @@ def aco_search_nb(ctx, cfg, maps, tau, warm, unif):
                 occ_add_nb(ctx, occ, pos, hid, i, -1, buf)
             evals += 1
             construct_ants_nb(ctx, cfg, maps, tau, i, unif[t, i], a_acts, a_pos, a_hid, a_cells,
-                              vis, kbuf, kc, wcache, stamp, t * n + i + 1)
+                              vis, kbuf, kc, pre, wcache, stamp, t * n + i + 1)
             utility_many_nb(ctx, i, a_pos, a_hid, a_acts, occ, pos, oon[i], vis, buf, a_j, a_t)
             evals += m
             best = -1

@@ -105,6 +105,108 @@ def swath_cells(x, y, ux, uy, cell, nx, ny, r, half_swath, buf):
     return nf
 
 
+# The per-step terms of eq 19-20 and the utility of eq 21, shared by utility_many_nb and the
+# ants' construction, which scores each plan as it grows (issue 25).  They take arrays but
+# allocate nothing, so they are compiled without reference counts (njit_norc).
+@njit_norc
+def others_bits_nb(opos, oon, cell, inv, nx, ny, vis, ocl):
+    """For the time-aware overlap: for each cell the steps at which another UAV's plan is
+    there, as bits (``vis[ncell + c]``), and each of their cells in ``ocl`` [N·H] (-1: off the
+    area or not counted) for :func:`clear_bits_nb`."""
+    ncell = nx * ny
+    o_len = opos.shape[1]
+    for j in range(opos.shape[0]):
+        for h2 in range(o_len):
+            oc = -1
+            if oon[j]:
+                oc = cell_of(opos[j, h2, 0], opos[j, h2, 1], cell, inv, nx, ny)
+            ocl[j * o_len + h2] = oc
+            if oc >= 0:
+                vis[ncell + oc] |= np.int64(1) << h2
+
+
+@njit_norc
+def clear_bits_nb(vis, ncell, ocl, n):
+    """Undo :func:`others_bits_nb` (``n`` = N·H entries of ``ocl``)."""
+    for e in range(n):
+        if ocl[e] >= 0:
+            vis[ncell + ocl[e]] = 0
+
+
+@njit_norc
+def step_overlap(c, h, w, timed, ovmask, occ, vis, ncell, o_len):
+    """1 when a plan's cell c at step h counts as overlap (eq 19): another UAV's plan has it
+    (``w`` < 0) or has it within ``w`` steps (``timed``, the bits of :func:`others_bits_nb`)."""
+    if c < 0 or not ovmask[c]:
+        return 0
+    if timed:
+        lo = max(0, h - w)
+        hi = min(o_len, h + w + 1)
+        if hi > lo and (vis[ncell + c] >> lo) & ((np.int64(1) << (hi - lo)) - 1) != 0:
+            return 1
+        return 0
+    return 1 if occ[c] > 0 else 0
+
+
+@njit_norc
+def step_sep(x, y, h, opos, oon, sep2, comm2):
+    """How many counted UAVs are closer than the separation or beyond the comm range of
+    (x, y) at step h of their plans (eq 15, 19)."""
+    n = 0
+    for j in range(opos.shape[0]):
+        if oon[j]:
+            dx = x - opos[j, h, 0]
+            dy = y - opos[j, h, 1]
+            d2 = dx * dx + dy * dy
+            if d2 < sep2 or d2 > comm2:
+                n += 1
+    return n
+
+
+@njit_norc
+def step_threat(x, y, th, hinge):
+    """A step's threat term of eq 20, at most 1: the hinge 1 - L/L_safe summed over the disks
+    it is inside, or (``paper``) L_safe / (L + L_safe) of the nearest."""
+    s = 0.0
+    for m in range(th.shape[0]):
+        dx = x - th[m, 0]
+        dy = y - th[m, 1]
+        d2 = dx * dx + dy * dy
+        ls = th[m, 2]
+        if hinge:  # far outside the disk: no square root (it adds nothing)
+            if ls > 0.0 and d2 < ls * ls * 1.000001:
+                dist = math.sqrt(d2)
+                if dist < ls:
+                    s += 1.0 - dist / ls
+            continue
+        dist = math.sqrt(d2)
+        if ls > 0.0:
+            s = max(s, ls / (dist + ls))
+    return min(s, 1.0)
+
+
+@njit_norc
+def plan_utility(ctx, i, rev, tail, turn, nov, nsep, wsum, h_len, n_oth):
+    """(J, J_p, E_c, C_c, W_c) of one plan from its sums: eq 17's revenue ``rev`` and the value
+    to go ``tail``, eq 18's turning, eq 19's overlap and separation counts, eq 20's threats."""
+    declare = ctx.objective == OBJ_DECLARE
+    if declare:
+        jp = rev + tail
+    else:
+        jp = (1.0 - ctx.zeta) * rev / ctx.vnorm[i] + ctx.zeta * tail
+    ec = 1.0 - ctx.turn_share
+    if ctx.max_turn > 0.0:
+        ec += ctx.turn_share * turn / (h_len * ctx.max_turn)
+    cc = ctx.c_coll * nov / h_len + ctx.c_sep * nsep / (h_len * max(1, n_oth))
+    wc = ctx.w_threat * wsum / h_len
+    if declare:
+        cost = ctx.omega2 * ec + ctx.omega3 * cc + ctx.omega4 * wc
+        j = ctx.omega1 * jp - ctx.cost_scale * cost
+    else:
+        j = ctx.omega1 * jp - ctx.omega2 * ec - ctx.omega3 * cc - ctx.omega4 * wc
+    return j, jp, ec, cc, wc
+
+
 @njit(cache=True)
 def utility_scratch(ctx, h_len=-1):
     """The zeroed scratch :func:`utility_many_nb` needs (its ``vis``) for plans of ``h_len``
@@ -141,8 +243,6 @@ def utility_many_nb(ctx, i, pos, hid, acts, occ, opos, oon, vis, buf, out_j, out
     r = ctx.foot_r
     hs = ctx.half_swath[i]
     phi = ctx.phi[i]
-    vnorm = ctx.vnorm[i]
-    zeta = ctx.zeta
     turn_abs = ctx.turn_abs
     ovmask = ctx.ovmask
     th = ctx.threats
@@ -151,6 +251,8 @@ def utility_many_nb(ctx, i, pos, hid, acts, occ, opos, oon, vis, buf, out_j, out
     declare = ctx.objective == OBJ_DECLARE
     vtab = ctx.vtab
     nl = ctx.n_looks
+    sep2 = ctx.sep2
+    comm2 = ctx.comm2
     ncell = nx * ny
     n_oth = 0
     for j in range(oon.shape[0]):
@@ -173,14 +275,7 @@ def utility_many_nb(ctx, i, pos, hid, acts, occ, opos, oon, vis, buf, out_j, out
     pcell = tmp[h_len * fs : h_len * fs + h_len]  # its cell at each step
     ocl = tmp[h_len * fs + h_len :]  # the others' cells at each step (-1: off the area)
     if timed:
-        for j in range(n_o):
-            for h2 in range(o_len):
-                oc = -1
-                if oon[j]:
-                    oc = cell_of(opos[j, h2, 0], opos[j, h2, 1], cell, inv, nx, ny)
-                ocl[j * o_len + h2] = oc
-                if oc >= 0:
-                    vis[ncell + oc] |= np.int64(1) << h2
+        others_bits_nb(opos, oon, cell, inv, nx, ny, vis, ocl)
     for q in range(n_p):
         # J_p: eq 17's revenue of every sensed cell, discounted by earlier looks within the plan;
         # declare: the change in expected declarations (and first detections) this plan's looks
@@ -215,78 +310,31 @@ def utility_many_nb(ctx, i, pos, hid, acts, occ, opos, oon, vis, buf, out_j, out
         for e in range(n_seen):  # leave the scratch clean for the next plan
             vis[seen[e]] = 0
         tail = phi[clamped_of(pos[q, h_len - 1, 0], pos[q, h_len - 1, 1], cell, inv, nx, ny)]
-        if declare:
-            jp = rev + tail
-        else:
-            jp = (1.0 - zeta) * rev / vnorm + zeta * tail
         # E_c, eq 18: flight time (constant at constant speed) and turning
         turn = 0.0
         for h in range(h_len):
             turn += turn_abs[acts[q, h]]
-        ec = 1.0 - ctx.turn_share
-        if ctx.max_turn > 0.0:
-            ec += ctx.turn_share * turn / (h_len * ctx.max_turn)
-        # C_c, eq 19: cells the others also plan to visit; separation / comm range (eq 15)
+        # C_c, eq 19: cells the others also plan to visit (declare: coordination is in J_p);
+        # separation / comm range (eq 15).  W_c, eq 20: threat disks of radius kappa·R_T
         nov = 0
-        if not declare and w < 0:  # declare: coordination is in J_p
-            for h in range(h_len):
-                c = pcell[h]
-                if c >= 0 and ovmask[c] and occ[c] > 0:
-                    nov += 1
-        elif timed:
-            for h in range(h_len):
-                c = pcell[h]
-                if c < 0 or not ovmask[c]:
-                    continue
-                lo = max(0, h - w)
-                hi = min(o_len, h + w + 1)
-                if hi > lo and (vis[ncell + c] >> lo) & ((np.int64(1) << (hi - lo)) - 1) != 0:
-                    nov += 1
         nsep = 0
-        for j in range(opos.shape[0]):
-            if not oon[j]:
-                continue
-            for h in range(h_len):
-                dx = pos[q, h, 0] - opos[j, h, 0]
-                dy = pos[q, h, 1] - opos[j, h, 1]
-                d2 = dx * dx + dy * dy
-                if d2 < ctx.sep2 or d2 > ctx.comm2:
-                    nsep += 1
-        cc = ctx.c_coll * nov / h_len + ctx.c_sep * nsep / (h_len * max(1, n_oth))
-        # W_c, eq 20: threat disks of radius L_safe = kappa·R_T
         wsum = 0.0
-        if nth > 0:
-            for h in range(h_len):
-                s = 0.0
-                for m in range(nth):
-                    dx = pos[q, h, 0] - th[m, 0]
-                    dy = pos[q, h, 1] - th[m, 1]
-                    d2 = dx * dx + dy * dy
-                    ls = th[m, 2]
-                    if hinge:  # far outside the disk: no square root (it adds nothing)
-                        if ls > 0.0 and d2 < ls * ls * 1.000001:
-                            dist = math.sqrt(d2)
-                            if dist < ls:
-                                s += 1.0 - dist / ls
-                        continue
-                    dist = math.sqrt(d2)
-                    if ls > 0.0:
-                        s = max(s, ls / (dist + ls))
-                wsum += min(s, 1.0)
-        wc = ctx.w_threat * wsum / h_len
+        for h in range(h_len):
+            x = pos[q, h, 0]
+            y = pos[q, h, 1]
+            if not declare:
+                nov += step_overlap(pcell[h], h, w, timed, ovmask, occ, vis, ncell, o_len)
+            nsep += step_sep(x, y, h, opos, oon, sep2, comm2)
+            if nth > 0:
+                wsum += step_threat(x, y, th, hinge)
+        jj, jp, ec, cc, wc = plan_utility(ctx, i, rev, tail, turn, nov, nsep, wsum, h_len, n_oth)
         out_t[q, 0] = jp
         out_t[q, 1] = ec
         out_t[q, 2] = cc
         out_t[q, 3] = wc
-        if declare:
-            cost = ctx.omega2 * ec + ctx.omega3 * cc + ctx.omega4 * wc
-            out_j[q] = ctx.omega1 * jp - ctx.cost_scale * cost
-        else:
-            out_j[q] = ctx.omega1 * jp - ctx.omega2 * ec - ctx.omega3 * cc - ctx.omega4 * wc
+        out_j[q] = jj
     if timed:  # leave the scratch clean
-        for e in range(n_o * o_len):
-            if ocl[e] >= 0:
-                vis[ncell + ocl[e]] = 0
+        clear_bits_nb(vis, ncell, ocl, n_o * o_len)
 
 
 @njit(cache=True)
