@@ -158,6 +158,12 @@ def test_eq23_transition_one_ant_one_step():
             np.empty((3, ncell)),
             np.zeros(ncell, np.int64),
             1,
+            False,
+            np.zeros(ncell, np.int64),
+            np.zeros((1, 2, 2)),
+            np.zeros(1, np.bool_),
+            np.empty(1),
+            np.empty((1, 4)),
         )
         assert a_np[0, 0] == expect == a_nb[0, 0]
 

@@ -44,11 +44,21 @@ from ..core.paths import (
     later_ok_np,
 )
 from ..core.utility import (
+    FOOT_SWATH,
+    OBJ_DECLARE,
+    THREAT_HINGE,
     Context,
     cell_at,
     cell_of,
     cells_np,
+    clamped_of,
+    clear_bits_nb,
     njit_norc,
+    others_bits_nb,
+    plan_utility,
+    step_overlap,
+    step_sep,
+    step_threat,
     utility_batch_np,
     utility_many_nb,
     utility_scratch,
@@ -198,7 +208,7 @@ def prefix_scratch(kk, h_len):
 
 @njit_norc  # allocates nothing: no reference counts
 def construct_ants_nb(ctx, cfg, maps, tau, i, u, acts, pos, hid, cells, vis, kbuf, kc, pre,
-                      wcache, stamp, token):
+                      wcache, stamp, token, score, occ, opos, oon, out_j, out_t):
     """The M ants of colony i build their plans with the uniforms u [M, H] (roulette, eq 23);
     ``cells`` [M, H] receives their cells (-1 in the turning margin).  ``kbuf`` [3, K] and
     ``kc`` [K] are scratch: each move's weight, position and cell at the current step.  Ants
@@ -212,6 +222,13 @@ def construct_ants_nb(ctx, cfg, maps, tau, i, u, acts, pos, hid, cells, vis, kbu
     an unvisited cell, valid where ``stamp`` [ncell] == ``token`` (a number the caller never
     repeats within a decision).  The weight is the same product in the same order as before,
     ((tau^alpha·eta^beta·disc(n))·phi^-gamma)·lambda^sigma, so the ants make the same choices.
+
+    ``score``: each plan is also scored as it grows (eq 17-21, the cell footprint and the paper
+    objective only) into ``out_j`` [M] and ``out_t`` [M, 4], against the others' plans ``opos``
+    as :func:`~swarmsearch.core.utility.utility_many_nb` scores them (``occ``, ``oon``, and for
+    the time-aware overlap the caller's :func:`~swarmsearch.core.utility.others_bits_nb` in
+    ``vis``): the same sums in the same order, through the same helpers, without flying each
+    plan out again.
     """
     n_ants, h_len = u.shape
     kk = ctx.n_actions
@@ -256,11 +273,37 @@ def construct_ants_nb(ctx, cfg, maps, tau, i, u, acts, pos, hid, cells, vis, kbu
     base = wcache[0]
     inh = wcache[1]
     w0 = wcache[2]
+    # the scoring's constants (read only with ``score``)
+    val = ctx.val
+    dpow = ctx.disc_pow
+    carr = ctx.carries[i]
+    ncls = val.shape[0]
+    phi_i = ctx.phi[i]
+    turn_abs = ctx.turn_abs
+    ovmask = ctx.ovmask
+    th = ctx.threats
+    nth = th.shape[0]
+    hinge = ctx.threat_form == THREAT_HINGE
+    w_ov = ctx.ov_window
+    timed = w_ov >= 0
+    ncell = nx * ny
+    o_len = opos.shape[1]
+    sep2 = ctx.sep2
+    comm2 = ctx.comm2
+    n_oth = 0
+    for j in range(oon.shape[0]):
+        if oon[j]:
+            n_oth += 1
     for a in range(n_ants):
         x = ctx.xy0[i, 0]
         y = ctx.xy0[i, 1]
         hidx = ctx.joff
         code = 0  # the ant's moves so far, in base K (while they are a kept prefix)
+        rev = 0.0
+        turn = 0.0
+        nov = 0
+        nsep = 0
+        wthr = 0.0  # eq 20's sum (wsum is the roulette's)
         for h in range(h_len):
             wsum = 0.0
             node = -1
@@ -367,12 +410,32 @@ def construct_ants_nb(ctx, cfg, maps, tau, i, u, acts, pos, hid, cells, vis, kbu
             if c == -2:
                 c = cell_of(x, y, cell, inv, nx, ny)
             cells[a, h] = c
+            if score:  # this step's share of the plan's utility (utility_many_nb's order)
+                if c >= 0:
+                    nlook = vis[c]
+                    for k in range(ncls):
+                        if carr[k]:
+                            rev += val[k, c] * dpow[k, nlook]
+                turn += turn_abs[chosen]
+                nov += step_overlap(c, h, w_ov, timed, ovmask, occ, vis, ncell, o_len)
+                nsep += step_sep(x, y, h, opos, oon, sep2, comm2)
+                if nth > 0:
+                    wthr += step_threat(x, y, th, hinge)
             if c >= 0:
                 vis[c] += 1
         for h in range(h_len):
             c = cells[a, h]
             if c >= 0:
                 vis[c] = 0
+        if score:
+            tail = phi_i[clamped_of(x, y, cell, inv, nx, ny)]
+            jj, jp, ec, cc, wc = plan_utility(ctx, i, rev, tail, turn, nov, nsep, wthr, h_len,
+                                              n_oth)
+            out_j[a] = jj
+            out_t[a, 0] = jp
+            out_t[a, 1] = ec
+            out_t[a, 2] = cc
+            out_t[a, 3] = wc
 
 
 @njit_norc  # allocates nothing: no reference counts
@@ -453,6 +516,11 @@ def aco_search_nb(ctx, cfg, maps, tau, warm, unif):
     kbuf = np.empty((3, ctx.n_actions))
     kc = np.empty(ctx.n_actions, dtype=np.int64)
     pre = prefix_scratch(ctx.n_actions, h_len)
+    # the cell footprint and the paper objective: the ants score their plans as they grow
+    timed = ctx.ov_window >= 0
+    fuse = (ctx.foot_kind != FOOT_SWATH and ctx.objective != OBJ_DECLARE
+            and not (timed and h_len > 62))
+    ocl = np.empty(n * h_len, dtype=np.int64)
     wcache = np.empty((3, ctx.nx * ctx.ny))
     stamp = np.zeros(ctx.nx * ctx.ny, dtype=np.int64)
     one_j = np.empty(1)
@@ -485,9 +553,21 @@ def aco_search_nb(ctx, cfg, maps, tau, warm, unif):
             else:  # the others' plans are those it was scored against: the same number
                 occ_add_nb(ctx, occ, pos, hid, i, -1, buf)
             evals += 1
-            construct_ants_nb(ctx, cfg, maps, tau, i, unif[t, i], a_acts, a_pos, a_hid, a_cells,
-                              vis, kbuf, kc, pre, wcache, stamp, t * n + i + 1)
-            utility_many_nb(ctx, i, a_pos, a_hid, a_acts, occ, pos, oon[i], vis, buf, a_j, a_t)
+            tok = t * n + i + 1
+            if fuse:  # each ant's plan scored as it is built
+                if timed:
+                    others_bits_nb(pos, oon[i], ctx.cell, ctx.cell_inv, ctx.nx, ctx.ny, vis, ocl)
+                construct_ants_nb(ctx, cfg, maps, tau, i, unif[t, i], a_acts, a_pos, a_hid,
+                                  a_cells, vis, kbuf, kc, pre, wcache, stamp, tok, True, occ,
+                                  pos, oon[i], a_j, a_t)
+                if timed:
+                    clear_bits_nb(vis, ctx.nx * ctx.ny, ocl, n * h_len)
+            else:
+                construct_ants_nb(ctx, cfg, maps, tau, i, unif[t, i], a_acts, a_pos, a_hid,
+                                  a_cells, vis, kbuf, kc, pre, wcache, stamp, tok, False, occ,
+                                  pos, oon[i], a_j, a_t)
+                utility_many_nb(ctx, i, a_pos, a_hid, a_acts, occ, pos, oon[i], vis, buf, a_j,
+                                a_t)
             evals += m
             best = -1
             for a in range(m):

@@ -63,7 +63,14 @@ from .kernel import (
     cell_index,
     cell_of,
     clamped_at,
+    clamped_of,
+    clear_bits_nb,
     njit_norc,
+    others_bits_nb,
+    plan_utility,
+    step_overlap,
+    step_sep,
+    step_threat,
     swath_cells,
     utility_batch_nb,
     utility_many_nb,
@@ -90,6 +97,13 @@ from .values import (
 )
 
 __all__ = [
+    "clamped_of",
+    "clear_bits_nb",
+    "others_bits_nb",
+    "plan_utility",
+    "step_overlap",
+    "step_sep",
+    "step_threat",
     "Context",
     "FOOT_CELL",
     "FOOT_SWATH",
