@@ -41,15 +41,18 @@ def cell_of(x, y, cell, inv, nx, ny):
     """:func:`cell_at` multiplying by ``inv`` = 1 / cell when that is exact (``Context.cell_inv``
     > 0: cell a power of two, e.g. 0.5 km), else dividing: the same cell, without two
     divisions."""
-    if inv > 0.0:
-        m = math.floor(x * inv)
-        n = math.floor(y * inv)
-    else:
-        m = math.floor(x / cell)
-        n = math.floor(y / cell)
+    m, n = grid_index(x, y, cell, inv)
     if m < 0 or m >= nx or n < 0 or n >= ny:
         return -1
     return m * ny + n
+
+
+@njit(cache=True)
+def grid_index(x, y, cell, inv):
+    """(row, column) of a position: x · inv when ``inv`` = 1 / cell is exact, else x / cell."""
+    if inv > 0.0:
+        return math.floor(x * inv), math.floor(y * inv)
+    return math.floor(x / cell), math.floor(y / cell)
 
 
 @njit(cache=True)
@@ -69,12 +72,7 @@ def clamped_at(x, y, cell, nx, ny):
 @njit(cache=True)
 def clamped_of(x, y, cell, inv, nx, ny):
     """:func:`clamped_at` multiplying by an exact ``inv`` = 1 / cell, as :func:`cell_of`."""
-    if inv > 0.0:
-        m = math.floor(x * inv)
-        n = math.floor(y * inv)
-    else:
-        m = math.floor(x / cell)
-        n = math.floor(y / cell)
+    m, n = grid_index(x, y, cell, inv)
     m = min(max(m, 0), nx - 1)
     n = min(max(n, 0), ny - 1)
     return m * ny + n
