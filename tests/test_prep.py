@@ -250,3 +250,40 @@ def test_warm_motion_is_the_table_lookup(stay):
         ref[:, 0::2][acts == stay] = 0.0
         ref[:, 1::2][acts == stay] = 0.0
     np.testing.assert_array_equal(warm_motion_nb(acts, joff, hu, cos_t, sin_t, stay), ref)
+
+
+def test_cluster_glue_equals_the_numpy_expressions():
+    """lookahead's cluster assignment inputs, compiled, against the NumPy lines they replaced."""
+    from swarmsearch.planners.lookahead import (
+        carried_value_nb,
+        owned_peaks_nb,
+        peak_distances_nb,
+        sticky_scores_nb,
+    )
+
+    rng = np.random.default_rng(9)
+    val = rng.random((3, 50))
+    pd = np.array([0.9, 0.8, 0.7])
+    carries = np.array([[True, False, True], [True, False, False]])
+    union = carries.any(axis=0)
+    np.testing.assert_array_equal(carried_value_nb(val, pd, carries),
+                                  (pd[union, None] * val[union]).sum(axis=0))
+    xy = rng.random((4, 2)) * 10
+    peaks = rng.random((5, 2)) * 10
+    step = np.array([0.5, 0.5, 0.4, 0.6])
+    d = peak_distances_nb(xy, peaks, step)
+    np.testing.assert_array_equal(
+        d, np.sqrt(((xy[:, None, :] - peaks[None, :, :]) ** 2).sum(axis=2)) / step[:, None]
+    )
+    score = rng.random((4, 5))
+    prev = xy.copy()
+    prev[2] = np.nan
+    near = np.sqrt(((prev[:, None, :] - peaks[None, :, :]) ** 2).sum(axis=2))
+    ref = score * np.where(near <= 3.0, 1.25, 1.0)
+    sticky_scores_nb(score, prev, peaks, 3.0, 1.25)
+    np.testing.assert_array_equal(score, ref)
+    owner = np.array([1, -1, 4, 0])
+    np.testing.assert_array_equal(
+        owned_peaks_nb(owner, peaks),
+        np.where(owner[:, None] >= 0, peaks[np.maximum(owner, 0)], np.nan),
+    )

@@ -851,8 +851,7 @@ class LookaheadPlanner(Planner):
         p = self.params
         n = self.model.n_uavs
         nx, ny, cell = ctx.nx, ctx.ny, ctx.cell
-        union = np.asarray(ctx.carries, dtype=bool).any(axis=0)
-        g = (pd[union, None] * val[union]).sum(axis=0)
+        g = carried_value_nb(val, pd, ctx.carries)
         peaks, mass = find_clusters(g.reshape(nx, ny), cell, p.cluster_km, p.cluster_radius_km,  # type: ignore[attr-defined]
                                     n + 2)
         keep = np.ones((n, g.shape[0]))
@@ -862,14 +861,14 @@ class LookaheadPlanner(Planner):
             return keep, wval
         xy = np.asarray(obs.uav_xy, dtype=float)
         step = np.maximum(np.asarray(self.model.step_km, dtype=float), 1e-9)
-        d = np.sqrt(((xy[:, None, :] - peaks[None, :, :]) ** 2).sum(axis=2)) / step[:, None]
+        d = peak_distances_nb(xy, peaks, step)
         score = mass[None, :] * float(p.cluster_discount) ** d  # type: ignore[attr-defined]
         prev = self._assigned
         if prev is not None:
-            near_prev = np.sqrt(((prev[:, None, :] - peaks[None, :, :]) ** 2).sum(axis=2))
-            score = score * np.where(near_prev <= p.cluster_radius_km, 1.0 + p.stickiness, 1.0)  # type: ignore[attr-defined]
-        owner = assign_clusters(np.ascontiguousarray(score), np.asarray(alive, dtype=np.bool_))
-        self._assigned = np.where(owner[:, None] >= 0, peaks[np.maximum(owner, 0)], np.nan)
+            sticky_scores_nb(score, prev, peaks, float(p.cluster_radius_km),  # type: ignore[attr-defined]
+                             1.0 + p.stickiness)  # type: ignore[attr-defined]
+        owner = assign_clusters(score, np.asarray(alive, dtype=np.bool_))
+        self._assigned = owned_peaks_nb(owner, peaks)
         r2 = float(p.cluster_radius_km) ** 2  # type: ignore[attr-defined]
         cluster_shares_nb(owner, peaks, nx, ny, cell, r2, float(p.poach_share), keep, wval)  # type: ignore[attr-defined]
         return keep, wval
@@ -925,6 +924,64 @@ def find_clusters(g: np.ndarray, cell_km: float, scale_km: float, radius_km: flo
     Returns (peaks [J, 2] km, mass [J])."""
     sm = smooth_value(g, cell_km, scale_km, "sum")
     return peaks_nb(np.ascontiguousarray(g, dtype=float), sm, cell_km, radius_km, most)
+
+
+@njit(cache=True)
+def carried_value_nb(val, pd, carries):
+    """[ncell] sum over the classes some UAV carries of pd·val, in class order (the clusters'
+    value map; ``(pd[union, None] * val[union]).sum(axis=0)`` without its temporaries)."""
+    ncls, ncell = val.shape
+    g = np.zeros(ncell)
+    first = True
+    for k in range(ncls):
+        used = False
+        for i in range(carries.shape[0]):
+            if carries[i, k]:
+                used = True
+        if not used:
+            continue
+        for c in range(ncell):
+            v = pd[k] * val[k, c]
+            g[c] = v if first else g[c] + v
+        first = False
+    return g
+
+
+@njit(cache=True)
+def peak_distances_nb(xy, peaks, step):
+    """[N, J] distance from each UAV to each peak, in steps of that UAV (``step`` [N] km)."""
+    n = xy.shape[0]
+    nj = peaks.shape[0]
+    d = np.empty((n, nj))
+    for i in range(n):
+        for j in range(nj):
+            dx = xy[i, 0] - peaks[j, 0]
+            dy = xy[i, 1] - peaks[j, 1]
+            d[i, j] = math.sqrt(dx * dx + dy * dy) / step[i]
+    return d
+
+
+@njit(cache=True)
+def sticky_scores_nb(score, prev, peaks, radius, factor):
+    """Multiply in place the score of each UAV for the peaks within ``radius`` of its previous
+    cluster (``prev`` [N, 2], NaN: none) by ``factor`` (1 + stickiness)."""
+    for i in range(score.shape[0]):
+        for j in range(score.shape[1]):
+            dx = prev[i, 0] - peaks[j, 0]
+            dy = prev[i, 1] - peaks[j, 1]
+            f = factor if math.sqrt(dx * dx + dy * dy) <= radius else 1.0
+            score[i, j] = score[i, j] * f
+
+
+@njit(cache=True)
+def owned_peaks_nb(owner, peaks):
+    """[N, 2] each UAV's cluster's peak (NaN for a UAV without one)."""
+    out = np.full((owner.shape[0], 2), np.nan)
+    for i in range(owner.shape[0]):
+        if owner[i] >= 0:
+            out[i, 0] = peaks[owner[i], 0]
+            out[i, 1] = peaks[owner[i], 1]
+    return out
 
 
 @njit(cache=True)
