@@ -432,12 +432,26 @@ class Simulator:
         post = np.empty_like(self.tpm)
         ret = nb.sim_step_nb(acts, self.tpm, post, self._layers, self._usum, self._threats,
                              self._fp, self._ip, self._bp)
+        return self._finish_numba(ret, acts, post, t, actions)
+
+    def _grow_threats(self, acts: np.ndarray, post: np.ndarray) -> int:
+        """Room for this step's threat disks, then the compiled step again (it changed nothing
+        when it asked for the room); its return value."""
+        ret = nb.GROW_THREATS
         while ret == nb.GROW_THREATS:
             grown = np.zeros((2 * self._threats.shape[0] + self._cap_new, 3))
             grown[: self._threats.shape[0]] = self._threats
             self._threats = grown
             ret = nb.sim_step_nb(acts, self.tpm, post, self._layers, self._usum, self._threats,
                                  self._fp, self._ip, self._bp)
+        return ret
+
+    def _finish_numba(self, ret: int, acts: np.ndarray, post: np.ndarray, t: int,
+                      actions: np.ndarray) -> StepInfo:
+        """The Python part of a compiled step that returned ``ret`` from state ``t`` into map
+        ``post``: the new map, the contacts and their rules, the losses and the record."""
+        if ret == nb.GROW_THREATS:
+            ret = self._grow_threats(acts, post)
         if ret < 0:
             raise self._bad_actions(actions)
         self.tpm = post
@@ -723,3 +737,152 @@ class Simulator:
         b2, c2 = m.min_separation_km * m.min_separation_km, m.comm_range_km * m.comm_range_km
         self.separation_violations += int((pair2 < b2).sum())
         self.comm_violations += int((pair2 > c2).sum())
+
+
+
+class SimBatch:
+    """Several compiled simulators stepped in one call
+    (:func:`~.step_nb.sim_step_many_nb`): what the vectorised RL env uses instead of one
+    :meth:`Simulator.step` per episode.
+
+    The batch owns the compiled step's state of every slot: row k of its arrays (pools, heading
+    shares, threat disks) *is* slot k's simulator's state (:meth:`set` moves it there; the
+    simulator's arrays become views of the row, as after unpickling).  The caller owns the
+    maps: ``tpm_b`` [E, C, nx, ny] holds each simulator's current map (row k equal to
+    ``sims[k].tpm``), and :meth:`step` writes the new maps into ``post_b`` (a second array of
+    that shape), which then *are* the simulators' maps (``sims[k].tpm`` is the view
+    ``post_b[k]``; a rule's new map is copied into it).  Every step gives the same bits as
+    :meth:`Simulator.step`: the same kernel on the same values, and the same Python part
+    (contacts, rules, losses, record) for the simulators that need it.
+
+    Args:
+        n: the number of slots; each gets a compiled simulator (``backend="numba"``, the
+            shared belief) with :meth:`set` before the first :meth:`step`.
+    """
+
+    _ROWS = ("_fp", "_ip", "_bp")
+
+    def __init__(self, n: int):
+        if n < 1:
+            raise ValueError(f"a SimBatch needs at least one slot (got {n})")
+        self.sims: list[Simulator | None] = [None] * n
+        self._pools: list[np.ndarray] = []  # fp, ip, bp: [n, capacity] each
+        self._layers = np.zeros(0)
+        self._usum = np.zeros(0)
+        self._threats = np.zeros((n, 0, 3))
+
+    def set(self, k: int, sim: Simulator) -> None:
+        """Slot k flies ``sim`` from now on: its compiled state moves into row k."""
+        if sim.backend != "numba" or sim.own is not None:
+            raise ValueError("a SimBatch steps compiled simulators of the shared belief only")
+        n = len(self.sims)
+        if not self._pools:
+            self._pools = [np.zeros((n, getattr(sim, r).shape[0]), dtype=getattr(sim, r).dtype)
+                           for r in self._ROWS]
+            self._layers = np.zeros((n, *sim._layers.shape), dtype=sim._layers.dtype)
+            self._usum = np.zeros((n, *sim._usum.shape), dtype=sim._usum.dtype)
+        if sim._layers.shape != self._layers.shape[1:] or \
+                sim._layers.dtype != self._layers.dtype:
+            raise ValueError(
+                "a SimBatch's simulators share the grid, the classes and the heading bins "
+                f"(shares {sim._layers.shape} {sim._layers.dtype}, the batch's "
+                f"{self._layers.shape[1:]} {self._layers.dtype})")
+        grow = [max(p.shape[1], getattr(sim, r).shape[0]) for p, r in
+                zip(self._pools, self._ROWS, strict=True)]
+        if any(g > p.shape[1] for g, p in zip(grow, self._pools, strict=True)):
+            new = [np.zeros((n, g), dtype=p.dtype) for g, p in zip(grow, self._pools,
+                                                                   strict=True)]
+            for q, p in zip(new, self._pools, strict=True):
+                q[:, : p.shape[1]] = p
+            self._pools = new
+            for j, other in enumerate(self.sims):
+                if other is not None and j != k:
+                    self._adopt(j, other)
+        if sim._threats.shape[0] > self._threats.shape[1]:
+            self._grow_threats(sim._threats.shape[0])
+        old = self.sims[k]
+        if old is not None and old is not sim:
+            self._detach(old)
+        self.sims[k] = sim
+        self._adopt(k, sim)
+
+    @staticmethod
+    def _detach(sim: Simulator) -> None:
+        """Give a simulator that leaves its slot copies of its row (it stays a whole
+        simulator that can step on its own, and the row is free for the next one)."""
+        sim._fp, sim._ip, sim._bp = sim._fp.copy(), sim._ip.copy(), sim._bp.copy()
+        sim._bind_pools(nb.pool_views(sim._fp, sim._ip, sim._bp, sim._pool_kinds))
+        sim._layers, sim._usum = sim._layers.copy(), sim._usum.copy()
+        sim._threats = sim._threats.copy()
+        sim.tpm = sim.tpm.copy()
+
+    def _adopt(self, k: int, sim: Simulator) -> None:
+        """Copy ``sim``'s compiled state into row k and point its arrays at the row."""
+        rows = []
+        for p, r in zip(self._pools, self._ROWS, strict=True):
+            own = getattr(sim, r)
+            row = p[k, : own.shape[0]]
+            if not np.may_share_memory(row, own):
+                row[...] = own
+            rows.append(row)
+        sim._fp, sim._ip, sim._bp = rows
+        sim._bind_pools(nb.pool_views(sim._fp, sim._ip, sim._bp, sim._pool_kinds))
+        for name, big in (("_layers", self._layers), ("_usum", self._usum)):
+            if not np.may_share_memory(big[k], getattr(sim, name)):
+                big[k] = getattr(sim, name)
+            setattr(sim, name, big[k])
+        th = self._threats[k]
+        m = sim._threats.shape[0]
+        if not np.may_share_memory(th, sim._threats):
+            th[:m] = sim._threats
+            th[m:] = 0.0
+        sim._threats = th
+
+    def _grow_threats(self, need: int) -> None:
+        """Room for at least ``need`` threat disks in every row (the rows' disks kept)."""
+        n, m, _ = self._threats.shape
+        grown = np.zeros((n, max(need, 2 * m), 3))
+        grown[:, :m] = self._threats
+        self._threats = grown
+        for j, s in enumerate(self.sims):
+            if s is not None:
+                s._threats = grown[j]
+
+    def step(self, envs: np.ndarray, acts: np.ndarray, tpm_b: np.ndarray, post_b: np.ndarray,
+             cells_b: np.ndarray) -> list[StepInfo | None]:
+        """Step slots ``envs`` ([Z] int64, each at most once) with ``acts`` [E, N] int64 (valid
+        action indices, C order; row k for slot k) from ``tpm_b`` into ``post_b``; their
+        footprints go to ``cells_b`` [E, N, F, 2].  A slot not stepped keeps its map in
+        ``tpm_b`` only (copy it to ``post_b`` if the two then swap roles).  Returns per stepped
+        slot its :class:`StepInfo`, or None when the step declared nothing and lost no UAV (and
+        the simulator does not record)."""
+        if any(s is None for s in self.sims):
+            raise RuntimeError("every slot needs a simulator (SimBatch.set) before a step")
+        fp, ip, bp = self._pools
+        rets = np.empty(envs.shape[0], dtype=np.int64)
+        nb.sim_step_many_nb(envs, acts, tpm_b, post_b, self._layers, self._usum,
+                            self._threats, fp, ip, bp, cells_b, rets)
+        out: list[StepInfo | None] = []
+        for k, ret in zip(envs.tolist(), rets.tolist(), strict=True):
+            sim = self.sims[k]
+            assert sim is not None
+            post = post_b[k]
+            while ret == nb.GROW_THREATS:  # nothing changed: room, then this slot again
+                self._grow_threats(self._threats.shape[1] + sim._cap_new)
+                ret = nb.sim_step_nb(acts[k], tpm_b[k], post, self._layers[k], self._usum[k],
+                                     self._threats[k], sim._fp, sim._ip, sim._bp)
+                if ret >= 0:
+                    cells_b[k] = sim._cells
+            if ret == 0 and not sim.record:  # the common case: only the new map to note
+                sim.tpm = post
+                sim._feasible_at = int(sim._cnt[nb.C_T])
+                sim._sensed_stale = True
+                out.append(None)
+                continue
+            t = int(sim._cnt[nb.C_T]) - (1 if ret >= 0 else 0)
+            info = sim._finish_numba(ret, acts[k], post, t, acts[k])
+            if sim.tpm is not post:  # a rule made a new map
+                post[...] = sim.tpm
+                sim.tpm = post
+            out.append(info)
+        return out

@@ -972,3 +972,27 @@ def sim_step_nb(acts_in, tpm, post, layers, usum, threats, fp, ip, bp):
     false_s[step] = cnt[C_FALSE]
     feasible_nb(uav_xy, uav_h, step_km, turns, parf, feas, pari[I_GRID], pari[I_STAY])
     return nnew + (LOST_BIT if anylost else 0)
+
+
+
+@njit(cache=True)
+def sim_step_many_nb(envs, acts, tpm_b, post_b, layers, usum, threats, fp, ip, bp, cells_b,
+                     rets):
+    """:func:`sim_step_nb` for several simulators of one scenario in one call (a batch of
+    episodes, as the vectorised RL env steps them): simulator k = ``envs[z]`` steps with
+    ``acts[k]`` from map ``tpm_b[k]`` into ``post_b[k]`` on row k of the shares ``layers``
+    [E, C, K, nx, ny] and ``usum``, the threat disks ``threats`` [E, M, 3] and the pools ``fp``,
+    ``ip``, ``bp`` [E, capacity] (:class:`~swarmsearch.core.sim.SimBatch`); its footprints are
+    copied into ``cells_b[k]`` [N, F, 2] and its return value goes to ``rets[z]``.  The same
+    bits as one call per simulator: each step touches only its own row."""
+    for z in range(envs.shape[0]):
+        k = envs[z]
+        ipk = ip[k]
+        ret = sim_step_nb(acts[k], tpm_b[k], post_b[k], layers[k], usum[k], threats[k], fp[k],
+                          ipk, bp[k])
+        rets[z] = ret
+        if ret >= 0:
+            src = _slot(ipk, ipk, OFF_I + S_CELLS)
+            dst = cells_b[k].reshape(src.shape[0])
+            for j in range(src.shape[0]):
+                dst[j] = src[j]

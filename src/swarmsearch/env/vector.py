@@ -52,11 +52,12 @@ from numba.typed import List
 
 from ..config import Scenario
 from ..core import kinematics as kin
+from ..core.sim import SimBatch
 from .observations import AGENT_CHANNELS
 from .options import EnvOptions, parse_options
 from .rewards import step_events
 from .session import Session, check_reset_args, resolve_scenario
-from .vector_nb import fill_views_nb, gather_nb, gather_poses_nb, gather_step_nb, jp_rewards_nb
+from .vector_nb import fill_views_nb, gather_nb, gather_poses_nb, jp_rewards_nb
 
 OBSERVATIONS = ("full", "window")
 DTYPES = ("float32", "uint8")
@@ -197,6 +198,7 @@ class VectorSearchEnv(VectorEnv):
             self._pool = _WorkerPool(self, self._spec, start_method)
             return
         self.sessions = [first] + [Session(sc, self.options) for _ in range(e - 1)]
+        self._batch = SimBatch(e)  # every env's simulator, stepped in one call
         c = m.n_classes
         self._cur = 0
         self._tpm = np.zeros((2, e, c, m.nx, m.ny))
@@ -258,6 +260,9 @@ class VectorSearchEnv(VectorEnv):
                    buf: int) -> None:
         """Start env k's next episode (the Session's seeding) into map buffer ``buf``."""
         self.sessions[k].reset(seed, options, self.np_random)
+        sim = self.sessions[k].sim
+        assert sim is not None
+        self._batch.set(k, sim)  # before _bind: the simulator's arrays move into the batch
         self._t[k] = 0
         self._bind(k)
         self._sync(k, buf)
@@ -377,7 +382,7 @@ class VectorSearchEnv(VectorEnv):
             self._obs = self._pair[self._b]
             rew, term, trunc, infos = self._pool.step(acts)
             return self._out(), rew, term, trunc, infos
-        if not self.sessions or self.sessions[0].sim is None:
+        if not self.sessions or any(s.sim is None for s in self.sessions):
             raise RuntimeError("call reset() before step()")
         cur, nxt = self._cur, 1 - self._cur
         acted = self._alive.copy()
@@ -385,18 +390,19 @@ class VectorSearchEnv(VectorEnv):
         stepped = np.ones(e, dtype=bool)
         contacts: list[int] = []
         opts = self.options
-        tpm_nxt = self._tpm[nxt]
-        for k in range(e):
-            if self._autoreset[k]:  # next_step mode: this call starts its next episode
-                self._reset_env(k, None, None, nxt)
-                stepped[k] = False
-                acted[k] = False
-                continue
-            sim = self.sessions[k].sim
-            assert sim is not None
-            info = sim.step(acts[k])
-            gather_step_nb(k, tpm_nxt, sim.tpm, self._cells, sim.sensed_cells)
-            if info.new_contacts or info.lost:
+        for k in np.flatnonzero(self._autoreset).tolist():  # next_step mode: a new episode
+            self._reset_env(k, None, None, nxt)
+            stepped[k] = False
+            acted[k] = False
+        envs = np.flatnonzero(stepped)
+        # every other env's simulator steps in one compiled call, its new map into row k of
+        # the next map buffer and its footprints into self._cells
+        infos_k = self._batch.step(envs, np.ascontiguousarray(acts), self._tpm[cur],
+                                   self._tpm[nxt], self._cells)
+        for k, info in zip(envs.tolist(), infos_k, strict=True):
+            if info is not None and (info.new_contacts or info.lost):
+                sim = self.sessions[k].sim
+                assert sim is not None
                 ev[k] = step_events(sim, info, self._cells[k], opts)
                 if info.new_contacts:
                     contacts.append(k)

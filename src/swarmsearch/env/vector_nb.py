@@ -206,13 +206,6 @@ def gather_nb(k, tpm_b, tpm, xy_b, xy, h_b, h, al_b, al, feas_b, feas, cells_b, 
 
 
 @njit(cache=True)
-def gather_step_nb(k, tpm_b, tpm, cells_b, cells):
-    """Env k's new map and footprints after its step into the batch buffers."""
-    tpm_b[k] = tpm
-    cells_b[k] = cells
-
-
-@njit(cache=True)
 def gather_poses_nb(lxy, lh, lal, lfeas, xy_b, h_b, al_b, feas_b):
     """Every env's poses, alive flags and feasible actions (typed lists of the simulators'
     own arrays) into the batch buffers."""
