@@ -4,7 +4,9 @@
   15 planes of :mod:`swarmsearch.env.observations` over the whole grid or over an egocentric
   window, in float32 or quantised to uint8.  Its float32 values are those of
   :func:`~swarmsearch.env.observations.fill_agents_nb` (the same casts and operations; the
-  tests compare them with the single env's observations bit for bit).
+  tests compare them with the single env's observations bit for bit); the uint8 window is
+  quantised as it is written (:func:`_window_planes_u8`, the same bytes as quantising the
+  float32 window).
 * :func:`gather_nb` copies one simulator's state after its step into the batch buffers (one
   call instead of six NumPy assignments).
 * :func:`jp_rewards_nb` is eq 17's J_p of every agent of every environment, the floating-point
@@ -121,6 +123,72 @@ def _window_planes(pl, k, i, ox, oy, tpm, static, cm, cn, v, scale):
                 row[w] = val
 
 
+@njit(cache=True, inline="always")
+def _q8(x):
+    """round(255 x) half up of a float32 x in [0, 1] (x >= 0: the truncating cast floors)."""
+    return np.uint8(x * np.float32(255.0) + np.float32(0.5))
+
+
+@njit(cache=True)
+def _window_planes_u8(o, k, i, ox, oy, tpm, static, cm, cn, v, scale):
+    """:func:`_window_planes` quantised as it goes, into o [15, W, H] uint8: each value is
+    :func:`_q8` of the float32 value that function writes (no float32 scratch, no second
+    pass)."""
+    a_n = cm.shape[0]
+    wx = o.shape[1]
+    wy = o.shape[2]
+    nx = tpm.shape[2]
+    ny = tpm.shape[3]
+    one = np.float32(1.0)
+    zero8 = np.uint8(0)
+    w0 = min(max(0, -oy), wy)
+    w1 = max(min(wy, ny - oy), w0)
+    for u in range(wx):
+        m = ox + u
+        inside = 0 <= m < nx
+        for c in range(9):
+            row = o[c, u]
+            if not inside or c >= 7:
+                for w in range(wy):
+                    row[w] = zero8
+                continue
+            for w in range(w0):
+                row[w] = zero8
+            for w in range(w1, wy):
+                row[w] = zero8
+            if c < 2:
+                src = tpm[k, c, m]
+                for w in range(w0, w1):
+                    row[w] = _q8(np.float32(src[oy + w]))
+            else:
+                src32 = static[k, c - 2, m]
+                for w in range(w0, w1):
+                    row[w] = _q8(src32[oy + w])
+    if cm[i] >= 0:
+        u = cm[i] - ox
+        w = cn[i] - oy
+        if 0 <= u < wx and 0 <= w < wy:
+            o[7, u, w] = _q8(one)
+    for j in range(a_n):  # the others: their count on each cell (float32 ones) · scale
+        if j == i or cm[j] < 0:
+            continue
+        u = cm[j] - ox
+        w = cn[j] - oy
+        if not (0 <= u < wx and 0 <= w < wy):
+            continue
+        cnt = np.float32(0.0)
+        for j2 in range(a_n):
+            if j2 != i and cm[j2] == cm[j] and cn[j2] == cn[j]:
+                cnt += one
+        o[8, u, w] = _q8(cnt * scale)
+    for z in range(6):
+        qv = _q8(v[z])
+        for u in range(wx):
+            row = o[9 + z, u]
+            for w in range(wy):
+                row[w] = qv
+
+
 @njit(cache=True)
 def _planes(pl, k, i, ox, oy, tpm, static, cm, cn, v, scale, radius):
     if radius < 0:
@@ -181,6 +249,9 @@ def fill_views_nb(out, envs, tpm, static, xy, heading, alive, tfrac, lo, span, c
                 oy = np.int64(math.floor(xy[k, i, 1] / cell)) - radius
             pose_values_nb(v, xy[k, i, 0], xy[k, i, 1], heading[k, i], alive[k, i], lo, span)
             v[5] = np.float32(tfrac[k])
+            if quant and radius >= 0:
+                _window_planes_u8(out[k, i], k, i, ox, oy, tpm, static, cm, cn, v, scale)
+                continue
             if quant:
                 _planes(pl, k, i, ox, oy, tpm, static, cm, cn, v, scale, radius)
             else:
