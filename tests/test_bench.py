@@ -56,7 +56,8 @@ def test_bench_simulator_section_json():
     assert sim["scenario"] == "paper-s2" and sim["uavs"] == 4 and sim["grid"] == [40, 40]
     assert sim["us_per_step"] > 0 and sim["steps_per_s"] > 0
     assert sim["numpy_reference_us_per_step"] > 0 and sim["speedup_vs_reference"] > 0
-    assert sim["float32_shares_us_per_step"] > 0  # paper-s2 predicts with the heading shares
+    # paper-s2 predicts with the heading shares: float32 by default, float64 timed beside it
+    assert sim["float64_shares_us_per_step"] > 0 and "float32_shares_us_per_step" not in sim
     env = rep["env"]
     assert env["parallel_env_steps_per_s"] > 0 and env["gym_env_steps_per_s"] > 0
 
@@ -70,10 +71,10 @@ def test_bench_scaling_rows_and_table():
     rows = bench_scaling(grids=(40, 80), uavs=(1, 3), steps=3, repeats=1)
     assert [(r["grid"], r["uavs"]) for r in rows] == [(40, 1), (40, 3), (80, 1), (80, 3)]
     assert all(r["us_per_step"] > 0 and r["ns_per_cell"] > 0 for r in rows)
-    assert all(r["float32_shares_us_per_step"] > 0 for r in rows)
+    assert all(r["float64_shares_us_per_step"] > 0 for r in rows)
     text = format_report({"machine": machine(), "results": [], "scaling": rows})
     assert "80²" in text and "grid (rows) × UAVs (columns)" in text
-    assert "µs per step, float32 shares: grid (rows)" in text
+    assert "µs per step, float64 shares: grid (rows)" in text
 
 
 def test_bench_optimality_reports_fractions_of_the_beam_reference():
@@ -119,13 +120,13 @@ def test_bench_optimality_reports_fractions_of_the_beam_reference():
 def test_bench_comms_section_and_the_memory_per_uav_map():
     """One UAV's belief on paper-s2 (40², 2 classes, 8 heading bins), by hand: the map,
     predicted and updated in place (2 × 1600 float64), the mask and regions (2 × 3200 bytes),
-    the heading shares, moved in place (2 × 8 × 1600 float64) and their sums
-    (2 × 1600 float64)."""
+    the heading shares, moved in place (2 × 8 × 1600 float32, the default since 0.4.0) and
+    their sums (2 × 1600 float32)."""
     from swarmsearch.bench import COMMS_VARIANTS, bench_comms, format_comms
 
     rep = bench_comms(steps=3, repeats=1, scaling_grid=40, scaling_uavs=(2,), scaling_steps=2)
     cells = 2 * 40 * 40
-    assert rep["map_bytes_per_uav"] == cells * 8 + 2 * cells + 8 * cells * 8 + cells * 8
+    assert rep["map_bytes_per_uav"] == cells * 8 + 2 * cells + 8 * cells * 4 + cells * 4
     assert set(rep["us_per_step"]) == set(COMMS_VARIANTS)
     assert rep["ratio_to_shared"]["shared"] == 1.0
     row = rep["scaling"][0]

@@ -450,7 +450,9 @@ def _user_maps(sim: Simulator) -> list:
         speed = max(f.speed_kmh for f in sc.formations)
     return [swarmsearch.BeliefMap(sim.prior.copy(), pd=m.pd, pf=m.pf, prediction="headings",
                                   target_speed_kmh=speed, dt_s=m.dt_s, cell_km=m.cell_km,
-                                  heading_bins=tp.heading_bins, update="exclusive",
+                                  heading_bins=tp.heading_bins,
+                                  shares="float32" if sim._layers.dtype == np.float32
+                                  else "float64", update="exclusive",
                                   exclusion_cells=tp.exclusion_cells)
             for _ in range(m.n_uavs)]
 

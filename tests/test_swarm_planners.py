@@ -195,5 +195,8 @@ def test_swarm_traces_obey_the_model_checks(name, planner):
     """The simulator issue's trace checks hold with the swarm planners flying."""
     from .test_trace_model import check_trace, trace_arrays
 
-    res = run_episode(load_scenario(name), planner, seed=3, steps=30)
+    sc = load_scenario(name)
+    if sc.own_beliefs:  # the trace's map is UAV 0's: it obeys the one-map model in full contact
+        sc = sc.with_updates(**{"comms.range_km": "inf"})
+    res = run_episode(sc, planner, seed=3, steps=30)
     check_trace(trace_arrays(res), res.summary())

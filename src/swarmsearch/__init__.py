@@ -8,7 +8,7 @@ The library's main entry points::
     print(result.summary()["found_by_step"][-1])
 """
 
-__version__ = "0.3.0"
+__version__ = "0.4.0"
 
 from .api import PlanResult, plan  # noqa: E402
 from .belief import BeliefMap, ReadingsFusion, fuse_consensus  # noqa: E402

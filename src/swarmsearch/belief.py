@@ -41,6 +41,7 @@ from .core.tpm import (
 
 PREDICTIONS = ("diffusion", "headings", "paper", "none")
 UPDATES = ("independent", "exclusive")
+SHARES = ("float64", "float32")
 ABOVE_ONE = ("refuse", "spread")
 
 
@@ -88,6 +89,9 @@ class BeliefMap:
             ``headings`` (the simulator's default: targets keep one of ``heading_bins``
             unknown headings at ``target_speed_kmh``; needs ``dt_s``), ``paper`` (eq 6:
             unsensed cells decay, p ← tau1·p) or ``none`` (static targets).
+        shares: the number type of the ``headings`` shares, ``float64`` (the default here) or
+            ``float32`` (the simulator's default since 0.4.0: pass it to hold a simulator's
+            maps bit for bit; docs/model.md).
         diffusion: the share that moves per step; or give ``target_speed_kmh`` and ``dt_s``
             (with ``cell_km``) and it is (4/π)·v·dt/cell, as the simulator derives it.
         dt_s, cell_km: the step length (s) and the cell size (km); ``dt_s`` may be given on its
@@ -125,6 +129,7 @@ class BeliefMap:
         cell_km: float = 0.5,
         tau1: float = 0.999,
         heading_bins: int = 8,
+        shares: str = "float64",
         update: str = "independent",
         exclusion_cells: int = 1,
         drift_kmh: Any = None,
@@ -185,6 +190,8 @@ class BeliefMap:
             raise ValueError(f"update must be one of {', '.join(UPDATES)}, got {update!r}")
         if not (isinstance(exclusion_cells, int) and 1 <= exclusion_cells <= 5):
             raise ValueError(f"exclusion_cells must be an integer in 1..5, got {exclusion_cells!r}")
+        if shares not in SHARES:
+            raise ValueError(f"shares must be one of {', '.join(SHARES)}, got {shares!r}")
         self._headings: np.ndarray | None = None
         if prediction == "headings":
             if target_speed_kmh is None or dt_s is None:
@@ -193,7 +200,8 @@ class BeliefMap:
                 raise ValueError(f"heading_bins must be an integer in 2..64, got {heading_bins!r}")
             self._courant = heading_courant(float(target_speed_kmh), float(dt_s), float(cell_km),
                                             heading_bins)
-            self._headings = np.repeat(p[:, None] / heading_bins, heading_bins, axis=1)
+            self._headings = np.repeat(p[:, None] / heading_bins, heading_bins, axis=1).astype(
+                np.float32 if shares == "float32" else np.float64)
         self._drift: Any = None
         if drift_kmh is not None:
             if dt_s is None:

@@ -131,17 +131,26 @@ def _actions(sc: Scenario, steps: int, seed: int) -> np.ndarray:
     return rng.integers(0, sc.fleet.turn_choices, (steps, len(sc.uavs)))
 
 
+def _other_shares(sc: Scenario) -> tuple[str, Scenario] | None:
+    """With the ``headings`` prediction: the other number type of the heading shares than
+    ``sc`` flies (unset is float32) and ``sc`` with it, which the benchmarks time beside it."""
+    if sc.tpm.prediction != "headings":
+        return None
+    other = "float32" if sc.tpm.shares == "float64" else "float64"
+    return other, sc.with_updates(**{"tpm.shares": other})
+
+
 def bench_simulator(
     scenario: str | Scenario = "paper-s2", steps: int = 200, repeats: int = 9,
     reference_repeats: int = 3,
 ) -> dict[str, Any]:
     """``Simulator.step`` per step, compiled and NumPy reference (medians of interleaved
     repeats, each a fresh episode of ``steps`` steps with random actions); with the
-    ``headings`` prediction also the compiled step with ``tpm.shares = "float32"``."""
+    ``headings`` prediction also the compiled step with the other share type
+    (``float64_shares_us_per_step`` beside the default float32, or the reverse)."""
     sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
-    sc32 = None
-    if sc.tpm.prediction == "headings" and sc.tpm.shares != "float32":
-        sc32 = sc.with_updates(**{"tpm.shares": "float32"})
+    alt = _other_shares(sc)
+    sc32 = None if alt is None else alt[1]
     acts = _actions(sc, steps, 0)
     _step_cost(sc, "numba", 2, 0, acts[:2])  # load the compiled kernels
     if sc32 is not None:
@@ -165,7 +174,8 @@ def bench_simulator(
         "steps_per_s": round(1e6 / us),
         "numpy_reference_us_per_step": None if us_ref is None else round(us_ref, 1),
         "speedup_vs_reference": None if us_ref is None else round(us_ref / us, 1),
-        "float32_shares_us_per_step": None if us32 is None else round(us32, 2),
+        f"{alt[0] if alt else 'other'}_shares_us_per_step":
+            None if us32 is None else round(us32, 2),
     }
 
 
@@ -244,8 +254,9 @@ def bench_scaling(
         for n in uavs:
             sc = scaled_scenario(base, g, n)
             variants = [sc]
-            if sc.tpm.prediction == "headings" and sc.tpm.shares != "float32":
-                variants.append(sc.with_updates(**{"tpm.shares": "float32"}))
+            alt = _other_shares(sc)
+            if alt is not None:
+                variants.append(alt[1])
             acts = _actions(sc, steps, 2)
             for v in variants:
                 _step_cost(v, "numba", 1, 0, acts[:1])
@@ -260,8 +271,8 @@ def bench_scaling(
                 "us_per_step": round(us, 1),
                 "ns_per_cell": round(us * 1e3 / (2 * g * g), 3),
             }
-            if len(variants) > 1:
-                row["float32_shares_us_per_step"] = round(float(np.median(t[1])) * 1e6, 1)
+            if alt is not None:
+                row[f"{alt[0]}_shares_us_per_step"] = round(float(np.median(t[1])) * 1e6, 1)
             rows.append(row)
     return rows
 
@@ -350,8 +361,8 @@ def format_report(rep: dict[str, Any]) -> str:
             f"{sim['grid'][0]}x{sim['grid'][1]}, record off): {sim['us_per_step']:.1f} µs "
             f"({sim['steps_per_s']} steps/s)"
             + (f"; NumPy reference {ref:.0f} µs ({sim['speedup_vs_reference']}x)" if ref else "")
-            + (f"; float32 shares {sim['float32_shares_us_per_step']:.1f} µs"
-               if sim.get("float32_shares_us_per_step") else "")
+            + "".join(f"; {t} shares {sim[f'{t}_shares_us_per_step']:.1f} µs"
+                      for t in ("float64", "float32") if sim.get(f"{t}_shares_us_per_step"))
         )
     env = rep.get("env")
     if env:
@@ -363,8 +374,9 @@ def format_report(rep: dict[str, Any]) -> str:
     if rows:
         grids = sorted({r["grid"] for r in rows})
         fleets = sorted({r["uavs"] for r in rows})
-        for key, title in (("us_per_step", ""), ("float32_shares_us_per_step",
-                                                  ", float32 shares")):
+        for key, title in (("us_per_step", ""),
+                           ("float64_shares_us_per_step", ", float64 shares"),
+                           ("float32_shares_us_per_step", ", float32 shares")):
             cell = {(r["grid"], r["uavs"]): r.get(key) for r in rows}
             if any(v is None for v in cell.values()):
                 continue

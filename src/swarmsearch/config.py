@@ -382,9 +382,11 @@ class TPMSpec(_Frozen):
     """Headings of the ``headings`` prediction (uniform on the circle)."""
     shares: Literal["float64", "float32"] | None = None
     """The number type of the ``headings`` prediction's shares (the map stays float64); unset is
-    float64 (and omitted from the scenario's data, so existing scenarios and stores keep their
-    hash).  ``float32`` halves the shares' memory traffic, so large grids step faster, at a
-    relative rounding of 6e-8 a step instead of 1e-16 (docs/model.md, docs/performance.md)."""
+    float32 since swarmsearch 0.4.0 (and omitted from the scenario's data, so scenario files
+    keep their hash; stores of 0.3 are refused by version).  float32 halves the shares' memory
+    traffic, so the step is about 1.3× faster on paper-s2 and the vectorised env about 1.4×, at
+    a relative rounding of 6e-8 a step instead of 1e-16; ``float64`` is the earlier default, bit
+    for bit (a paired sweep of both: docs/model.md, docs/performance.md)."""
     tau1: Prob = 0.999
     confirm_threshold: Annotated[float, finite(gt=0.0, lt=1.0)] = 0.9
     diffusion_speed_kmh: Annotated[float, finite(ge=0.0, le=1000.0, unit="km/h")] | None = None

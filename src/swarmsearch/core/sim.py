@@ -171,7 +171,7 @@ class Simulator:
         self._exclusion = tp.exclusion_cells if tp.update == "exclusive" else 0
         if tp.prediction == "headings":  # the per-heading shares and their Courant numbers
             self._courant = heading_courant(speed, m.dt_s, m.cell_km, tp.heading_bins)
-            dtype = np.float32 if tp.shares == "float32" else np.float64
+            dtype = np.float64 if tp.shares == "float64" else np.float32  # unset: float32
             self._layers = np.repeat(self.tpm[:, None] / tp.heading_bins, tp.heading_bins,
                                      axis=1).astype(dtype)
             # the compiled prediction's last sums (NaN: every cell is synced at the first step)
