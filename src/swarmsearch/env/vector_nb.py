@@ -24,6 +24,25 @@ from numba import njit
 from .observations import pose_values_nb
 
 
+@njit(cache=True, inline="always")
+def _others_on(cm, cn, i, j):
+    """How many UAVs but agent i are on UAV j's cell (float32 ones added in order): plane 8's
+    count before its scale."""
+    one = np.float32(1.0)
+    cnt = np.float32(0.0)
+    for j2 in range(cm.shape[0]):
+        if j2 != i and cm[j2] == cm[j] and cn[j2] == cn[j]:
+            cnt += one
+    return cnt
+
+
+@njit(cache=True, inline="always")
+def _window_cols(oy, wy, ny):
+    """The window's columns [w0, w1) that lie inside the area (its corner column oy)."""
+    w0 = min(max(0, -oy), wy)
+    return w0, max(min(wy, ny - oy), w0)
+
+
 @njit(cache=True)
 def _full_planes(pl, k, i, tpm, static, cm, cn, v, scale):
     """Agent i's 15 planes of env k over the whole grid into pl [15, nx, ny] float32: flat
@@ -54,10 +73,7 @@ def _full_planes(pl, k, i, tpm, static, cm, cn, v, scale):
     for j in range(a_n):  # the others: their count on each cell (float32 ones) · scale
         if j == i or cm[j] < 0:
             continue
-        cnt = zero
-        for j2 in range(a_n):
-            if j2 != i and cm[j2] == cm[j] and cn[j2] == cn[j]:
-                cnt += one
+        cnt = _others_on(cm, cn, i, j)
         pl[8, cm[j], cn[j]] = cnt * scale
     for z in range(6):
         val = v[z]
@@ -77,8 +93,7 @@ def _window_planes(pl, k, i, ox, oy, tpm, static, cm, cn, v, scale):
     ny = tpm.shape[3]
     one = np.float32(1.0)
     zero = np.float32(0.0)
-    w0 = min(max(0, -oy), wy)
-    w1 = max(min(wy, ny - oy), w0)
+    w0, w1 = _window_cols(oy, wy, ny)
     for c in range(9):
         for u in range(wx):
             row = pl[c, u]
@@ -110,10 +125,7 @@ def _window_planes(pl, k, i, ox, oy, tpm, static, cm, cn, v, scale):
         w = cn[j] - oy
         if not (0 <= u < wx and 0 <= w < wy):
             continue
-        cnt = zero
-        for j2 in range(a_n):
-            if j2 != i and cm[j2] == cm[j] and cn[j2] == cn[j]:
-                cnt += one
+        cnt = _others_on(cm, cn, i, j)
         pl[8, u, w] = cnt * scale
     for z in range(6):
         val = v[z]
@@ -141,8 +153,7 @@ def _window_planes_u8(o, k, i, ox, oy, tpm, static, cm, cn, v, scale):
     ny = tpm.shape[3]
     one = np.float32(1.0)
     zero8 = np.uint8(0)
-    w0 = min(max(0, -oy), wy)
-    w1 = max(min(wy, ny - oy), w0)
+    w0, w1 = _window_cols(oy, wy, ny)
     for u in range(wx):
         m = ox + u
         inside = 0 <= m < nx
@@ -176,10 +187,7 @@ def _window_planes_u8(o, k, i, ox, oy, tpm, static, cm, cn, v, scale):
         w = cn[j] - oy
         if not (0 <= u < wx and 0 <= w < wy):
             continue
-        cnt = np.float32(0.0)
-        for j2 in range(a_n):
-            if j2 != i and cm[j2] == cm[j] and cn[j2] == cn[j]:
-                cnt += one
+        cnt = _others_on(cm, cn, i, j)
         o[8, u, w] = _q8(cnt * scale)
     for z in range(6):
         qv = _q8(v[z])
