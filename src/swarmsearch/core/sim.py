@@ -446,6 +446,13 @@ class Simulator:
                                  self._fp, self._ip, self._bp)
         return ret
 
+    def _took_step(self, post: np.ndarray, t: int) -> None:
+        """After the compiled step from state ``t``: ``post`` is the map, and the feasible
+        actions (in the pool) and the footprints (copied when read) are the new state's."""
+        self.tpm = post
+        self._feasible_at = t + 1
+        self._sensed_stale = True
+
     def _finish_numba(self, ret: int, acts: np.ndarray, post: np.ndarray, t: int,
                       actions: np.ndarray) -> StepInfo:
         """The Python part of a compiled step that returned ``ret`` from state ``t`` into map
@@ -454,9 +461,7 @@ class Simulator:
             ret = self._grow_threats(acts, post)
         if ret < 0:
             raise self._bad_actions(actions)
-        self.tpm = post
-        self._feasible_at = t + 1
-        self._sensed_stale = True
+        self._took_step(post, t)
         info = StepInfo()
         nnew = ret & (nb.LOST_BIT - 1)
         if nnew:
@@ -873,13 +878,11 @@ class SimBatch:
                                      self._threats[k], sim._fp, sim._ip, sim._bp)
                 if ret >= 0:
                     cells_b[k] = sim._cells
-            if ret == 0 and not sim.record:  # the common case: only the new map to note
-                sim.tpm = post
-                sim._feasible_at = int(sim._cnt[nb.C_T])
-                sim._sensed_stale = True
+            t = int(sim._cnt[nb.C_T]) - (1 if ret >= 0 else 0)
+            if ret == 0 and not sim.record:  # the common case: only the new state to note
+                sim._took_step(post, t)
                 out.append(None)
                 continue
-            t = int(sim._cnt[nb.C_T]) - (1 if ret >= 0 else 0)
             info = sim._finish_numba(ret, acts[k], post, t, acts[k])
             if sim.tpm is not post:  # a rule made a new map
                 post[...] = sim.tpm
