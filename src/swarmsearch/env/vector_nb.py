@@ -264,11 +264,11 @@ def fill_views_nb(out, envs, tpm, static, xy, heading, alive, tfrac, lo, span, c
                 _planes(pl, k, i, ox, oy, tpm, static, cm, cn, v, scale, radius)
             else:
                 _planes(out[k, i], k, i, ox, oy, tpm, static, cm, cn, v, scale, radius)
-            if quant:  # round(255 v) half up: v >= 0, so the truncating cast is the floor
+            if quant:  # round(255 v) half up (_q8)
                 src = pl.reshape(size)
                 o = out[k, i].reshape(size)
                 for j in range(size):
-                    o[j] = np.uint8(src[j] * np.float32(255.0) + np.float32(0.5))
+                    o[j] = _q8(src[j])
 
 
 @njit(cache=True)
