@@ -179,3 +179,48 @@ def test_both_bounds_are_registered_bounds_and_plan_on_a_users_map():
         assert res.next_xy[0, 1] > 2.0  # heads north, to the target
         with pytest.raises(ValueError, match="needs ground truth"):
             swarmsearch.plan(p, [[2.0, 2.0]], [0.0], planner=name)
+
+
+def test_the_compiled_manoeuvre_search_picks_the_numpy_reference_move():
+    """manoeuvre_nb against the sequences flown out by NumPy (backend="numpy"): random poses
+    near and far from the goal, random feasibility (none feasible included), depths 1-4."""
+    sc = load_scenario("paper-s2")
+    sim = Simulator(sc, seed=0, episode=0, record=False)
+    m = sim.model
+    obs = sim.observe()
+    rng = np.random.default_rng(8)
+    x0, x1, y0, y1 = m.airspace
+    hits = 0
+    for trial in range(300):
+        xy = np.column_stack([rng.uniform(x0, x1, m.n_uavs), rng.uniform(y0, y1, m.n_uavs)])
+        head = rng.uniform(-np.pi, np.pi, m.n_uavs)
+        feas = rng.random((m.n_uavs, m.n_actions)) < (0.0 if trial % 25 == 0 else 0.7)
+        o = dataclasses.replace(obs, uav_xy=xy, uav_heading=head, feasible=feas)
+        i = int(rng.integers(m.n_uavs))
+        goal = xy[i] + rng.normal(0, 2.0 if trial % 2 else 8.0, 2)
+        depth = int(rng.integers(1, 5))
+        a = manoeuvre_to(m, o, i, goal, depth)
+        assert a == manoeuvre_to(m, o, i, goal, depth, backend="numpy"), trial
+        hits += a != m.straight_action
+    assert hits > 50  # the cases are not all "fly straight"
+
+
+def test_the_manoeuvre_enters_the_goal_cell_first_then_ends_nearest():
+    """By hand: a UAV heading east at the centre of a cell; the goal one step ahead is entered at
+    the first step by flying straight; a goal behind it cannot be reached in one step, so the
+    move whose end is nearest to it (the sharpest turn towards it) wins."""
+    sc = load_scenario("paper-s2")
+    sim = Simulator(sc, seed=0, episode=0, record=False)
+    m = sim.model
+    obs = sim.observe()
+    c = m.cell_km
+    xy = np.tile([10 * c + c / 2, 10 * c + c / 2], (m.n_uavs, 1))
+    o = dataclasses.replace(obs, uav_xy=xy, uav_heading=np.zeros(m.n_uavs),
+                            feasible=np.ones((m.n_uavs, m.n_actions), dtype=bool))
+    ahead = xy[0] + [float(m.step_km[0]), 0.0]
+    assert manoeuvre_to(m, o, 0, ahead, 1) == m.straight_action
+    assert manoeuvre_to(m, o, 0, ahead, 3) == m.straight_action
+    behind_left = xy[0] + [-3 * c, 0.5 * c]  # left of the track: the largest left turn
+    assert m.turns[manoeuvre_to(m, o, 0, behind_left, 1)] == m.turns.max()
+    behind_right = xy[0] + [-3 * c, -0.5 * c]
+    assert m.turns[manoeuvre_to(m, o, 0, behind_right, 1)] == m.turns.min()

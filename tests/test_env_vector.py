@@ -15,7 +15,7 @@ pytest.importorskip("pettingzoo")
 import swarmsearch.env as E  # noqa: E402
 from swarmsearch import load_scenario  # noqa: E402
 from swarmsearch.env.vector import VectorSearchEnv  # noqa: E402
-from swarmsearch.env.vector_nb import fill_views_nb, np_sum_nb  # noqa: E402
+from swarmsearch.env.vector_nb import fill_views_nb  # noqa: E402
 
 
 def _names(a: int) -> list[str]:
@@ -282,14 +282,6 @@ def test_copy_false_alternates_two_buffers() -> None:
     p1, _ = ref.reset(seed=0)
     p2 = ref.step(a)[0]
     assert not np.shares_memory(p1, p2)
-
-
-def test_np_sum_nb_adds_as_numpy() -> None:
-    rng = np.random.default_rng(5)
-    for n in [*range(0, 40), 127, 128, 129, 255, 256, 257, 1000, 4099]:
-        for _ in range(3):
-            a = rng.random(n) * rng.choice([1e-4, 1.0, 1e6], n)
-            assert np_sum_nb(a) == a.sum(), n
 
 
 # --------------------------------------------------------------------------- workers

@@ -275,6 +275,57 @@ def test_myopic_takes_the_best_p_pd_and_discounts_claimed_cells_by_1_minus_pd():
     assert land[1][dec.actions[1]] == b_only
 
 
+def test_myopic_gains_by_hand_per_class_pd_and_feasibility():
+    """myopic_gains_nb on a hand-made 3 × 3 two-layer map, three moves: move 0 lands on (0, 0)
+    (class 0 p = 0.3, class 1 p = 0.1), move 1 on (1, 1) (class 1 p = 0.4), move 2 off the map.
+    With pd = (0.9, 0.5): 0.9·0.3 + 0.5·0.1 = 0.32, 0.5·0.4 = 0.2, and 0 for no cell; an
+    infeasible move is -inf unless no move is feasible; an uncarried class counts nothing."""
+    from swarmsearch.planners.classical import myopic_claim_nb, myopic_gains_nb
+
+    value = np.zeros((2, 3, 3))
+    value[0, 0, 0], value[1, 0, 0], value[1, 1, 1] = 0.3, 0.1, 0.4
+    claimed = np.ones_like(value)
+    cells = np.full((3, 2, 2), -1, dtype=np.int64)
+    cells[0, 0] = (0, 0)
+    cells[1, 1] = (1, 1)  # a padded slot first: only valid cells count
+    pd = np.array([0.9, 0.5])
+    both = np.array([True, True])
+    g, ties, first = myopic_gains_nb(value, claimed, cells, both, pd, np.array([True, True, False]))
+    assert g[0] == pytest.approx(0.32, rel=1e-15) and g[1] == pytest.approx(0.2, rel=1e-15)
+    assert g[2] == -np.inf and (ties, first) == (1, 0)
+    g, _, _ = myopic_gains_nb(value, claimed, cells, both, pd, np.zeros(3, dtype=bool))
+    assert g.tolist() == pytest.approx([0.32, 0.2, 0.0], rel=1e-15)  # none feasible: all scored
+    g, _, first = myopic_gains_nb(value, claimed, cells, np.array([False, True]), pd,
+                                  np.ones(3, dtype=bool))
+    assert g.tolist() == pytest.approx([0.05, 0.2, 0.0], rel=1e-15) and first == 1
+    myopic_claim_nb(claimed, cells[0], both, pd)  # a look at (0, 0) leaves (1 - pd_c) of it
+    assert claimed[:, 0, 0].tolist() == pytest.approx([0.1, 0.5], rel=1e-15)
+    assert claimed.sum() == pytest.approx(18 - 0.9 - 0.5, rel=1e-15)
+    g, _, _ = myopic_gains_nb(value, claimed, cells, both, pd, np.ones(3, dtype=bool))
+    assert g[0] == pytest.approx(0.9 * 0.3 * 0.1 + 0.5 * 0.1 * 0.5, rel=1e-15)
+    # ties within 1e-15: counted, the first reported
+    value[1, 1, 1] = 0.32 / 0.5
+    g, ties, first = myopic_gains_nb(value, np.ones_like(value), cells, both, pd,
+                                     np.ones(3, dtype=bool))
+    assert (ties, first) == (2, 0)
+
+
+def test_steering_breaks_exact_ties_by_the_smaller_turn():
+    """steer_nb: the feasible move whose landing point is nearest the goal; two moves landing on
+    the same point tie and the smaller |turn| wins; infeasible moves never; none: straight."""
+    from swarmsearch.planners.classical import steer_nb
+
+    turns = np.array([-0.6, -0.3, 0.0, 0.3, 0.6])
+    land = np.array([[0.0, 1.0], [3.0, 0.0], [2.0, 0.0], [5.0, 5.0], [0.0, 1.0]])
+    ok = np.ones(5, dtype=bool)
+    assert steer_nb(land, 0.0, 0.0, ok, turns, 2) == 0  # (0, 1) nearest; -0.6 the first of a tie
+    land[0] = [9.0, 9.0]
+    land[4] = [2.0, 0.0]  # moves 2 and 4 land together: the straight move wins
+    assert steer_nb(land, 2.0, 0.1, ok, turns, 2) == 2
+    assert steer_nb(land, 2.0, 0.1, np.array([True, True, False, True, True]), turns, 2) == 4
+    assert steer_nb(land, 2.0, 0.1, np.zeros(5, dtype=bool), turns, 7) == 7
+
+
 def test_myopic_plans_on_a_single_class_model():
     """A model with one sensor class (one pd, carries [N, 1], a one-layer map): myopic scores
     that class only.  (It looped over the model's two class names and read carries[i, 1]:

@@ -219,9 +219,14 @@ def test_km_with_censoring_only_at_the_end_is_the_empirical_survival(rows):
 
 
 # ---------------------------------------------------------------------- calibration log score
-def test_belief_log_score_by_hand():
-    from swarmsearch.runner import LOG_SCORE_FLOOR, belief_log_score
+@pytest.mark.parametrize("backend", ["numba", "numpy"])
+def test_belief_log_score_by_hand(backend):
+    from functools import partial
 
+    from swarmsearch.runner import LOG_SCORE_FLOOR
+    from swarmsearch.runner import belief_log_score as score
+
+    belief_log_score = partial(score, backend=backend)
     tpm = np.zeros((2, 2, 2))
     tpm[0] = [[0.1, 0.5], [0.2, 0.0]]
     tpm[1] = [[0.0, 0.3], [0.4, 0.0]]
@@ -240,6 +245,37 @@ def test_belief_log_score_by_hand():
     # two targets of one class on one cell: each counts; the cell is not an empty one
     t2, e2 = belief_log_score(perfect, np.array([[0, 1], [0, 1]]), np.array([0, 0]))
     assert t2 == 0.0 and e2 == pytest.approx(math.log(1e-6) / 7)
+    # no targets: the target term is NaN
+    t0, e0 = belief_log_score(tpm, np.zeros((0, 2), dtype=np.int64), np.zeros(0, dtype=np.int64))
+    assert math.isnan(t0) and e0 == pytest.approx(np.mean(np.log(1 - tpm)))
+
+
+def test_compiled_log_score_adds_as_the_numpy_reference():
+    """Random maps of the paper's shape, targets on random cells (some shared): the compiled
+    score equals the NumPy one; bit for bit where NumPy's log is the C library's (as on x86-64
+    without AVX-512), else to rounding."""
+    from swarmsearch.runner import belief_log_score
+
+    rng = np.random.default_rng(3)
+    for trial in range(20):
+        tpm = rng.random((2, 40, 40)) ** rng.uniform(1, 30)
+        tpm[:, rng.integers(40), :] = 1.0  # floored cells
+        k = int(rng.integers(0, 21))
+        cells = rng.integers(0, 40, (k, 2))
+        if k > 2:
+            cells[1] = cells[0]
+        cls = rng.integers(0, 2, k)
+        fast = belief_log_score(tpm, cells, cls)
+        ref = belief_log_score(tpm, cells, cls, backend="numpy")
+        x = np.maximum(1.0 - tpm.ravel(), 1e-6)
+        libm = all(np.log(v) == math.log(v) for v in x[:200])
+        for a, b in zip(fast, ref, strict=True):
+            if math.isnan(b):
+                assert math.isnan(a), trial
+            elif libm:
+                assert a == b, trial
+            else:
+                assert a == pytest.approx(b, rel=1e-12, abs=1e-15), trial
 
 
 def test_episode_rows_record_the_log_score_and_classes():

@@ -7,6 +7,7 @@ the CLI, sweeps and the RL adapter all call :func:`run_episode` or step a Simula
 from __future__ import annotations
 
 import copy
+import math
 import time
 from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
@@ -14,12 +15,14 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from numba import njit
 from numba.core import event as nb_event
 
 from . import __version__
 from . import rng as rngmod
 from .config import CLASSES, Scenario
 from .core.model import SearchModel
+from .core.npsum import np_sum_nb
 from .core.sim import Simulator
 from .planners import Decision, Planner, make_planner, resolve
 
@@ -54,11 +57,15 @@ LOG_SCORE_FLOOR = 1e-6
 
 
 def belief_log_score(tpm: np.ndarray, cells: np.ndarray, cls: np.ndarray,
-                     floor: float = LOG_SCORE_FLOOR) -> tuple[float, float]:
+                     floor: float = LOG_SCORE_FLOOR, backend: str = "numba"
+                     ) -> tuple[float, float]:
     """The belief's calibration against the truth (docs/model.md, "Calibration").
 
     Args:
         tpm: [C, nx, ny] the map.  cells: [K, 2] each true target's cell.  cls: [K] its class.
+        backend: ``numba`` (one compiled pass, :func:`log_score_nb`, the runner's every step)
+            or ``numpy`` (the reference it is tested against: the same logs, added in the same
+            order).
 
     Returns:
         (targets, empty): the mean over the K true targets of log max(p[cls_k, cell_k], floor)
@@ -67,6 +74,9 @@ def belief_log_score(tpm: np.ndarray, cells: np.ndarray, cls: np.ndarray,
         the map puts nothing where nothing is).  NaN for an empty term.
     """
     p = np.asarray(tpm, dtype=float)
+    if backend == "numba":
+        return log_score_nb(np.ascontiguousarray(p), np.asarray(cells, dtype=np.int64),
+                            np.asarray(cls, dtype=np.int64), float(floor))
     k = len(cls)
     if k:
         hit = p[np.asarray(cls, dtype=np.int64), cells[:, 0], cells[:, 1]]
@@ -82,6 +92,44 @@ def belief_log_score(tpm: np.ndarray, cells: np.ndarray, cls: np.ndarray,
         empty = float((miss.sum() - miss[occ].sum()) / n_empty)
     else:
         empty = float("nan")
+    return targets, empty
+
+
+@njit(cache=True)
+def log_score_nb(p, cells, cls, floor):
+    """:func:`belief_log_score` in one compiled pass: the same logs of the same floored values,
+    each mean added in NumPy's pairwise order (:func:`~swarmsearch.core.npsum.np_sum_nb`) and
+    divided by its count, the occupied (class, cell) pairs taken out in the map's order."""
+    k = cls.shape[0]
+    nx, ny = p.shape[1], p.shape[2]
+    targets = np.nan
+    occ = np.zeros(p.size, dtype=np.bool_)
+    if k:
+        t = np.empty(k)
+        for j in range(k):
+            v = p[cls[j], cells[j, 0], cells[j, 1]]
+            t[j] = math.log(floor if v < floor else v)
+            occ[(cls[j] * nx + cells[j, 0]) * ny + cells[j, 1]] = True
+        targets = np_sum_nb(t) / k
+    flat = p.ravel()
+    miss = np.empty(p.size)
+    for z in range(p.size):
+        q = 1.0 - flat[z]
+        miss[z] = math.log(floor if q < floor else q)
+    n_occ = 0
+    for z in range(p.size):
+        if occ[z]:
+            n_occ += 1
+    sel = np.empty(n_occ)
+    w = 0
+    for z in range(p.size):
+        if occ[z]:
+            sel[w] = miss[z]
+            w += 1
+    n_empty = p.size - n_occ
+    empty = np.nan
+    if n_empty:
+        empty = (np_sum_nb(miss) - np_sum_nb(sel)) / n_empty
     return targets, empty
 
 

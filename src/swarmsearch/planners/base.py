@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
+from numba import njit
 from pydantic import BaseModel, ConfigDict, ValidationError, field_validator
 
 from ..config import (
@@ -128,10 +129,10 @@ class Planner:
         n = self.model.n_uavs
         if acts.shape[0] != n:
             raise PlanningError(f"{where}: {acts.shape[0]} actions for {n} UAVs")
-        alive = np.asarray(obs.uav_alive)
-        for i in range(n):
-            if not alive[i]:
-                continue
+        bad = first_broken_nb(acts, np.asarray(obs.uav_alive), np.asarray(obs.feasible),
+                              self.model.n_actions)
+        if bad >= 0:  # the messages of the first live UAV whose action breaks the contract
+            i = bad
             a = acts[i]
             if not (0 <= a < self.model.n_actions):
                 raise PlanningError(
@@ -171,6 +172,23 @@ class Planner:
 
     def _plan(self, obs: Observation) -> Decision:  # pragma: no cover - abstract
         raise NotImplementedError
+
+
+@njit(cache=True)
+def first_broken_nb(acts, alive, feasible, k):
+    """The first live UAV whose action is out of [0, k), or infeasible while some action is
+    feasible for it; -1 when every action keeps the planner contract."""
+    for i in range(acts.shape[0]):
+        if not alive[i]:
+            continue
+        a = acts[i]
+        if a < 0 or a >= k:
+            return i
+        if not feasible[i, a]:
+            for b in range(feasible.shape[1]):
+                if feasible[i, b]:
+                    return i
+    return -1
 
 
 # The registry lives in :mod:`swarmsearch.planners.registry`; these names stay importable from

@@ -14,6 +14,7 @@ from pydantic import Field
 
 from ..core import kinematics as kin
 from ..core.model import SearchModel
+from ..core.npsum import np_sum_prefix_nb
 from ..core.paths import decode_batch_nb
 from ..core.sensing import footprints
 from ..core.state import Observation, Truth
@@ -45,18 +46,41 @@ def steer_towards(
 ) -> int:
     """The feasible action of UAV ``i`` whose next position is nearest to ``goal``
     (ties: the smallest heading change)."""
-    feas = np.asarray(obs.feasible[i])
-    d = np.hypot(*(new_xy[i] - goal).T)
-    d = np.where(feas, d, np.inf) + 1e-9 * np.abs(model.turns)
-    if not np.isfinite(d).any():
-        return model.straight_action
-    return int(np.argmin(d))
+    return int(steer_nb(new_xy[i], float(goal[0]), float(goal[1]), np.asarray(obs.feasible[i]),
+                        model.turns, int(model.straight_action)))
 
 
-def manoeuvre_to(model: SearchModel, obs: Observation, i: int, goal: np.ndarray, depth: int) -> int:
+@njit(cache=True)
+def steer_nb(new_xy, gx, gy, feasible, turns, straight):
+    """:func:`steer_towards` compiled: argmin over the moves of hypot(next - goal), +inf where
+    infeasible, + 1e-9·|turn| (the same operations); ``straight`` when none is feasible."""
+    best = np.inf
+    arg = -1
+    for a in range(new_xy.shape[0]):
+        d = math.hypot(new_xy[a, 0] - gx, new_xy[a, 1] - gy) if feasible[a] else np.inf
+        d = d + 1e-9 * abs(turns[a])
+        if d < best:
+            best = d
+            arg = a
+    return straight if arg < 0 else arg
+
+
+def manoeuvre_to(model: SearchModel, obs: Observation, i: int, goal: np.ndarray, depth: int,
+                 backend: str = "numba") -> int:
     """First action of UAV ``i``'s feasible manoeuvre that enters the goal's cell soonest
-    (exhaustive over ``K**depth`` sequences; ties: the sequence ending nearest the goal)."""
+    (exhaustive over ``K**depth`` sequences; ties: the sequence ending nearest the goal).
+    The turning motion runs compiled (:func:`manoeuvre_nb`); ``backend="numpy"`` and the grid
+    motions fly the sequences out with NumPy (the reference the compiled search is tested
+    against)."""
     m = model
+    if not m.grid and backend == "numba":
+        x0, x1, y0, y1 = m.airspace
+        return int(manoeuvre_nb(
+            float(obs.uav_xy[i][0]), float(obs.uav_xy[i][1]), float(obs.uav_heading[i]),
+            float(m.step_km[i]), m.turns, int(depth), float(goal[0]), float(goal[1]),
+            float(m.cell_km), np.asarray(obs.feasible[i]), float(x0), float(x1), float(y0),
+            float(y1), int(m.straight_action),
+        ))
     seqs, pos, _ = kin.rollout_sequences(
         np.asarray(obs.uav_xy[i]), float(obs.uav_heading[i]), float(m.step_km[i]), m.turns, depth,
         m.motion, m.allow_stay,
@@ -73,6 +97,77 @@ def manoeuvre_to(model: SearchModel, obs: Observation, i: int, goal: np.ndarray,
     if not np.isfinite(score).any():
         return m.straight_action
     return int(seqs[int(np.argmin(score)), 0])
+
+
+@njit(cache=True)
+def manoeuvre_nb(x, y, heading, step, turns, depth, gx, gy, cell, feasible, x0, x1, y0, y1,
+                 straight):
+    """:func:`manoeuvre_to` for the turning motion in one compiled call: the ``K**depth``
+    sequences in :func:`~swarmsearch.core.kinematics.rollout_sequences`'s order (the first
+    action the most significant digit), each flown with its operations (the turns and the
+    steps added up from the start, as ``cumsum`` adds them, a prefix shared by the sequences
+    that share it), scored ``first_hit · 1e6 + distance to the goal at the end`` among the
+    feasible first moves that stay inside the airspace (else among the feasible ones), the
+    first minimum kept (``argmin``)."""
+    k = turns.shape[0]
+    total = 1
+    for _ in range(depth):
+        total *= k
+    digits = np.zeros(depth, dtype=np.int64)
+    ang_sum = np.empty(depth)  # cumsum of the turns
+    sx = np.empty(depth)  # cumsum of step·cos(heading + turns so far)
+    sy = np.empty(depth)
+    hit = np.empty(depth, dtype=np.bool_)
+    out_ = np.empty(depth, dtype=np.bool_)  # left the airspace at or before t
+    cgx = math.floor(gx / cell)
+    cgy = math.floor(gy / cell)
+    best_in = np.inf
+    arg_in = -1
+    best_f = np.inf
+    arg_f = -1
+    start = 0  # the first position whose digit changed
+    for r in range(total):
+        if r:  # the next sequence: add one to the last digit, carrying
+            t = depth - 1
+            digits[t] += 1
+            while digits[t] == k:
+                digits[t] = 0
+                t -= 1
+                digits[t] += 1
+            start = t
+        for t in range(start, depth):
+            tr = turns[digits[t]]
+            ang_sum[t] = tr if t == 0 else ang_sum[t - 1] + tr
+            a = heading + ang_sum[t]
+            cx = step * math.cos(a)
+            cy = step * math.sin(a)
+            sx[t] = cx if t == 0 else sx[t - 1] + cx
+            sy[t] = cy if t == 0 else sy[t - 1] + cy
+            px = x + sx[t]
+            py = y + sy[t]
+            hit[t] = math.floor(px / cell) == cgx and math.floor(py / cell) == cgy
+            gone = not (px >= x0 and px <= x1 and py >= y0 and py <= y1)
+            out_[t] = gone if t == 0 else (out_[t - 1] or gone)
+        if not feasible[digits[0]]:
+            continue
+        first = depth
+        for t in range(depth):
+            if hit[t]:
+                first = t
+                break
+        score = first * 1e6 + math.hypot(x + sx[depth - 1] - gx, y + sy[depth - 1] - gy)
+        if not out_[depth - 1] and score < best_in:
+            best_in = score
+            arg_in = r
+        if score < best_f:
+            best_f = score
+            arg_f = r
+    pick = arg_in if arg_in >= 0 else arg_f
+    if pick < 0:
+        return straight
+    for _ in range(depth - 1):
+        pick //= k
+    return pick
 
 
 def _unread(name: str, what: str, *args: str, **extra: str) -> dict[str, str]:
@@ -227,38 +322,79 @@ class MyopicPlanner(Planner):
         n, k = new_h.shape
         value = np.asarray(obs.tpm) * np.asarray(obs.search_mask)
         claimed = np.ones_like(value)
-        ncls = value.shape[0]  # the map's layers (one for a single-sensor model), not CLASSES
         acts = np.full(n, m.straight_action, dtype=np.int64)
         alive = np.ones(n * k, dtype=bool)
         rows = np.repeat(np.arange(n), k)
         cells = footprints(m, new_xy.reshape(-1, 2), new_h.reshape(-1), alive, rows).reshape(
             n, k, m.footprint_size, 2
         )
+        feas = np.asarray(obs.feasible)
         for i in range(n):
             if not obs.uav_alive[i]:
                 continue
-            gains = np.full(k, -np.inf)
-            for a in range(k):
-                if not obs.feasible[i, a] and obs.feasible[i].any():
-                    continue
-                cc = cells[i, a]
-                cc = cc[cc[:, 0] >= 0]
-                g = 0.0
-                for c in range(ncls):
-                    if m.carries[i, c] and len(cc):
-                        g += m.pd[c] * float(
-                            (value[c, cc[:, 0], cc[:, 1]] * claimed[c, cc[:, 0], cc[:, 1]]).sum()
-                        )
-                gains[a] = g
-            best = np.flatnonzero(gains >= gains.max() - 1e-15)
-            a = int(best[self.rng.integers(best.size)]) if best.size > 1 else int(best[0])
+            gains, ties, a = myopic_gains_nb(value, claimed, cells[i], m.carries[i], m.pd,
+                                             feas[i])
+            if ties > 1:
+                best = np.flatnonzero(gains >= gains.max() - 1e-15)
+                a = int(best[self.rng.integers(best.size)])
             acts[i] = a
-            cc = cells[i, a]
-            cc = cc[cc[:, 0] >= 0]
-            for c in range(ncls):
-                if m.carries[i, c] and len(cc):
-                    claimed[c, cc[:, 0], cc[:, 1]] *= 1.0 - m.pd[c]
+            myopic_claim_nb(claimed, cells[i, a], m.carries[i], m.pd)
         return Decision(acts)
+
+
+@njit(cache=True)
+def myopic_gains_nb(value, claimed, cells, carries, pd, feasible):
+    """One UAV's myopic gains: for each move a (its footprint ``cells[a]``, -1 padded), the sum
+    over the map's layers c it carries of pd_c · Σ_f value·claimed over the footprint (added as
+    NumPy adds it); -inf for an infeasible move unless none is feasible.
+
+    Returns (gains [K], ties, first): how many moves are within 1e-15 of the best, and the
+    first of them."""
+    k, f_n = cells.shape[0], cells.shape[1]
+    gains = np.full(k, -np.inf)
+    any_ok = False
+    for a in range(k):
+        any_ok |= feasible[a]
+    buf = np.empty(f_n)
+    for a in range(k):
+        if any_ok and not feasible[a]:
+            continue
+        g = 0.0
+        for c in range(value.shape[0]):
+            if not carries[c]:
+                continue
+            n = 0
+            for j in range(f_n):
+                x = cells[a, j, 0]
+                if x >= 0:
+                    y = cells[a, j, 1]
+                    buf[n] = value[c, x, y] * claimed[c, x, y]
+                    n += 1
+            if n:
+                g += pd[c] * np_sum_prefix_nb(buf, n)
+        gains[a] = g
+    top = gains.max()
+    ties = 0
+    first = 0
+    for a in range(k):
+        if gains[a] >= top - 1e-15:
+            if ties == 0:
+                first = a
+            ties += 1
+    return gains, ties, first
+
+
+@njit(cache=True)
+def myopic_claim_nb(claimed, cells, carries, pd):
+    """The chosen move's footprint cells keep (1 - pd_c) of their value in every layer c the
+    UAV carries (each cell once)."""
+    for c in range(claimed.shape[0]):
+        if not carries[c]:
+            continue
+        for j in range(cells.shape[0]):
+            x = cells[j, 0]
+            if x >= 0:
+                claimed[c, x, cells[j, 1]] *= 1.0 - pd[c]
 
 
 # --------------------------------------------------------------------------- lawnmower
@@ -297,6 +433,7 @@ class LawnmowerPlanner(Planner):
         super().reset()
         self._waypoints: list[np.ndarray] = []
         self._wp_index = np.zeros(self.model.n_uavs, dtype=np.int64)
+        self._peaks: dict[bytes, tuple[np.ndarray, np.ndarray, np.ndarray] | None] = {}
         self._build()
 
     def _build(self) -> None:
@@ -335,6 +472,7 @@ class LawnmowerPlanner(Planner):
         new_xy, _ = candidate_moves(m, obs)
         acts = np.full(m.n_uavs, m.straight_action, dtype=np.int64)
         reach = 0.75 * m.step_km
+        self._peaks.clear()  # this decision's cells above the confirm threshold
         for i in range(m.n_uavs):
             if not obs.uav_alive[i]:
                 continue
@@ -356,13 +494,16 @@ class LawnmowerPlanner(Planner):
         if p.confirm_threshold >= 1.0:
             return None
         m = self.model
-        val = (np.asarray(obs.tpm) * np.asarray(obs.search_mask) * m.carries[i][:, None, None]).max(
-            0
-        )
-        idx = np.argwhere(val >= p.confirm_threshold)
-        if idx.size == 0:
+        key = m.carries[i].tobytes()  # the cells above the threshold, once per sensor set
+        if key not in self._peaks:
+            val = (np.asarray(obs.tpm) * np.asarray(obs.search_mask)
+                   * m.carries[i][:, None, None]).max(0)
+            idx = np.argwhere(val >= p.confirm_threshold)
+            self._peaks[key] = (val, idx, (idx + 0.5) * m.cell_km) if idx.size else None
+        peaks = self._peaks[key]
+        if peaks is None:
             return None
-        centres = (idx + 0.5) * m.cell_km
+        val, idx, centres = peaks
         d = np.hypot(*(centres - np.asarray(obs.uav_xy[i])).T)
         near = d <= p.confirm_radius_km
         if not near.any():
@@ -413,15 +554,19 @@ class OraclePlanner(Planner):
         if todo.size == 0:
             return out
         cls = np.asarray(truth.target_class)
-        taken: set[int] = set()
+        txy = np.asarray(truth.target_xy, dtype=float)
+        uxy = np.asarray(obs.uav_xy, dtype=float)
+        taken = np.zeros(len(cls), dtype=bool)
         for i in range(m.n_uavs):
             if not obs.uav_alive[i]:
                 continue
-            sensed = [k for k in todo if m.carries[i, cls[k]]] or list(todo)
-            pool = [k for k in sensed if k not in taken] or sensed
-            d = [np.hypot(*(truth.target_xy[k] - obs.uav_xy[i])) for k in pool]
-            out[i] = k = int(pool[int(np.argmin(d))])
-            taken.add(k)
+            sensed = todo[m.carries[i, cls[todo]]]
+            sensed = sensed if sensed.size else todo
+            pool = sensed[~taken[sensed]]
+            pool = pool if pool.size else sensed
+            diff = txy[pool] - uxy[i]
+            out[i] = k = int(pool[int(np.argmin(np.hypot(diff[:, 0], diff[:, 1])))])
+            taken[k] = True
         return out
 
     def _plan(self, obs: Observation) -> Decision:
