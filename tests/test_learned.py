@@ -93,6 +93,52 @@ def test_features_mark_the_outside_and_read_uint8_planes():
     np.testing.assert_allclose(fq[:60], f[:60], atol=1 / 510 + 1e-6)
 
 
+class _FlatGeo:
+    """A feature geometry whose positions decode exactly from float32 planes (span 16 km, cell
+    0.5 km): a UAV on a cell centre sees cells exactly on its rings' and sectors' edges."""
+
+    def __init__(self, n: int = 32):
+        self.lo = np.array([0.0, 0.0])
+        self.span = np.array([16.0, 16.0])
+        self.cell = 0.5
+        self.nx = self.ny = n
+        m, k = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+        self.centres = np.stack([(m.ravel() + 0.5) * 0.5, (k.ravel() + 0.5) * 0.5], axis=1)
+
+
+def test_compiled_features_equal_the_numpy_reference_bit_for_bit():
+    """agent_features_nb against the NumPy reference: the shipped layout on paper-s2 planes at
+    random poses, and a geometry where cells lie exactly on the ring edges (3 and 5 cells: the
+    3-4-5 triangle) and on the sector edges (4 sectors: the diagonals), where the compiled
+    pass must fall back to the written formula."""
+    geo = _geo()
+    rng = np.random.default_rng(4)
+    for trial in range(60):
+        p = rng.random((3, AGENT_CHANNELS, geo.nx, geo.ny)).astype(np.float32)
+        p[:, 9:15] = rng.random((3, 6, 1, 1)).astype(np.float32)
+        masks = rng.integers(0, 2, (3, 3))
+        fast = agent_features(p, masks, geo, DEFAULT_FEATURES)
+        ref = agent_features(p, masks, geo, DEFAULT_FEATURES, backend="numpy")
+        assert fast.dtype == ref.dtype == np.float32
+        np.testing.assert_array_equal(fast, ref, err_msg=str(trial))
+    flat = _FlatGeo()
+    edges = {"patch_behind": 1, "patch_ahead": 3, "patch_side": 3, "sectors": 4,
+             "ring_edges": [0.0, 3.0, 5.0]}
+    on_edge = 0
+    for cx, cy in ((10, 10), (3, 20), (0, 0), (16, 5)):
+        for cs in ((1.0, 0.5), (0.5, 1.0), (0.0, 0.5), (0.5, 0.0)):  # E, N, W, S
+            p = np.zeros((1, AGENT_CHANNELS, 32, 32), dtype=np.float32)
+            p[0, :9] = rng.random((9, 32, 32)).astype(np.float32)
+            p[0, 9] = (cx + 0.5) * 0.5 / 16.0
+            p[0, 10] = (cy + 0.5) * 0.5 / 16.0
+            p[0, 11], p[0, 12] = cs
+            fast = agent_features(p, np.ones((1, 3)), flat, edges)
+            ref = agent_features(p, np.ones((1, 3)), flat, edges, backend="numpy")
+            np.testing.assert_array_equal(fast, ref, err_msg=f"{cx, cy, cs}")
+            on_edge += 1
+    assert on_edge == 16
+
+
 def _tiny_policy(k: int = 3, n_in: int = 10, seed: int = 0) -> MLPPolicy:
     rng = np.random.default_rng(seed)
     sizes = [n_in, 7, 5, k]

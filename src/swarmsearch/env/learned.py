@@ -4,7 +4,8 @@
 A policy here is a small multilayer perceptron over **features** of one agent's observation
 (the PettingZoo env's ``[15, nx, ny]`` planes, :mod:`swarmsearch.env.observations`), so it sees
 what every env agent sees and never the truth.  The features (:func:`agent_features`, one
-NumPy pass for all agents) are, from the planes alone:
+compiled pass for all agents, :func:`agent_features_nb`; its NumPy reference gives the same
+bits) are, from the planes alone:
 
 * an **egocentric patch** in the agent's heading frame: a ``patch_ahead`` × ``patch_side`` lattice
   of points one cell apart, from ``patch_behind`` cells behind the UAV to ``patch_ahead -
@@ -37,6 +38,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numba import njit
 from pydantic import field_validator
 
 from ..config import ScenarioError
@@ -119,7 +121,7 @@ class FeatureGeometry:
 
 
 def agent_features(planes: np.ndarray, masks: np.ndarray, geo: FeatureGeometry,
-                   spec: Mapping[str, Any]) -> np.ndarray:
+                   spec: Mapping[str, Any], backend: str = "numba") -> np.ndarray:
     """[A, F] float32 features of A agents' observations (see the module docstring).
 
     Args:
@@ -127,6 +129,8 @@ def agent_features(planes: np.ndarray, masks: np.ndarray, geo: FeatureGeometry,
         masks: [A, K] their action masks (1 allowed).
         geo: :class:`FeatureGeometry` of the scenario.  spec: the layout
             (:data:`DEFAULT_FEATURES`).
+        backend: ``numba`` (:func:`agent_features_nb`, one compiled pass) or ``numpy`` (the
+            reference it is tested against bit for bit).
     """
     p = np.asarray(planes)
     if p.dtype == np.uint8:
@@ -137,6 +141,13 @@ def agent_features(planes: np.ndarray, masks: np.ndarray, geo: FeatureGeometry,
         raise ValueError(f"planes must be [A, {AGENT_CHANNELS}, {geo.nx}, {geo.ny}], got "
                          f"{p.shape}")
     mk = np.asarray(masks, dtype=np.float32).reshape(a_n, -1)
+    if backend == "numba":
+        return agent_features_nb(
+            np.ascontiguousarray(p), np.ascontiguousarray(mk), float(geo.lo[0]),
+            float(geo.lo[1]), float(geo.span[0]), float(geo.span[1]), geo.cell,
+            int(spec["patch_behind"]), int(spec["patch_ahead"]), int(spec["patch_side"]),
+            np.asarray(spec["ring_edges"], dtype=np.float64), int(spec["sectors"]),
+        )
     scal = p[:, 9:15, 0, 0].astype(np.float64)
     x = geo.lo[0] + scal[:, 0] * geo.span[0]
     y = geo.lo[1] + scal[:, 1] * geo.span[1]
@@ -185,6 +196,180 @@ def agent_features(planes: np.ndarray, masks: np.ndarray, geo: FeatureGeometry,
         rings[a, 1] = np.bincount(bins[a], weights=oth[a], minlength=nb)
     return np.concatenate([patch.reshape(a_n, -1), rings.reshape(a_n, -1).astype(np.float32),
                            scal.astype(np.float32), mk], axis=1).astype(np.float32)
+
+
+@njit(cache=True, inline="always")
+def _in_sector(u, v, k, bx, by, scale):
+    """1 if (u, v) lies inside sector k (0 <= k < sec; the edges' arrays hold sec + 1
+    directions, the last the first again) by more than ``scale``, -1 if outside it by as
+    much, 0 near an edge (cross products with its two edges)."""
+    lo = bx[k] * v - by[k] * u
+    hi = bx[k + 1] * v - by[k + 1] * u
+    if lo > scale and hi < -scale:
+        return 1
+    if abs(lo) <= scale or abs(hi) <= scale:
+        return 0
+    return -1
+
+
+@njit(cache=True, inline="always")
+def _ring_sector(dx, dy, c, s, h, width, sec, bx, by):
+    """The sector of the offset (dx, dy) from a UAV heading (c, s) = (cos h, sin h):
+    ``min(int(((atan2(dy, dx) - h + width / 2) % 2π) / width), sec - 1)``, the reference's
+    operations.  Away from a sector's edge (by more than 1e-9 of the offset's size) the sector
+    is read from the signs of cross products with the edges' directions (bx, by), starting from
+    a coarse angle (error < 0.005 rad) and its two neighbours, which gives the same integer
+    without the arc tangent; near an edge it is computed as written."""
+    u = dx * c + dy * s  # the offset in the heading's frame
+    v = dy * c - dx * s
+    scale = 1e-9 * (abs(u) + abs(v))
+    if sec >= 3 and scale > 0.0:
+        au, av = abs(u), abs(v)  # a coarse atan2(v, u)
+        t = min(au, av) / max(au, av)
+        g = t * (0.7853981633974483 + 0.273 * (1.0 - t))
+        if av > au:
+            g = 0.5 * math.pi - g
+        if u < 0.0:
+            g = math.pi - g
+        if v < 0.0:
+            g = -g
+        k = np.int64(math.floor((g + 0.5 * width) / width))
+        if k < 0:
+            k += sec
+        if k >= sec:
+            k -= sec
+        r = _in_sector(u, v, k, bx, by, scale)
+        if r == 1:
+            return k
+        if r == -1:
+            k0 = k - 1 if k > 0 else sec - 1
+            r = _in_sector(u, v, k0, bx, by, scale)
+            if r == 1:
+                return k0
+            if r == -1:
+                k1 = k + 1 if k < sec - 1 else 0
+                if _in_sector(u, v, k1, bx, by, scale) == 1:
+                    return k1
+    two_pi = 2.0 * math.pi
+    b = math.atan2(dy, dx) - h + 0.5 * width
+    r = np.fmod(b, two_pi)  # Python's (and NumPy's) floating remainder, sign of the divisor
+    if r != 0.0:
+        if r < 0.0:
+            r += two_pi
+    else:
+        r = 0.0
+    si = np.int64(r / width)
+    return si if si < sec - 1 else sec - 1
+
+
+@njit(cache=True)
+def agent_features_nb(p, mk, lo_x, lo_y, span_x, span_y, cell, behind, ahead, side, edges, sec):
+    """:func:`agent_features` in one compiled pass: the reference's operations in its order
+    and types (float32 planes, float64 geometry, the rings added in the cells' row-major order
+    as ``np.bincount`` adds them).  The ring of a cell is decided on its squared distance
+    when that is away from the edge and by ``hypot`` as written when near; its sector likewise
+    (:func:`_ring_sector`): the same integers without a transcendental call per cell."""
+    a_n, _, nx, ny = p.shape
+    k_n = mk.shape[1]
+    n_e = edges.shape[0]
+    nb = sec * n_e
+    n_patch = PATCH_PLANES * ahead * side
+    out = np.zeros((a_n, n_patch + 2 * nb + SCALARS + k_n), dtype=np.float32)
+    half = (side - 1) // 2
+    width = 2.0 * math.pi / sec
+    bx = np.empty(sec + 1)
+    by = np.empty(sec + 1)
+    for k in range(sec + 1):  # the sectors' first edges in the heading's frame, the first twice
+        bx[k] = math.cos((k % sec) * width - 0.5 * width)
+        by[k] = math.sin((k % sec) * width - 0.5 * width)
+    lo2 = np.empty(n_e)
+    hi2 = np.empty(n_e)
+    for e in range(n_e):
+        b2 = (edges[e] * cell) * (edges[e] * cell)
+        lo2[e] = b2 * (1.0 - 1e-9)
+        hi2[e] = b2 * (1.0 + 1e-9)
+    zero32 = np.float32(0.0)
+    rings = np.zeros((2, nb))
+    for a in range(a_n):
+        scal = np.empty(SCALARS)
+        for q in range(SCALARS):
+            scal[q] = np.float64(p[a, 9 + q, 0, 0])
+        x = lo_x + scal[0] * span_x
+        y = lo_y + scal[1] * span_y
+        c = 2.0 * scal[2] - 1.0
+        s = 2.0 * scal[3] - 1.0
+        norm = math.hypot(c, s)
+        if norm == 0.0:
+            norm = 1.0
+        c = c / norm
+        s = s / norm
+        o = out[a]
+        # the egocentric patch: planes z = revenue surface, subsurface, others, threat, outside
+        for fi in range(ahead):
+            f = np.float64(fi - behind)
+            for li in range(side):
+                ll = np.float64(li - half)
+                px = x + cell * (f * c - ll * s)
+                py = y + cell * (f * s + ll * c)
+                i = np.int64(math.floor(px / cell))
+                j = np.int64(math.floor(py / cell))
+                at = fi * side + li
+                plane = ahead * side
+                if i >= 0 and i < nx and j >= 0 and j < ny:
+                    o[at] = p[a, 0, i, j] * p[a, 2, i, j] + zero32
+                    o[plane + at] = p[a, 1, i, j] * p[a, 3, i, j]
+                    o[2 * plane + at] = p[a, 8, i, j]
+                    o[3 * plane + at] = p[a, 6, i, j]
+                else:
+                    o[4 * plane + at] = np.float32(1.0)
+        # the rings: revenue and others summed per (sector, distance ring)
+        rings[:] = 0.0
+        h = math.atan2(s, c)
+        for m in range(nx):
+            cx = (m + 0.5) * cell
+            dx = cx - x
+            kp = -1  # the sector and ring of the cell before in this column: most cells share
+            rp = -1  # them, checked with the margins before they are reused
+            for n in range(ny):
+                dy = (n + 0.5) * cell - y
+                r2 = dx * dx + dy * dy
+                if rp >= 0 and (rp == 0 or r2 > hi2[rp]) and (rp == n_e - 1 or r2 < lo2[rp + 1]):
+                    ri = rp
+                else:
+                    ri = 0
+                    for e in range(1, n_e):
+                        if r2 > hi2[e]:
+                            ri = e
+                        elif r2 < lo2[e]:
+                            break
+                        elif math.hypot(dx, dy) / cell >= edges[e]:
+                            ri = e
+                        else:
+                            break
+                    rp = ri
+                u = dx * c + dy * s
+                v = dy * c - dx * s
+                scale = 1e-9 * (abs(u) + abs(v))
+                if kp >= 0 and scale > 0.0 and _in_sector(u, v, kp, bx, by, scale) == 1:
+                    k = kp
+                else:
+                    k = _ring_sector(dx, dy, c, s, h, width, sec, bx, by)
+                    kp = k if sec >= 3 else -1
+                b = k * n_e + ri
+                rev = (p[a, 0, m, n] * p[a, 2, m, n] + zero32) + p[a, 1, m, n] * p[a, 3, m, n]
+                rings[0, b] += np.float64(rev)
+                rings[1, b] += np.float64(p[a, 8, m, n])
+        base = n_patch
+        for r in range(2):
+            for b in range(nb):
+                o[base + r * nb + b] = np.float32(rings[r, b])
+        base += 2 * nb
+        for q in range(SCALARS):
+            o[base + q] = np.float32(scal[q])
+        base += SCALARS
+        for q in range(k_n):
+            o[base + q] = mk[a, q]
+    return out
 
 
 class MLPPolicy:
