@@ -326,6 +326,74 @@ def test_steering_breaks_exact_ties_by_the_smaller_turn():
     assert steer_nb(land, 2.0, 0.1, np.zeros(5, dtype=bool), turns, 7) == 7
 
 
+def test_greedy_in_one_call_plans_as_its_uav_by_uav_loop_ties_included():
+    """greedy_fleet_nb (the whole decision in one compiled call, back in Python only for a tie)
+    against the loop it replaced: each live UAV scored by greedy_scores_nb, the tie drawn by the
+    planner's generator, the winner committed by greedy_commit_nb.  Paper-s2 has exact ties
+    (about six an episode), so the tie path runs."""
+    from swarmsearch.config import load_scenario
+    from swarmsearch.core.sim import Simulator
+    from swarmsearch.core.utility import build_context
+    from swarmsearch.planners.classical import (
+        continuations,
+        greedy_commit_nb,
+        greedy_fleet_nb,
+        greedy_scores_nb,
+        init_incumbents_nb,
+    )
+
+    sc = load_scenario("paper-s2")
+    sim = Simulator(sc, 11, 0, record=False)
+    m = sim.model
+    new = get_planner_class("greedy")(m, {}, sc.planning, np.random.default_rng(5))
+    new.reset()
+    rng = np.random.default_rng(5)
+    ties = 0
+    for _ in range(140):
+        obs = sim.observe()
+        dec = new.plan(obs)
+        h = sc.planning.horizon
+        ctx = build_context(m, obs, sc.planning.utility, h, m.tau_hp, m.tau_lp)
+        acts, pos, hid, occ = init_incumbents_nb(
+            ctx, np.full((m.n_uavs, h), m.straight_action, dtype=np.int64))
+        every = continuations(m.n_actions, h, m.straight_action)
+        for i in range(m.n_uavs):
+            if not ctx.alive[i]:
+                continue
+            a, p, hh, j = greedy_scores_nb(ctx, i, every, occ, pos, hid)
+            best = np.flatnonzero(j >= j.max() - 1e-15)
+            ties += best.size > 1
+            b = int(best[rng.integers(best.size)]) if best.size > 1 else int(best[0])
+            greedy_commit_nb(ctx, occ, acts, pos, hid, i, a[b], p[b], hh[b])
+        np.testing.assert_array_equal(dec.extras["plan"], acts)
+        # the kernel's own state: the same plans, positions and occupancy counts
+        acts2, pos2, hid2, occ2 = init_incumbents_nb(
+            ctx, np.full((m.n_uavs, h), m.straight_action, dtype=np.int64))
+        i, pick, draws = 0, -1, np.random.default_rng(9)
+        while True:
+            i, j = greedy_fleet_nb(ctx, every, occ2, acts2, pos2, hid2, i, pick)
+            if i < 0:
+                break
+            best = np.flatnonzero(j >= j.max() - 1e-15)
+            pick = int(best[draws.integers(best.size)])
+        occ3 = init_incumbents_nb(ctx, acts2)[3]  # the occupancy of the chosen plans, afresh
+        np.testing.assert_array_equal(occ2, occ3)
+        sim.step(dec.actions)
+    assert ties > 0
+    # resuming after a tie (here forced, the fleet inside the area): the UAV's incumbent left
+    # the occupancy when it was scored, the pick joins it once
+    obs = sim.observe()
+    ctx = build_context(m, obs, sc.planning.utility, h, m.tau_hp, m.tau_lp)
+    acts, pos, hid, occ = init_incumbents_nb(
+        ctx, np.full((m.n_uavs, h), m.straight_action, dtype=np.int64))
+    a, _, _, j = greedy_scores_nb(ctx, 1, every, occ, pos, hid)  # as a tie at UAV 1 leaves it
+    pick = int(np.argsort(j)[-2])  # not the best: the pick is what counts
+    assert greedy_fleet_nb(ctx, every, occ, acts, pos, hid, 1, pick)[0] == -1
+    np.testing.assert_array_equal(acts[1], a[pick])
+    assert (occ > 0).any()
+    np.testing.assert_array_equal(occ, init_incumbents_nb(ctx, acts)[3])
+
+
 def test_myopic_plans_on_a_single_class_model():
     """A model with one sensor class (one pd, carries [N, 1], a one-layer map): myopic scores
     that class only.  (It looped over the model's two class names and read carries[i, 1]:

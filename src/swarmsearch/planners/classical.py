@@ -234,33 +234,77 @@ class GreedyPlanner(Planner):
     name = "greedy"
     description = "best next move under the shared utility incl. its value-to-go, UAVs in turn"
     Params = GreedyParams
+    _every_key: tuple[int, int, int, int] | None = None
+    _every: np.ndarray | None = None
 
     def _plan(self, obs: Observation) -> Decision:
         m = self.model
         k = m.n_actions
         h = self.planning.horizon
         ctx = build_context(m, obs, self.planning.utility, h, m.tau_hp, m.tau_lp)
+        every = self._continuations(k, h, m.straight_action)
+        if every is None:
+            return MyopicPlanner._plan(self, obs)  # type: ignore[arg-type]
         warm = np.full((m.n_uavs, h), m.straight_action, dtype=np.int64)
         acts, pos, hid, occ = init_incumbents_nb(ctx, warm)
-        every = continuations(k, h, m.straight_action)
-        if m.n_uavs * every.shape[0] > self.planning.budget:  # tiny budgets: straight on only
-            every = every[every[:, -1] == m.straight_action] if h > 1 else every
-        if m.n_uavs * every.shape[0] > self.planning.budget:
-            return MyopicPlanner._plan(self, obs)  # type: ignore[arg-type]
-        evals = 0
-        for i in range(m.n_uavs):
-            if not ctx.alive[i]:
-                continue
-            a, p, hh, j = greedy_scores_nb(ctx, i, every, occ, pos, hid)
-            evals += every.shape[0]
+        evals = every.shape[0] * int(np.count_nonzero(ctx.alive))
+        i, pick = 0, -1
+        while True:  # one compiled call, back in Python only to break a tie at random
+            i, j = greedy_fleet_nb(ctx, every, occ, acts, pos, hid, i, pick)
+            if i < 0:
+                break
             best = np.flatnonzero(j >= j.max() - 1e-15)
-            b = int(best[self.rng.integers(best.size)]) if best.size > 1 else int(best[0])
-            greedy_commit_nb(ctx, occ, acts, pos, hid, i, a[b], p[b], hh[b])
+            pick = int(best[self.rng.integers(best.size)])
         xy0 = np.asarray(obs.uav_xy, dtype=float)
         paths = np.concatenate([xy0[:, None, :], pos], axis=1)
         return Decision(
             acts[:, 0].copy(), paths=paths, evaluations=evals, extras={"plan": acts.copy()}
         )
+
+    def _continuations(self, k: int, h: int, straight: int) -> np.ndarray | None:
+        """The continuations the budget allows (all, or those ending straight on; None: not
+        even those, myopic plans instead), kept for the episode."""
+        key = (k, h, straight, self.planning.budget)
+        if self._every_key != key:
+            every = continuations(k, h, straight)
+            n = self.model.n_uavs
+            if n * every.shape[0] > self.planning.budget:  # tiny budgets: straight on only
+                every = every[every[:, -1] == straight] if h > 1 else every
+            self._every = None if n * every.shape[0] > self.planning.budget else every
+            self._every_key = key
+        return self._every
+
+
+@njit(cache=True)
+def greedy_fleet_nb(ctx, every, occ, acts, pos, hid, start, pick):
+    """Greedy's UAVs in turn from UAV ``start`` in one compiled call: each live UAV's
+    continuations scored (:func:`greedy_scores_nb`) and the best committed, until one has
+    more than one best (within 1e-15): then (that UAV, its scores) go back to Python, which
+    draws the tie's winner and calls again with ``start`` that UAV and ``pick`` the winner
+    (its scores are not recomputed into the occupancy twice).  (-1, scores) when every UAV
+    has committed."""
+    n = acts.shape[0]
+    j = np.empty(0)
+    for i in range(start, n):
+        if not ctx.alive[i]:
+            continue
+        if i == start and pick >= 0:  # the tie Python broke: decode again, commit its pick
+            a, p, hh = decode_batch_nb(ctx, i, every)
+            greedy_commit_nb(ctx, occ, acts, pos, hid, i, a[pick], p[pick], hh[pick])
+            continue
+        a, p, hh, j = greedy_scores_nb(ctx, i, every, occ, pos, hid)
+        top = j.max()
+        ties = 0
+        first = 0
+        for r in range(j.shape[0]):
+            if j[r] >= top - 1e-15:
+                if ties == 0:
+                    first = r
+                ties += 1
+        if ties > 1:
+            return i, j
+        greedy_commit_nb(ctx, occ, acts, pos, hid, i, a[first], p[first], hh[first])
+    return -1, j
 
 
 @njit(cache=True)
