@@ -23,7 +23,7 @@ from swarmsearch.planners.lookahead import (
     beam_uav_nb,
     declare_marginals,
     find_clusters,
-    look_gain_nb,
+    look_value,
     own_tail_nb,
     score_plan_nb,
 )
@@ -48,17 +48,31 @@ def empty_record(ncls: int, ncell: int):
 
 
 def test_look_gain_is_the_chance_of_the_first_detection():
+    """look_value's first term, p·pd·(1 - pd)^(looks before), by hand; its second, the
+    declaration table at the same count, only when asked for."""
     _, _, ctx, val, dpow = small(0, pd=0.8)
     c = 9
     val[0, c] = 0.5
     occ_n, occ_t = empty_record(1, 64)
-    assert look_gain_nb(ctx, 0, val, dpow, occ_t, c, 0, 2) == 0.5 * 0.8
-    assert abs(look_gain_nb(ctx, 0, val, dpow, occ_t, c, 1, 2) - 0.5 * 0.8 * 0.2) < 1e-15
+    dtab = np.zeros((1, 64, 8))
+    dtab[0, c] = np.arange(8) + 0.5  # a declaration value per count of looks before
+
+    def gain(n_self, t, decl=False):
+        return look_value(val, dpow, dtab, occ_t, ctx.carries[0], c, n_self, t, decl)
+
+    assert gain(0, 2) == (0.5 * 0.8, 0.0)
+    assert abs(gain(1, 2)[0] - 0.5 * 0.8 * 0.2) < 1e-15
     # another UAV looks at step 3: it counts for looks at steps >= 3 only (time-aware)
     add_looks_nb(ctx, occ_n, occ_t, 1, np.array([c]), np.array([3]), 1, 1)
-    assert look_gain_nb(ctx, 0, val, dpow, occ_t, c, 0, 2) == 0.5 * 0.8
-    assert abs(look_gain_nb(ctx, 0, val, dpow, occ_t, c, 0, 3) - 0.08) < 1e-15
-    assert abs(look_gain_nb(ctx, 0, val, dpow, occ_t, c, 1, 5) - 0.5 * 0.8 * 0.04) < 1e-15
+    assert gain(0, 2)[0] == 0.5 * 0.8
+    assert abs(gain(0, 3)[0] - 0.08) < 1e-15
+    assert abs(gain(1, 5)[0] - 0.5 * 0.8 * 0.04) < 1e-15
+    assert gain(1, 5, True) == (gain(1, 5)[0], 2.5)  # two looks before: dtab[.., 2]
+    assert gain(0, 2, True)[1] == 0.5
+    # an uncarried class and a cold cell add nothing to the first term
+    assert look_value(val, dpow, dtab, occ_t, np.zeros(1, np.bool_), c, 0, 2, True) == (0, 0)
+    val[0, c] = 0.0
+    assert gain(0, 2, True) == (0.0, 0.5)  # a cold cell still counts its declarations
 
 
 @settings(max_examples=40, deadline=None)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -98,9 +99,10 @@ class SearchModel:
         :func:`compact_footprint_capacity`."""
         return compact_footprint_capacity(self.footprint_kind, self.swath_km, self.cell_km)
 
-    @property
+    @cached_property
     def straight_action(self) -> int:
-        """The action index whose heading change is closest to zero (a move, never the stay)."""
+        """The action index whose heading change is closest to zero (a move, never the stay).
+        Worked out once per model (the planners read it several times a decision)."""
         if self.allow_stay:
             return self.n_actions // 2
         return int(np.argmin(np.abs(self.turns)))

@@ -195,63 +195,79 @@ def add_looks_nb(ctx, occ_n, occ_t, i, cells, times, n_cells, sign):
 NEVER = 1 << 30
 
 
-@njit_norc  # allocates nothing: no reference counts
-def looks_before_nb(occ_t, k, c, n_self, t):
-    """Looks of class k at cell c before a look at step t: the plan's own earlier ``n_self`` and
-    the other UAVs' recorded looks at steps <= t (``occ_t`` slots are sorted)."""
-    n = n_self
-    for s in range(occ_t.shape[2]):
-        if occ_t[k, c, s] <= t:
-            n += 1
-        else:
-            break
-    return n
-
-
-@njit_norc  # allocates nothing: no reference counts
-def look_gain_nb(ctx, i, val, dpow, occ_t, c, n_self, t):
-    """Value of UAV i's look at cell c at step t: sum over carried classes of
-    p·pd·(1 - pd)^(looks before it), the chance it is the first to detect a target there; the
-    looks before it are this plan's earlier ones and the other UAVs' looks at steps <= t."""
-    g = 0.0
+@njit(cache=True, inline="always")
+def look_value(val, dpow, dtab, occ_t, carr, c, n_self, t, decl):
+    """The value of a look at cell c at step t by a UAV carrying ``carr`` [C], after
+    ``n_self`` earlier looks of its own plan there: (gf, gd) with
+    gf = Σ over carried classes k with p = val[k, c] > 0 of p·dpow[k, n] (p·pd·(1 - pd)^n, the
+    chance it is the first to detect a target there) and, when ``decl``,
+    gd = Σ over carried classes of dtab[k, c, n] (:func:`declare_marginals`, the declarations
+    it adds); n = the plan's own earlier looks + the other UAVs' recorded looks at steps <= t
+    (``occ_t`` slots are sorted), capped at the tables' last column.  The one scoring of a look
+    that the beam (:func:`beam_uav_nb`) and a fixed plan's score (:func:`score_plan_nb`) share;
+    inlined, so it costs no call and no reference counts."""
+    gf = 0.0
+    gd = 0.0
     top = dpow.shape[1] - 1
+    dtop = dtab.shape[2] - 1
+    slots = occ_t.shape[2]
     for k in range(val.shape[0]):
-        if ctx.carries[i, k] and val[k, c] > 0.0:
-            g += val[k, c] * dpow[k, min(looks_before_nb(occ_t, k, c, n_self, t), top)]
-    return g
+        if carr[k]:
+            v = val[k, c]
+            if v > 0.0 or decl:
+                n = n_self
+                for sl in range(slots):
+                    if occ_t[k, c, sl] <= t:
+                        n += 1
+                    else:
+                        break
+                if v > 0.0:
+                    gf += v * dpow[k, min(n, top)]
+                if decl:
+                    gd += dtab[k, c, min(n, dtop)]
+    return gf, gd
 
 
-@njit_norc  # allocates nothing: no reference counts
-def decl_gain_nb(ctx, i, dtab, occ_t, c, n_self, t):
-    """The declarations UAV i's look at cell c at step t adds: sum over carried classes of
-    ``dtab[k, c, n]`` (:func:`declare_marginals`) with n the looks before it, counted as in
-    :func:`look_gain_nb`."""
-    g = 0.0
-    top = dtab.shape[2] - 1
-    for k in range(dtab.shape[0]):
-        if ctx.carries[i, k]:
-            g += dtab[k, c, min(looks_before_nb(occ_t, k, c, n_self, t), top)]
-    return g
-
-
-@njit_norc  # allocates nothing: no reference counts
-def own_tail_nb(cells, gains, n, ce, ny, ktab):
-    """The part of the tail map at cell ``ce`` that the plan's own looks have taken:
-    sum over its looks e of gains[e]·exp(-L1(ce, c_e) / L) (``ktab`` [d] = exp(-d·cell / L))."""
-    ix = ce // ny
+@njit(cache=True, inline="always")
+def own_tail_acc(s, cells, gains, r, n, ce, ny, ktab, row):
+    """``s`` plus the part of the tail map at cell ``ce`` that looks ``cells[r, :n]`` (value
+    ``gains[r, :n]``) have taken: Σ_e gains[e]·exp(-L1(ce, c_e) / L) (``ktab`` [d] =
+    exp(-d·cell / L)), added one look after the other.  ``row`` [ncell] a cell's row (c // ny
+    by table), or None to divide.  Shared by the beam and :func:`score_plan_nb`; inlined."""
+    ix = ce // ny if row is None else row[ce]
     iy = ce - ix * ny
-    s = 0.0
     for e in range(n):
-        c = cells[e]
-        jx = c // ny
-        s += gains[e] * ktab[abs(jx - ix)] * ktab[abs(c - jx * ny - iy)]
+        c = cells[r, e]
+        jx = c // ny if row is None else row[c]
+        s += gains[r, e] * ktab[abs(jx - ix)] * ktab[abs(c - jx * ny - iy)]
     return s
 
 
 @njit(cache=True)
+def own_tail_nb(cells, gains, n, ce, ny, ktab):
+    """The part of the tail map at cell ``ce`` that the plan's own looks have taken
+    (:func:`own_tail_acc` of ``cells[:n]``)."""
+    return own_tail_acc(0.0, cells.reshape(1, -1), gains.reshape(1, -1), 0, n, ce, ny, ktab,
+                        None)
+
+
+@njit(cache=True)
+def cell_rows(nx, ny):
+    """[nx·ny] each cell's row c // ny, as a table (the beam's inner loops divide by none)."""
+    row = np.empty(nx * ny, dtype=np.int64)
+    for ix in range(nx):
+        for iy in range(ny):
+            row[ix * ny + iy] = ix
+    return row
+
+
+@njit(cache=True)
 def score_plan_nb(ctx, i, acts, h_len, val, dpow, occ_t, tail, kp, ktab, self_w, gamma, thrcell,
-                  thr_pen, dtab, w_dec, buf, cells_out, times_out):
-    """Score an action sequence of UAV i the way the beam does (value so far + tail at the end).
+                  thr_pen, dtab, w_dec, buf, cells_out, times_out, row=None):
+    """Score an action sequence of UAV i the way the beam does (value so far + tail at the end):
+    each look by :func:`look_value`, the own tail by :func:`own_tail_acc`, the helpers
+    :func:`beam_uav_nb` scores its children with.  ``row``: the cells' rows (c // ny) as a
+    table, or None.
 
     Returns (score, number of look cells written to ``cells_out``); -inf when the plan breaks
     the decoder's rules (first action infeasible, a later step unsafe)."""
@@ -270,7 +286,10 @@ def score_plan_nb(ctx, i, acts, h_len, val, dpow, occ_t, tail, kp, ktab, self_w,
     nc = 0
     ce = -1
     gl = 1.0
-    gains = np.zeros(max(1, cells_out.shape[0]))
+    gains = np.zeros((1, max(1, cells_out.shape[0])))
+    cells2 = cells_out.reshape(1, -1)
+    carr = ctx.carries[i]
+    decl = w_dec > 0.0
     for h in range(h_len):
         a = acts[h]
         nh = hidx + ctx.hu[a]
@@ -291,11 +310,11 @@ def score_plan_nb(ctx, i, acts, h_len, val, dpow, occ_t, tail, kp, ktab, self_w,
             for e in range(nc):
                 if cells_out[e] == c:
                     ns += 1
-            gf = look_gain_nb(ctx, i, val, dpow, occ_t, c, ns, h)
-            gains[nc + f] = gf * kp[c]
+            gf, gd = look_value(val, dpow, dtab, occ_t, carr, c, ns, h, decl)
+            gains[0, nc + f] = gf * kp[c]
             g += gf
-            if w_dec > 0.0:
-                g += w_dec * decl_gain_nb(ctx, i, dtab, occ_t, c, ns, h)
+            if decl:
+                g += w_dec * gd
         ce = cell_at(x, y, ctx.cell, ctx.nx, ctx.ny)
         if ce >= 0 and thrcell[ce]:
             g -= thr_pen
@@ -306,17 +325,19 @@ def score_plan_nb(ctx, i, acts, h_len, val, dpow, occ_t, tail, kp, ktab, self_w,
         v += gl * g
         gl *= gamma
     if ce >= 0:
-        v += gl * (tail[ce] - self_w * own_tail_nb(cells_out, gains, nc, ce, ctx.ny, ktab))
+        v += gl * (tail[ce] - self_w * own_tail_acc(0.0, cells2, gains, 0, nc, ce, ctx.ny, ktab,
+                                                    row))
     return v, nc
 
 
 @njit(cache=True)
 def beam_uav_nb(ctx, i, h_len, width, val, dpow, occ_t, tail, kp, ktab, self_w, gamma, thrcell,
-                thr_pen, dtab, w_dec, dedup, stamp, out_acts):
+                thr_pen, dtab, w_dec, dedup, stamp, out_acts, row=None):
     """Beam search of UAV i's plan (see the module docstring) into ``out_acts`` [H].
 
-    Scores exactly as :func:`score_plan_nb` (its look value and own-tail terms are written out
-    here: helpers that take arrays cost a reference count per array per call).  ``stamp``
+    Scores exactly as :func:`score_plan_nb`: the same helpers, :func:`look_value` for each
+    look and :func:`own_tail_acc` for the own tail (inlined: no calls, no reference counts).
+    ``row``: the cells' rows as a table (:func:`fleet_plan_nb` makes it once), or None.  ``stamp``
     [(ncell + 1)·(2·joff + 1)] int64 scratch of zeros for the end-state dedup (a level writes
     each end state's best child + 1 and clears them again, so it is left zero).
     Returns (score, children scored).
@@ -338,11 +359,7 @@ def beam_uav_nb(ctx, i, h_len, width, val, dpow, occ_t, tail, kp, ktab, self_w, 
     swath = ctx.foot_kind == FOOT_SWATH
     foot_r = ctx.foot_r
     hs = ctx.half_swath[i]
-    ncls = val.shape[0]
-    top = dpow.shape[1] - 1
-    dtop = dtab.shape[2] - 1
     decl = w_dec > 0.0
-    slots = occ_t.shape[2]
     nst = 2 * ctx.joff + 1
     anyf = False
     for k in range(kk):
@@ -373,10 +390,10 @@ def beam_uav_nb(ctx, i, h_len, width, val, dpow, occ_t, tail, kp, ktab, self_w, 
     c_gain = np.empty((m_max, fs))
     keep = np.empty(m_max, dtype=np.int64)
     buf = np.empty(fs, dtype=np.int64)
-    row = np.empty(nx * ny, dtype=np.int64)  # a cell's row: c // ny without the division
-    for ix in range(nx):
-        for iy in range(ny):
-            row[ix * ny + iy] = ix
+    if row is None:
+        row = cell_rows(nx, ny)
+    bcells2 = bcells.reshape(2 * width, lcap)  # a beam entry's looks by row (cur·width + b)
+    bgain2 = bgain.reshape(2 * width, lcap)
     inv = ctx.cell_inv
     deep = 0.5 * st + rc + rr + 1e-9  # paths.later_ok's depth beyond which no circle leaves
     cur = 0
@@ -426,22 +443,7 @@ def beam_uav_nb(ctx, i, h_len, width, val, dpow, occ_t, tail, kp, ktab, self_w, 
                     for e in range(pnc):
                         if bcells[cur, b, e] == c:
                             ns += 1
-                    gf = 0.0  # look_gain_nb (and decl_gain_nb), written out
-                    gd = 0.0
-                    for kc in range(ncls):
-                        if carr[kc]:
-                            v = val[kc, c]
-                            if v > 0.0 or decl:
-                                n = ns
-                                for sl in range(slots):
-                                    if occ_t[kc, c, sl] <= lev:
-                                        n += 1
-                                    else:
-                                        break
-                                if v > 0.0:
-                                    gf += v * dpow[kc, min(n, top)]
-                                if decl:
-                                    gd += dtab[kc, c, min(n, dtop)]
+                    gf, gd = look_value(val, dpow, dtab, occ_t, carr, c, ns, lev, decl)
                     g += gf
                     if decl:
                         g += w_dec * gd
@@ -453,20 +455,10 @@ def beam_uav_nb(ctx, i, h_len, width, val, dpow, occ_t, tail, kp, ktab, self_w, 
                 tl = 0.0
                 if ce >= 0:
                     tl = tail[ce]
-                    if self_w > 0.0:  # own_tail_nb, written out (rows by table: no division)
-                        ix = row[ce]
-                        iy = ce - ix * ny
-                        own = 0.0
-                        for e in range(pnc):
-                            cf = bcells[cur, b, e]
-                            jx = row[cf]
-                            own += (bgain[cur, b, e] * ktab[abs(jx - ix)]
-                                    * ktab[abs(cf - jx * ny - iy)])
-                        for f in range(nf):
-                            cf = c_cells[m, f]
-                            jx = row[cf]
-                            own += (c_gain[m, f] * ktab[abs(jx - ix)]
-                                    * ktab[abs(cf - jx * ny - iy)])
+                    if self_w > 0.0:  # the parent's looks, then this move's
+                        own = own_tail_acc(0.0, bcells2, bgain2, cur * width + b, pnc, ce, ny,
+                                           ktab, row)
+                        own = own_tail_acc(own, c_cells, c_gain, m, nf, ce, ny, ktab, row)
                         tl -= self_w * own
                 c_par[m] = b
                 c_act[m] = k
@@ -616,19 +608,21 @@ def fleet_plan_nb(ctx, plans, alive, h, width, passes, warm, straight, val, use_
     buf = np.empty(fs, dtype=np.int64)
     zero_tail = np.zeros(ncell)
     ktab0 = np.ones(ctx.nx + ctx.ny)
+    row = cell_rows(ctx.nx, ctx.ny)
     work = 0
     for i in range(n):  # the warm plans' looks
         if not alive[i]:
             continue
         work += h
         sc, nc = score_plan_nb(ctx, i, plans[i], h, val, dpow, occ_t, zero_tail, zero_tail,
-                               ktab0, 0.0, 1.0, thrcell, 0.0, dtab, 0.0, buf, cells[i], times[i])
+                               ktab0, 0.0, 1.0, thrcell, 0.0, dtab, 0.0, buf, cells[i], times[i],
+                               row)
         if not np.isfinite(sc):
             plans[i, :] = straight
             work += h
             sc, nc = score_plan_nb(ctx, i, plans[i], h, val, dpow, occ_t, zero_tail, zero_tail,
                                    ktab0, 0.0, 1.0, thrcell, 0.0, dtab, 0.0, buf, cells[i],
-                                   times[i])
+                                   times[i], row)
             if not np.isfinite(sc):
                 nc = 0
         ncells[i] = nc
@@ -651,14 +645,14 @@ def fleet_plan_nb(ctx, plans, alive, h, width, passes, warm, straight, val, use_
                                                r_local)
             s_beam, sc_n = beam_uav_nb(ctx, i, h, width, vi, dpow, occ_t, tail, kp, ktab_i,
                                        self_w, gamma, thrcell, thr_pen, dtab, w_dec, dedup, stamp,
-                                       out)
+                                       out, row)
             scored += sc_n
             choice[:] = out
             s_best = s_beam
             if warm:
                 s_warm, _ = score_plan_nb(ctx, i, plans[i], h, vi, dpow, occ_t, tail, kp, ktab_i,
                                           self_w, gamma, thrcell, thr_pen, dtab, w_dec, buf,
-                                          cells[i], times[i])
+                                          cells[i], times[i], row)
                 scored += h
                 if s_warm >= s_beam:
                     choice[:] = plans[i]
@@ -666,7 +660,7 @@ def fleet_plan_nb(ctx, plans, alive, h, width, passes, warm, straight, val, use_
             work += h
             sc, nc = score_plan_nb(ctx, i, choice, h, val, dpow, occ_t, zero_tail, zero_tail,
                                    ktab0, 0.0, 1.0, thrcell, 0.0, dtab, 0.0, buf, cells[i],
-                                   times[i])
+                                   times[i], row)
             if not np.isfinite(sc):
                 nc = 0
             plans[i, :] = choice
