@@ -70,3 +70,33 @@ def test_run_does_not_touch_global_numpy_state():
     before = np.random.get_state()[1].copy()
     run_episode(load_scenario("paper-s2"), "greedy", seed=0, steps=10)
     assert np.array_equal(np.random.get_state()[1], before)
+
+
+def test_compile_time_is_charged_to_the_decision_that_compiled():
+    """run_episode's compile_ms: a planner whose third decision compiles a fresh kernel (never
+    cached: defined here) has compile time at that decision only, none elsewhere, and never
+    more than the decision took."""
+    from numba import njit
+
+    from swarmsearch.planners import Decision
+    from swarmsearch.planners.classical import RandomPlanner
+
+    class CompilesOnce(RandomPlanner):
+        name = "compiles-once"
+
+        def _plan(self, obs):
+            if obs.step == 2:
+                f = njit(lambda x: x * 2 + 1)  # a new function: numba compiles it now
+                assert f(3) == 7
+            return Decision(super()._plan(obs).actions)
+
+    sc = load_scenario("paper-s2")
+    from swarmsearch.core.model import SearchModel
+
+    pl = CompilesOnce(SearchModel.from_scenario(sc), {}, sc.planning, np.random.default_rng(0))
+    run_episode(sc, pl, seed=11, steps=2)  # the simulator's and the planner's kernels loaded
+    res = run_episode(sc, pl, seed=11, steps=6)
+    c = res.compile_ms
+    assert c[2] > 1.0  # a compile takes milliseconds
+    assert (np.delete(c, 2) == 0.0).all()
+    assert (c <= res.plan_ms).all()

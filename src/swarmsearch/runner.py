@@ -224,30 +224,39 @@ def run_episode(
     score_empty = np.full(n, np.nan)
     fleet = own_planners(sim, pl)
     dec: Decision
-    for t in range(n):
-        if fleet:  # own beliefs: each UAV plans on its own map
-            dec = decide_own(sim, fleet, t)
-            compile_ms[t] = dec.extras["compile_ms"]
-        else:
-            obs = sim.observe(with_truth=pl.needs_truth)
-            with kernel_time() as kt:
+    with kernel_time() as kt:  # one listener for the episode; each decision reads its share
+        for t in range(n):
+            if fleet:  # own beliefs: each UAV plans on its own map
+                dec = decide_own(sim, fleet, t)
+                compile_ms[t] = dec.extras["compile_ms"]
+            else:
+                obs = sim.observe(with_truth=pl.needs_truth)
+                before = kt.ms
                 dec = pl.plan(obs)
-            compile_ms[t] = min(kt.ms, dec.plan_ms)
-        plan_ms[t] = dec.plan_ms
-        evals[t] = dec.evaluations
-        if dec.utility is not None:
-            util[t] = dec.utility
-        if dec.convergence is not None:
-            conv.append(np.asarray(dec.convergence, dtype=float))
-        if record:
-            paths.append(dec.paths)
-        sim.step(dec.actions)
-        score[t], score_empty[t] = belief_log_score(sim.tpm, sim.targets_cells(),
-                                                    sim.targets.cls)
-        if on_step is not None:
-            on_step(t + 1)
+                compile_ms[t] = min(kt.ms - before, dec.plan_ms)
+            _after_decision(sim, dec, t, plan_ms, evals, util, conv, paths, score, score_empty,
+                            record)
+            if on_step is not None:
+                on_step(t + 1)
     return EpisodeResult(sim, pl.name, plan_ms, evals, util, conv, paths, log_score=score,
                          log_score_empty=score_empty, compile_ms=compile_ms)
+
+
+def _after_decision(sim: Simulator, dec: Decision, t: int, plan_ms: np.ndarray,
+                    evals: np.ndarray, util: np.ndarray, conv: list[np.ndarray],
+                    paths: list[np.ndarray | None], score: np.ndarray, score_empty: np.ndarray,
+                    record: bool) -> None:
+    """Note decision ``t`` in the episode's series, fly it, and score the belief after it."""
+    plan_ms[t] = dec.plan_ms
+    evals[t] = dec.evaluations
+    if dec.utility is not None:
+        util[t] = dec.utility
+    if dec.convergence is not None:
+        conv.append(np.asarray(dec.convergence, dtype=float))
+    if record:
+        paths.append(dec.paths)
+    sim.step(dec.actions)
+    score[t], score_empty[t] = belief_log_score(sim.tpm, sim.targets_cells(), sim.targets.cls)
 
 
 def own_planners(sim: Simulator, planner: Planner) -> list[Planner]:
