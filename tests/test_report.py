@@ -485,3 +485,20 @@ def test_reproduce_uses_every_registered_planner(tmp_path):
     missing = [p for p in ("ri-mac", "mac", "abc", "pso") if p not in s12]
     if missing:
         assert "not registered" in r.output and "Not in this store" in md
+
+
+def test_the_report_is_the_same_drawn_in_worker_processes(tmp_path):
+    """write_report's figures and reruns in two worker processes give the files of one process,
+    byte for byte (figures, tables, report.md), examples included."""
+    from swarmsearch.experiments.report import write_report
+    from swarmsearch.experiments.store import open_store
+
+    store = open_store(build_store(tmp_path / "store"))
+    one = write_report(store, tmp_path / "one", workers=1).parent
+    two = write_report(store, tmp_path / "two", workers=2).parent
+    files = sorted(p.relative_to(one) for p in one.rglob("*") if p.is_file())
+    assert files == sorted(p.relative_to(two) for p in two.rglob("*") if p.is_file())
+    assert any(f.suffix == ".png" and f.name.startswith("trajectories") for f in files)
+    assert sum(f.suffix == ".png" for f in files) >= 8
+    for f in files:
+        assert (one / f).read_bytes() == (two / f).read_bytes(), f

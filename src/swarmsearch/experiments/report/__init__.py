@@ -12,15 +12,19 @@ The package is split by what it builds:
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import os
+import sys
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 import pandas as pd
 
 from ..spec import safe_name
 from ..store import Store, StoreError
 from .comms import COMMS_CSV, COMMS_FIGURE, comms_report
-from .figures import Examples, draw_figures, run_examples
+from .figures import Examples, draw_figures, examples_job, run_examples
 from .prose import (
     bound_statements,
     differences,
@@ -93,8 +97,27 @@ def write_tables(tables: ReportTables, out: Path) -> None:
     _write(out / "tables/calibration.csv", _csv(tables.calibration))
 
 
+@contextmanager
+def report_pool(workers: int | None) -> Iterator[Any]:
+    """A pool of ``workers`` processes for the report's figures and reruns (default 2, or 1
+    on a one-core machine), or None: one worker, or a platform without ``fork`` (a spawned
+    process re-runs the caller's main module, which a script without a ``__main__`` guard
+    cannot survive).  The workers are forked before the store is read."""
+    n = min(2, os.cpu_count() or 1) if workers is None else int(workers)
+    if n <= 1 or sys.platform != "linux":
+        yield None
+        return
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(max_workers=n, mp_context=mp.get_context("fork")) as pool:
+        pool.submit(int).result()  # fork every worker now (before the store is read)
+        yield pool
+
+
 def write_report(store: Store, out: str | Path, *, partial: bool = False,
-                 examples: bool = True, extra_sections: Sequence[str] = ()) -> Path:
+                 examples: bool = True, extra_sections: Sequence[str] = (),
+                 workers: int | None = None) -> Path:
     """Read ``store``, compute every table, draw every figure, write the report into ``out``.
 
     Args:
@@ -105,6 +128,9 @@ def write_report(store: Store, out: str | Path, *, partial: bool = False,
             prior maps (they need the planners registered).
         extra_sections: Markdown sections added by other commands (see
             :func:`~.prose.render_markdown`).
+        workers: processes that draw the figures and rerun the examples while this one
+            computes the tables (default: 2, or 1 on a one-core machine; 1 draws everything
+            here).  The files are the same for any number.
 
     Returns:
         The path of ``report.md``.
@@ -127,14 +153,26 @@ def write_report(store: Store, out: str | Path, *, partial: bool = False,
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     spec = store.spec
-    steps = store.read_steps()
-    episodes = store.read_episodes()
-    conv = store.read_convergence()
-    tables = compute_tables(spec, steps, episodes, conv)
     colours = F.colour_map(spec.planners)
     figs: dict[str, str] = {}
-    ex = run_examples(spec, steps, out, colours, figs) if examples else Examples()
-    draw_figures(spec, tables, out, colours, figs)
+    drawn: dict[str, str] = {}
+    ex = Examples()
+    with report_pool(workers) as pool:
+        steps = store.read_steps()
+        episodes = store.read_episodes()
+        conv = store.read_convergence()
+        ex_job = None
+        if examples and pool is not None:  # the reruns start while the tables are computed
+            ex_job = pool.submit(examples_job, spec, steps[steps["episode"] == 0], out,
+                                 colours)
+        tables = compute_tables(spec, steps, episodes, conv)
+        if examples and pool is None:
+            ex = run_examples(spec, steps, out, colours, figs)
+        draw_figures(spec, tables, out, colours, drawn, pool)
+        if ex_job is not None:
+            ex, ex_figs = ex_job.result()
+            figs.update(ex_figs)
+    figs.update(drawn)  # the examples' figures first, as drawn one after the other
     write_tables(tables, out)
     ctab, cpng, ctext = comms_report(spec, episodes, colours, md_table)
     if ctext:  # own beliefs in the store (docs/comms.md)

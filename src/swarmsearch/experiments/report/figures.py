@@ -90,6 +90,14 @@ def run_examples(spec: SweepSpec, steps: pd.DataFrame, out: Path, colours: Mappi
     return ex
 
 
+def examples_job(spec: SweepSpec, steps: pd.DataFrame, out: Path, colours: Mapping[str, str]
+                 ) -> tuple[Examples, dict[str, str]]:
+    """:func:`run_examples` as a job for a worker process: (its Examples, its ``figs``
+    entries).  ``steps`` needs only episode 0's rows."""
+    figs: dict[str, str] = {}
+    return run_examples(spec, steps, out, colours, figs), figs
+
+
 def _bound_curves(spec: SweepSpec, frames: Mapping[str, pd.DataFrame], scenario: str
                   ) -> dict[str, tuple[str, pd.DataFrame | None]]:
     """count -> (its own bound's name, the bound's rows of ``frames[count]`` in ``scenario``,
@@ -102,19 +110,46 @@ def _bound_curves(spec: SweepSpec, frames: Mapping[str, pd.DataFrame], scenario:
     return out
 
 
+def figure_jobs(spec: SweepSpec, tables: ReportTables) -> list[tuple[str, ...]]:
+    """The report's figures as independent jobs, in the report's order: one per scenario
+    (``("scenario", name)``: its discovery, convergence, Kaplan-Meier and calibration figures)
+    and one per rules-on / rules-off pair (``("rules", off, on)``)."""
+    jobs: list[tuple[str, ...]] = [("scenario", name) for name in spec.scenarios]
+    jobs += [("rules", off, on) for off, on in tables.rules_pairs]
+    return jobs
+
+
 def draw_figures(spec: SweepSpec, tables: ReportTables, out: Path, colours: Mapping[str, str],
-                 figs: dict[str, str]) -> None:
+                 figs: dict[str, str], pool: Any = None) -> None:
     """Draw the discovery, convergence, rules, Kaplan-Meier and calibration figures into
     ``out/figures`` (keys into ``figs``: ``"disc:..."``, ``"conv:..."``, ``"rules:..."``,
     ``"km:<scenario>"``, ``"cal:<scenario>"`` -> relative path).
 
     The discovery, rules and Kaplan-Meier figures are small multiples: a panel per contestant
-    and count, the bounds drawn as grey bands in every panel of their count."""
+    and count, the bounds drawn as grey bands in every panel of their count.  ``pool``: an
+    executor to draw the jobs (:func:`figure_jobs`) in, or None to draw them here; the files
+    and ``figs`` (in the jobs' order) are the same either way."""
+    jobs = figure_jobs(spec, tables)
+    if pool is None:
+        done = [draw_job(spec, tables, out, colours, job) for job in jobs]
+    else:
+        futures = [pool.submit(draw_job, spec, tables, out, colours, job) for job in jobs]
+        done = [f.result() for f in futures]
+    for got in done:
+        figs.update(got)
+
+
+def draw_job(spec: SweepSpec, tables: ReportTables, out: Path, colours: Mapping[str, str],
+             job: tuple[str, ...]) -> dict[str, str]:
+    """Draw one job of :func:`figure_jobs`; returns its ``figs`` entries (key -> path)."""
     from .. import figures as F
 
+    figs: dict[str, str] = {}
     bounds = set(COUNT_BOUND.values()) | {c.planner for c in spec.cells if c.bound}
     frames = {"declared": tables.curves, "detected": tables.curves_detected}
-    for name, sc in spec.scenarios.items():
+    if job[0] == "scenario":
+        name = job[1]
+        sc = spec.scenarios[name]
         contestants = [p for p in spec.planners_of(name) if p not in bounds]
         ptab = P.DISCOVERY_TABLES.get(name, (None, {}))[1]
         paper_pts = {p: [(s, v) for s, v in zip(P.TABLE_STEPS, vals, strict=True)
@@ -152,19 +187,21 @@ def draw_figures(spec: SweepSpec, tables: ReportTables, out: Path, colours: Mapp
             _write(out / rel, F.calibration_panels(
                 cal, with_cal, f"{name}: mean log score of the true targets' cells"))
             figs[f"cal:{name}"] = rel
-    for off, on in tables.rules_pairs:
-        common = [p for p in spec.planners_of(on) if p in spec.planners_of(off)
-                  and p not in bounds]
-        if not common:
-            continue
-        rel = f"figures/rules_{safe_name(on)}_vs_{safe_name(off)}.png"
-        n_t = spec.scenarios[on].n_targets
-        s3_pts = {k: v for k, v in P.S3_POINTS.items() if k in (on, off)}
-        eff = tables.rules_effect
-        eff = eff[(eff["on"] == on) & (eff["off"] == off)]
-        here = {c: f[f["scenario"].isin([on, off])] for c, f in frames.items()}
-        _write(out / rel, F.rules_panels(
-            here, eff, off, on, common, n_t,
-            f"rules on ({on}) against off ({off}), per planner",
-            _bound_curves(spec, frames, on), s3_pts or None))
-        figs[f"rules:rules {on} vs {off}"] = rel
+        return figs
+    off, on = job[1], job[2]
+    common = [p for p in spec.planners_of(on) if p in spec.planners_of(off)
+              and p not in bounds]
+    if not common:
+        return figs
+    rel = f"figures/rules_{safe_name(on)}_vs_{safe_name(off)}.png"
+    n_t = spec.scenarios[on].n_targets
+    s3_pts = {k: v for k, v in P.S3_POINTS.items() if k in (on, off)}
+    eff = tables.rules_effect
+    eff = eff[(eff["on"] == on) & (eff["off"] == off)]
+    here = {c: f[f["scenario"].isin([on, off])] for c, f in frames.items()}
+    _write(out / rel, F.rules_panels(
+        here, eff, off, on, common, n_t,
+        f"rules on ({on}) against off ({off}), per planner",
+        _bound_curves(spec, frames, on), s3_pts or None))
+    figs[f"rules:rules {on} vs {off}"] = rel
+    return figs
