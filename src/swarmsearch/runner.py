@@ -104,25 +104,24 @@ def log_score_nb(p, cells, cls, floor):
     nx, ny = p.shape[1], p.shape[2]
     targets = np.nan
     occ = np.zeros(p.size, dtype=np.bool_)
+    n_occ = 0  # distinct occupied (class, cell) pairs
     if k:
         t = np.empty(k)
         for j in range(k):
             v = p[cls[j], cells[j, 0], cells[j, 1]]
             t[j] = math.log(floor if v < floor else v)
-            occ[(cls[j] * nx + cells[j, 0]) * ny + cells[j, 1]] = True
+            z = (cls[j] * nx + cells[j, 0]) * ny + cells[j, 1]
+            if not occ[z]:
+                occ[z] = True
+                n_occ += 1
         targets = np_sum_nb(t) / k
     flat = p.ravel()
     miss = np.empty(p.size)
+    sel = np.empty(n_occ)  # the occupied pairs' terms, in the map's order
+    w = 0
     for z in range(p.size):
         q = 1.0 - flat[z]
         miss[z] = math.log(floor if q < floor else q)
-    n_occ = 0
-    for z in range(p.size):
-        if occ[z]:
-            n_occ += 1
-    sel = np.empty(n_occ)
-    w = 0
-    for z in range(p.size):
         if occ[z]:
             sel[w] = miss[z]
             w += 1
