@@ -150,22 +150,22 @@ def bench_simulator(
     (``float64_shares_us_per_step`` beside the default float32, or the reverse)."""
     sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
     alt = _other_shares(sc)
-    sc32 = None if alt is None else alt[1]
+    sc_alt = None if alt is None else alt[1]
     acts = _actions(sc, steps, 0)
     _step_cost(sc, "numba", 2, 0, acts[:2])  # load the compiled kernels
-    if sc32 is not None:
-        _step_cost(sc32, "numba", 2, 0, acts[:2])
-    fast, ref, f32 = [], [], []
+    if sc_alt is not None:
+        _step_cost(sc_alt, "numba", 2, 0, acts[:2])
+    fast, ref, alt_t = [], [], []
     for r in range(max(repeats, reference_repeats)):
         if r < repeats:
             fast.append(_step_cost(sc, "numba", steps, r, acts))
-            if sc32 is not None:
-                f32.append(_step_cost(sc32, "numba", steps, r, acts))
+            if sc_alt is not None:
+                alt_t.append(_step_cost(sc_alt, "numba", steps, r, acts))
         if r < reference_repeats:
             ref.append(_step_cost(sc, "numpy", steps, r, acts))
     us = float(np.median(fast)) * 1e6
     us_ref = float(np.median(ref)) * 1e6 if ref else None
-    us32 = float(np.median(f32)) * 1e6 if f32 else None
+    us_alt = float(np.median(alt_t)) * 1e6 if alt_t else None
     return {
         "scenario": sc.name,
         "uavs": len(sc.uavs),
@@ -175,7 +175,7 @@ def bench_simulator(
         "numpy_reference_us_per_step": None if us_ref is None else round(us_ref, 1),
         "speedup_vs_reference": None if us_ref is None else round(us_ref / us, 1),
         f"{alt[0] if alt else 'other'}_shares_us_per_step":
-            None if us32 is None else round(us32, 2),
+            None if us_alt is None else round(us_alt, 2),
     }
 
 
