@@ -7,6 +7,7 @@ planners, and they work on any scenario.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from numba import njit
@@ -293,14 +294,7 @@ def greedy_fleet_nb(ctx, every, occ, acts, pos, hid, start, pick):
             greedy_commit_nb(ctx, occ, acts, pos, hid, i, a[pick], p[pick], hh[pick])
             continue
         a, p, hh, j = greedy_scores_nb(ctx, i, every, occ, pos, hid)
-        top = j.max()
-        ties = 0
-        first = 0
-        for r in range(j.shape[0]):
-            if j[r] >= top - 1e-15:
-                if ties == 0:
-                    first = r
-                ties += 1
+        ties, first = best_ties(j)
         if ties > 1:
             return i, j
         greedy_commit_nb(ctx, occ, acts, pos, hid, i, a[first], p[first], hh[first])
@@ -417,15 +411,24 @@ def myopic_gains_nb(value, claimed, cells, carries, pd, feasible):
             if n:
                 g += pd[c] * np_sum_prefix_nb(buf, n)
         gains[a] = g
-    top = gains.max()
+    ties, first = best_ties(gains)
+    return gains, ties, first
+
+
+@njit(cache=True, inline="always")
+def best_ties(score):
+    """(how many entries of ``score`` are within 1e-15 of its best, the first of them): the
+    tie test ``flatnonzero(score >= score.max() - 1e-15)`` of myopic's and greedy's random
+    tie-break, without the array."""
+    top = score.max()
     ties = 0
     first = 0
-    for a in range(k):
-        if gains[a] >= top - 1e-15:
+    for r in range(score.shape[0]):
+        if score[r] >= top - 1e-15:
             if ties == 0:
-                first = a
+                first = r
             ties += 1
-    return gains, ties, first
+    return ties, first
 
 
 @njit(cache=True)
@@ -477,7 +480,6 @@ class LawnmowerPlanner(Planner):
         super().reset()
         self._waypoints: list[np.ndarray] = []
         self._wp_index = np.zeros(self.model.n_uavs, dtype=np.int64)
-        self._peaks: dict[bytes, tuple[np.ndarray, np.ndarray, np.ndarray] | None] = {}
         self._build()
 
     def _build(self) -> None:
@@ -516,11 +518,11 @@ class LawnmowerPlanner(Planner):
         new_xy, _ = candidate_moves(m, obs)
         acts = np.full(m.n_uavs, m.straight_action, dtype=np.int64)
         reach = 0.75 * m.step_km
-        self._peaks.clear()  # this decision's cells above the confirm threshold
+        peaks: dict[bytes, Any] = {}  # this decision's cells above the confirm threshold
         for i in range(m.n_uavs):
             if not obs.uav_alive[i]:
                 continue
-            suspect = self._suspect(obs, i)
+            suspect = self._suspect(obs, i, peaks)
             if suspect is not None:
                 acts[i] = manoeuvre_to(m, obs, i, suspect, 4)
                 continue
@@ -532,22 +534,22 @@ class LawnmowerPlanner(Planner):
             acts[i] = steer_towards(m, obs, i, goal, new_xy)
         return Decision(acts)
 
-    def _suspect(self, obs: Observation, i: int) -> np.ndarray | None:
-        """Centre of the most probable undeclared cell above the confirm threshold near UAV i."""
+    def _suspect(self, obs: Observation, i: int, peaks: dict[bytes, Any]) -> np.ndarray | None:
+        """Centre of the most probable undeclared cell above the confirm threshold near UAV i
+        (``peaks``: the decision's cells above it per sensor set, filled on first use)."""
         p: LawnmowerParams = self.params  # type: ignore[assignment]
         if p.confirm_threshold >= 1.0:
             return None
         m = self.model
         key = m.carries[i].tobytes()  # the cells above the threshold, once per sensor set
-        if key not in self._peaks:
+        if key not in peaks:
             val = (np.asarray(obs.tpm) * np.asarray(obs.search_mask)
                    * m.carries[i][:, None, None]).max(0)
             idx = np.argwhere(val >= p.confirm_threshold)
-            self._peaks[key] = (val, idx, (idx + 0.5) * m.cell_km) if idx.size else None
-        peaks = self._peaks[key]
-        if peaks is None:
+            peaks[key] = (val, idx, (idx + 0.5) * m.cell_km) if idx.size else None
+        if peaks[key] is None:
             return None
-        val, idx, centres = peaks
+        val, idx, centres = peaks[key]
         d = np.hypot(*(centres - np.asarray(obs.uav_xy[i])).T)
         near = d <= p.confirm_radius_km
         if not near.any():
