@@ -24,7 +24,7 @@ import pandas as pd
 from ..spec import safe_name
 from ..store import Store, StoreError
 from .comms import COMMS_CSV, COMMS_FIGURE, comms_report
-from .figures import Examples, draw_figures, examples_job, run_examples
+from .figures import Examples, draw_figures, examples_job
 from .prose import (
     bound_statements,
     differences,
@@ -154,25 +154,18 @@ def write_report(store: Store, out: str | Path, *, partial: bool = False,
     out.mkdir(parents=True, exist_ok=True)
     spec = store.spec
     colours = F.colour_map(spec.planners)
-    figs: dict[str, str] = {}
-    drawn: dict[str, str] = {}
-    ex = Examples()
+    ex, figs = Examples(), {}
     with report_pool(workers) as pool:
         steps = store.read_steps()
         episodes = store.read_episodes()
         conv = store.read_convergence()
-        ex_job = None
-        if examples and pool is not None:  # the reruns start while the tables are computed
-            ex_job = pool.submit(examples_job, spec, steps[steps["episode"] == 0], out,
-                                 colours)
+        ex_args = (spec, steps[steps["episode"] == 0], out, colours)
+        # in a worker the reruns start while the tables are computed
+        ex_job = pool.submit(examples_job, *ex_args) if examples and pool is not None else None
         tables = compute_tables(spec, steps, episodes, conv)
-        if examples and pool is None:
-            ex = run_examples(spec, steps, out, colours, figs)
-        draw_figures(spec, tables, out, colours, drawn, pool)
-        if ex_job is not None:
-            ex, ex_figs = ex_job.result()
-            figs.update(ex_figs)
-    figs.update(drawn)  # the examples' figures first, as drawn one after the other
+        if examples:
+            ex, figs = ex_job.result() if ex_job is not None else examples_job(*ex_args)
+        draw_figures(spec, tables, out, colours, figs, pool)  # after the examples' figures
     write_tables(tables, out)
     ctab, cpng, ctext = comms_report(spec, episodes, colours, md_table)
     if ctext:  # own beliefs in the store (docs/comms.md)
