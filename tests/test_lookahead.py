@@ -24,7 +24,7 @@ from swarmsearch.planners.lookahead import (
     declare_marginals,
     find_clusters,
     look_value,
-    own_tail_nb,
+    own_tail_acc,
     score_plan_nb,
 )
 
@@ -120,8 +120,12 @@ def test_own_tail_is_the_kernel_sum_of_the_plans_looks():
     gains = np.array([0.2, 0.1, 0.05])
     # read at cell (3, 1) = 25: L1 distances 2, 2, 2
     want = (0.2 + 0.1 + 0.05) * np.exp(-2 * 0.5 / 2.0)
-    assert abs(own_tail_nb(cells, gains, 3, 25, 8, ktab) - want) < 1e-15
-    assert abs(own_tail_nb(cells, gains, 1, 9, 8, ktab) - 0.2) < 1e-15
+    c2, g2 = cells.reshape(1, -1), gains.reshape(1, -1)
+    rows = np.repeat(np.arange(8), 8)  # the row table the beam passes: the same sums
+    for row in (None, rows):
+        assert abs(own_tail_acc(0.0, c2, g2, 0, 3, 25, 8, ktab, row) - want) < 1e-15
+        assert abs(own_tail_acc(0.0, c2, g2, 0, 1, 9, 8, ktab, row) - 0.2) < 1e-15
+        assert abs(own_tail_acc(1.0, c2, g2, 0, 1, 9, 8, ktab, row) - 1.2) < 1e-15  # adds on
 
 
 @pytest.mark.parametrize("w_dec", [0.0, 2.0])

@@ -244,14 +244,6 @@ def own_tail_acc(s, cells, gains, r, n, ce, ny, ktab, row):
 
 
 @njit(cache=True)
-def own_tail_nb(cells, gains, n, ce, ny, ktab):
-    """The part of the tail map at cell ``ce`` that the plan's own looks have taken
-    (:func:`own_tail_acc` of ``cells[:n]``)."""
-    return own_tail_acc(0.0, cells.reshape(1, -1), gains.reshape(1, -1), 0, n, ce, ny, ktab,
-                        None)
-
-
-@njit(cache=True)
 def cell_rows(nx, ny):
     """[nx·ny] each cell's row c // ny, as a table (the beam's inner loops divide by none)."""
     row = np.empty(nx * ny, dtype=np.int64)
