@@ -367,3 +367,60 @@ def test_execute_sweep_is_the_whole_sweep_from_the_library(reference, tmp_path):
     with pytest.raises(BackendError, match="127.0.0.1:9"):
         execute_sweep(spec, tmp_path / "never", scheduler="tcp://127.0.0.1:9")
     assert not (tmp_path / "never").exists()
+
+
+# ---------------------------------------------------------------------- warming the kernels
+def _payloads(*cells: tuple[str, str]) -> list[dict]:
+    from swarmsearch.config import load_scenario
+    from swarmsearch.experiments.spec import SweepSpec
+    from swarmsearch.experiments.sweep import Task, task_payload
+
+    names = list(dict.fromkeys(s for s, _ in cells))
+    spec = SweepSpec.build(5, [([load_scenario(s) for s in names],
+                                sorted({p for _, p in cells}), 2)])
+    return [task_payload(spec, Task(s, p, (0, 1))) for s, p in cells]
+
+
+def test_warm_tasks_put_the_step_first_then_one_task_per_family_most_costly_first():
+    from swarmsearch.experiments.sweep import warm_payloads
+
+    cells = [("paper-s1", "random"), ("paper-s1", "mac"), ("paper-s2", "oracle-detect"),
+             ("paper-s2", "abc"), ("paper-s2", "ri-mac"), ("paper-s1", "lawnmower")]
+    warm = warm_payloads(_payloads(*cells))
+    assert [w["stem"] for w in warm] == ["warm:simulator", "warm:ri-mac", "warm:abc",
+                                         "warm:oracle", "warm:random"]
+    assert warm[0]["warm"] == [{"scenario_name": "paper-s1", "scenario": warm[0]["warm"][0][
+        "scenario"], "planner": None}]
+    got = {w["stem"]: [(i["scenario_name"], i["planner"]) for i in w["warm"]] for w in warm}
+    # mac runs the ants of ri-mac, lawnmower and oracle-detect the oracle's manoeuvres: each
+    # family is warmed by one worker, each planner on the first scenario the sweep gives it
+    assert got["warm:ri-mac"] == [("paper-s1", "mac"), ("paper-s2", "ri-mac")]
+    assert got["warm:oracle"] == [("paper-s2", "oracle-detect"), ("paper-s1", "lawnmower")]
+    assert all(w["seed"] == 5 and w["version"] for w in warm)
+    assert warm_payloads(_payloads(("paper-s1", "abc"))) == []  # one task: nothing to share
+
+
+def test_a_warm_task_compiles_its_part_only_and_skips_what_fails():
+    """In a fresh process (the disk cache may be warm: loading fills the dispatchers too)."""
+    code = """
+import json
+from swarmsearch.config import load_scenario
+from swarmsearch.core.step_nb import sim_step_nb
+from swarmsearch.experiments.sweep import run_task, warm_payloads, task_payload, Task
+from swarmsearch.experiments.spec import SweepSpec
+from swarmsearch.planners.classical import manoeuvre_nb
+sc = load_scenario("paper-s2")
+spec = SweepSpec.build(5, [([sc], ["oracle", "random"], 2)])
+warm = warm_payloads([task_payload(spec, Task("paper-s2", p, (0,))) for p in ("oracle", "random")])
+bad = dict(warm[1], warm=[dict(warm[1]["warm"][0], planner="no-such-planner")] + warm[1]["warm"])
+out = run_task(bad)
+got = [out["warm"], len(manoeuvre_nb.signatures), len(sim_step_nb.signatures)]
+run_task(warm[0])
+print(json.dumps(got + [len(sim_step_nb.signatures)]))
+"""
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    warmed, manoeuvres, steps_before, steps_after = json.loads(r.stdout.strip().splitlines()[-1])
+    assert warmed is True
+    assert manoeuvres >= 1 and steps_before == 0  # the oracle's decision, not the step
+    assert steps_after == 1  # the simulator's task compiles the step

@@ -40,7 +40,7 @@ import pyarrow as pa
 from .. import __version__
 from ..config import scenario_from_dict
 from ..planners import PlanningError
-from ..runner import run_episode
+from ..runner import run_episode, warm_kernels
 from .rows import SCHEMAS, episode_rows, merge_columns
 from .spec import SweepSpec, safe_name
 from .store import Store, open_for_sweep
@@ -138,6 +138,62 @@ def task_payload(spec: SweepSpec, task: Task) -> dict[str, Any]:
     }
 
 
+WARM_FAMILIES: dict[str, str] = {"mac": "ri-mac", "lawnmower": "oracle", "oracle-detect": "oracle"}
+"""Built-in planners whose decisions run another's compiled kernels (mac the ants of ri-mac;
+lawnmower and oracle-detect the oracle's manoeuvre search): warmed by one worker together."""
+
+WARM_ORDER: tuple[str, ...] = (
+    "ri-mac", "abc", "beam", "pso", "lookahead", "greedy", "myopic", "learned", "oracle",
+)
+"""The built-in families by what their kernels cost to compile, most first (measured on an
+empty cache, docs/performance.md); other planners follow in the order the sweep meets them."""
+
+
+def warm_payloads(payloads: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """Compile-only tasks for a local pool on an empty numba cache: the simulator's step first,
+    then one task per family of planners (:data:`WARM_FAMILIES`, most costly first), each one
+    decision of its planners on the first scenario the sweep gives them
+    (:func:`~swarmsearch.runner.warm_kernels`).
+
+    Workers that start a sweep on the same planner compile the same kernels at the same time,
+    each for itself; these tasks have them compile different ones, which the others then load
+    from the disk cache.  On a warm cache they cost a few milliseconds each.  Empty for fewer
+    than two tasks."""
+    if len(payloads) < 2:
+        return []
+    first: dict[str, Mapping[str, Any]] = {}
+    for p in payloads:
+        first.setdefault(p["planner"], p)
+    fam = {name: WARM_FAMILIES.get(name, name) for name in first}
+    rank = {f: i for i, f in enumerate(WARM_ORDER)}
+    met = list(dict.fromkeys(fam.values()))
+    families = sorted(met, key=lambda f: (rank.get(f, len(rank)), met.index(f)))
+    keys = ("scenario_name", "scenario", "planner", "planner_spec", "plugin")
+    p0 = payloads[0]
+    out = [{"stem": "warm:simulator", "warm": [{"scenario_name": p0["scenario_name"],
+                                                "scenario": p0["scenario"], "planner": None}],
+            "seed": p0["seed"], "version": p0["version"]}]
+    for f in families:
+        items = [{k: first[name].get(k) for k in keys} for name in first if fam[name] == f]
+        out.append({"stem": f"warm:{f}", "warm": items, "seed": p0["seed"],
+                    "version": p0["version"]})
+    return out
+
+
+def _run_warm(payload: Mapping[str, Any]) -> dict[str, Any]:
+    """A task of :func:`warm_payloads`.  A part that fails is skipped: the sweep's own task of
+    that planner reports the failure with its episode."""
+    seconds = 0.0
+    for item in payload["warm"]:
+        try:
+            sc = scenario_from_dict(item["scenario"], source=item["scenario_name"])
+            planner = None if item["planner"] is None else resolve_task_planner(item)
+            seconds += warm_kernels(sc, planner, int(payload["seed"]))
+        except Exception:  # only a head start: the real task reports it
+            continue
+    return {"stem": payload["stem"], "warm": True, "compile_s": seconds}
+
+
 @contextlib.contextmanager
 def one_blas_thread() -> Iterator[None]:
     """BLAS and OpenMP (and torch's threads, when torch is imported) limited to one thread
@@ -180,6 +236,8 @@ def run_task(payload: Mapping[str, Any]) -> dict[str, Any]:
             "install the same version on every worker"
         )
     with one_blas_thread():
+        if "warm" in payload:
+            return _run_warm(payload)
         return _run_task(payload)
 
 
@@ -280,9 +338,10 @@ class ProcessPoolBackend:
 
     name = "process pool"
 
-    def __init__(self, workers: int):
+    def __init__(self, workers: int, warm: bool = True):
         self.slots = max(1, int(workers))
         self.restarts = 0
+        self.warm = warm
 
     def __enter__(self) -> ProcessPoolBackend:
         return self
@@ -291,7 +350,11 @@ class ProcessPoolBackend:
         return None
 
     def run(self, payloads: Sequence[Mapping[str, Any]]) -> Iterator[dict[str, Any]]:
-        pending = {p["stem"]: p for p in payloads}
+        """The results of ``payloads`` as they finish; first, with ``warm`` and more than one
+        worker, the compile-only tasks of :func:`warm_payloads` (their results are not
+        yielded)."""
+        warm = warm_payloads(payloads) if self.warm and self.slots > 1 else []
+        pending = {p["stem"]: p for p in [*warm, *payloads]}
         attempts = dict.fromkeys(pending, 0)
         ctx = mp.get_context("spawn")
         while pending:
@@ -321,14 +384,18 @@ class ProcessPoolBackend:
                             ) from exc
                         if stem in pending:
                             del pending[stem]
-                            yield res
+                            if not res.get("warm"):
+                                yield res
                 if broken:
                     for fut in waiting:  # results that arrived before the pool broke
                         if fut.done() and not fut.cancelled() and fut.exception() is None:
                             stem = futs[fut]
                             if stem in pending:
                                 del pending[stem]
-                                yield fut.result()
+                                if not fut.result().get("warm"):
+                                    yield fut.result()
+                    for stem in [t for t in pending if "warm" in pending[t]]:
+                        del pending[stem]  # only a head start: not run again
                     if not pending:
                         break
                     self.restarts += 1
