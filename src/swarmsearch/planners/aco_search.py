@@ -554,18 +554,16 @@ def aco_search_nb(ctx, cfg, maps, tau, warm, unif):
                 occ_add_nb(ctx, occ, pos, hid, i, -1, buf)
             evals += 1
             tok = t * n + i + 1
-            if fuse:  # each ant's plan scored as it is built
-                if timed:
-                    others_bits_nb(pos, oon[i], ctx.cell, ctx.cell_inv, ctx.nx, ctx.ny, vis, ocl)
-                construct_ants_nb(ctx, cfg, maps, tau, i, unif[t, i], a_acts, a_pos, a_hid,
-                                  a_cells, vis, kbuf, kc, pre, wcache, stamp, tok, True, occ,
-                                  pos, oon[i], a_j, a_t)
-                if timed:
-                    clear_bits_nb(vis, ctx.nx * ctx.ny, ocl, n * h_len)
-            else:
-                construct_ants_nb(ctx, cfg, maps, tau, i, unif[t, i], a_acts, a_pos, a_hid,
-                                  a_cells, vis, kbuf, kc, pre, wcache, stamp, tok, False, occ,
-                                  pos, oon[i], a_j, a_t)
+            # fused: each ant's plan scored as it is built.  One call with the runtime flag:
+            # a literal True / False would compile the construction twice (2.3 s, cold cache)
+            if fuse and timed:
+                others_bits_nb(pos, oon[i], ctx.cell, ctx.cell_inv, ctx.nx, ctx.ny, vis, ocl)
+            construct_ants_nb(ctx, cfg, maps, tau, i, unif[t, i], a_acts, a_pos, a_hid, a_cells,
+                              vis, kbuf, kc, pre, wcache, stamp, tok, fuse, occ, pos, oon[i],
+                              a_j, a_t)
+            if fuse and timed:
+                clear_bits_nb(vis, ctx.nx * ctx.ny, ocl, n * h_len)
+            elif not fuse:
                 utility_many_nb(ctx, i, a_pos, a_hid, a_acts, occ, pos, oon[i], vis, buf, a_j,
                                 a_t)
             evals += m
