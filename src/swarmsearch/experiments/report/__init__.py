@@ -14,7 +14,8 @@ from __future__ import annotations
 
 import os
 import sys
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import Future
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -24,7 +25,14 @@ import pandas as pd
 from ..spec import safe_name
 from ..store import Store, StoreError
 from .comms import COMMS_CSV, COMMS_FIGURE, comms_report
-from .figures import Examples, draw_figures, examples_job
+from .figures import (
+    Examples,
+    draw_job,
+    example_parts,
+    examples_job,
+    figure_jobs,
+    merge_examples,
+)
 from .prose import (
     bound_statements,
     differences,
@@ -115,6 +123,16 @@ def report_pool(workers: int | None) -> Iterator[Any]:
         yield pool
 
 
+def _job(pool: Any, fn: Callable[..., Any], *args: Any) -> Future:
+    """``fn(*args)`` in ``pool`` (its future), or, without a pool, here and now (a future that
+    holds the result)."""
+    if pool is not None:
+        return pool.submit(fn, *args)
+    done: Future = Future()
+    done.set_result(fn(*args))
+    return done
+
+
 def write_report(store: Store, out: str | Path, *, partial: bool = False,
                  examples: bool = True, extra_sections: Sequence[str] = (),
                  workers: int | None = None) -> Path:
@@ -154,18 +172,21 @@ def write_report(store: Store, out: str | Path, *, partial: bool = False,
     out.mkdir(parents=True, exist_ok=True)
     spec = store.spec
     colours = F.colour_map(spec.planners)
-    ex, figs = Examples(), {}
     with report_pool(workers) as pool:
         steps = store.read_steps()
         episodes = store.read_episodes()
         conv = store.read_convergence()
         ex_args = (spec, steps[steps["episode"] == 0], out, colours)
-        # in a worker the reruns start while the tables are computed
-        ex_job = pool.submit(examples_job, *ex_args) if examples and pool is not None else None
+        # in the workers the reruns (a job per scenario) start while the tables are computed,
+        # and the figures' jobs queue behind them; the results are taken in the report's order
+        ex_jobs = [_job(pool, examples_job, *ex_args, part)
+                   for part in (example_parts(spec) if examples else [])]
         tables = compute_tables(spec, steps, episodes, conv)
-        if examples:
-            ex, figs = ex_job.result() if ex_job is not None else examples_job(*ex_args)
-        draw_figures(spec, tables, out, colours, figs, pool)  # after the examples' figures
+        fig_jobs = [_job(pool, draw_job, spec, tables, out, colours, job)
+                    for job in figure_jobs(spec, tables)]
+        ex, figs = merge_examples([j.result() for j in ex_jobs])
+        for j in fig_jobs:  # after the examples' figures
+            figs.update(j.result())
     write_tables(tables, out)
     ctab, cpng, ctext = comms_report(spec, episodes, colours, md_table)
     if ctext:  # own beliefs in the store (docs/comms.md)

@@ -7,7 +7,7 @@ writes the PNGs into the report's ``figures/`` directory.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -36,66 +36,80 @@ class Examples:
     skipped: list[str] = field(default_factory=list)
 
 
-def run_examples(spec: SweepSpec, steps: pd.DataFrame, out: Path, colours: Mapping[str, str],
-              figs: dict[str, str]) -> Examples:
+def example_parts(spec: SweepSpec) -> list[str | None]:
+    """The example reruns as independent jobs, in the report's order: None (the prior maps),
+    then one per scenario (episode 0 of each of its planners, its trajectory figure)."""
+    return [None, *spec.scenarios]
+
+
+def examples_job(spec: SweepSpec, steps: pd.DataFrame, out: Path, colours: Mapping[str, str],
+                 part: str | None = None) -> tuple[Examples, dict[str, str]]:
+    """One part of :func:`example_parts`, in a worker process or here: (its Examples, its
+    ``figs`` entries).  ``steps`` needs only episode 0's rows."""
     from ...core.sim import Simulator
     from ...io import trace_arrays
     from ...runner import run_episode
     from .. import figures as F
 
-    ex = Examples()
-    # one prior figure per distinct prior map (rules on and off share a world but, with
-    # prior.subsurface_source = "rules", not the submarine layer)
-    priors: dict[bytes, tuple[Any, list[str]]] = {}
-    for name, sc in spec.scenarios.items():
-        try:
-            sim = Simulator(sc, spec.seed, 0, record=False)
-        except (ValueError, OSError) as exc:
-            ex.skipped.append(f"prior of {name} ({exc})")
-            continue
-        key = sc.world_key().to_bytes(4, "little") + sim.prior.tobytes()
-        priors.setdefault(key, (sim, []))[1].append(name)
-    for sim, names in priors.values():
-        rel = f"figures/prior_{safe_name(names[0])}.png"
-        _write(out / rel, F.prior_map(sim.prior, sim.model.cell_km, sim.reports,
-                                      sim.targets.xy, sim.targets.cls,
-                                      f"prior TPM, episode 0 — {', '.join(names)}"))
-        figs[f"prior:prior {', '.join(names)}"] = rel
-    for name, sc in spec.scenarios.items():
-        traces = {}
-        for p in spec.planners_of(name):
-            why = spec.cell(name, p).unavailable()  # resolves the stored spec (a plugin too)
-            if why:
-                ex.skipped.append(f"{name} × {p} ({why})")
-                continue
+    ex, figs = Examples(), {}
+    if part is None:
+        # one prior figure per distinct prior map (rules on and off share a world but, with
+        # prior.subsurface_source = "rules", not the submarine layer)
+        priors: dict[bytes, tuple[Any, list[str]]] = {}
+        for name, sc in spec.scenarios.items():
             try:
-                res = run_episode(sc, p, seed=spec.seed, episode=0, record=True)
-            except Exception as exc:  # a broken planner must not cost the whole report
-                ex.skipped.append(f"{name} × {p} ({type(exc).__name__}: {exc})")
+                sim = Simulator(sc, spec.seed, 0, record=False)
+            except (ValueError, OSError) as exc:
+                ex.skipped.append(f"prior of {name} ({exc})")
                 continue
-            traces[p] = trace_arrays(res)
-            stored = steps[(steps["scenario"] == name) & (steps["planner"] == p)
-                           & (steps["episode"] == 0)].sort_values("step")
-            if len(stored):
-                ok = (np.array_equal(stored["found"].to_numpy(), res.sim.found_series[1:])
-                      and np.array_equal(stored["detected"].to_numpy(),
-                                         res.sim.detected_series[1:])
-                      and np.array_equal(stored["false_contacts"].to_numpy(),
-                                         res.sim.false_series[1:]))
-                ex.checked.append((name, p, bool(ok)))
-        if traces:
-            rel = f"figures/trajectories_{safe_name(name)}.png"
-            _write(out / rel, F.trajectories(traces, f"{name}: episode 0, seed {spec.seed}"))
-            figs[f"traj:trajectories {name}"] = rel
-    return ex
+            key = sc.world_key().to_bytes(4, "little") + sim.prior.tobytes()
+            priors.setdefault(key, (sim, []))[1].append(name)
+        for sim, names in priors.values():
+            rel = f"figures/prior_{safe_name(names[0])}.png"
+            _write(out / rel, F.prior_map(sim.prior, sim.model.cell_km, sim.reports,
+                                          sim.targets.xy, sim.targets.cls,
+                                          f"prior TPM, episode 0 — {', '.join(names)}"))
+            figs[f"prior:prior {', '.join(names)}"] = rel
+        return ex, figs
+    name, sc = part, spec.scenarios[part]
+    traces = {}
+    for p in spec.planners_of(name):
+        why = spec.cell(name, p).unavailable()  # resolves the stored spec (a plugin too)
+        if why:
+            ex.skipped.append(f"{name} × {p} ({why})")
+            continue
+        try:
+            res = run_episode(sc, p, seed=spec.seed, episode=0, record=True)
+        except Exception as exc:  # a broken planner must not cost the whole report
+            ex.skipped.append(f"{name} × {p} ({type(exc).__name__}: {exc})")
+            continue
+        traces[p] = trace_arrays(res)
+        stored = steps[(steps["scenario"] == name) & (steps["planner"] == p)
+                       & (steps["episode"] == 0)].sort_values("step")
+        if len(stored):
+            ok = (np.array_equal(stored["found"].to_numpy(), res.sim.found_series[1:])
+                  and np.array_equal(stored["detected"].to_numpy(),
+                                     res.sim.detected_series[1:])
+                  and np.array_equal(stored["false_contacts"].to_numpy(),
+                                     res.sim.false_series[1:]))
+            ex.checked.append((name, p, bool(ok)))
+    if traces:
+        rel = f"figures/trajectories_{safe_name(name)}.png"
+        _write(out / rel, F.trajectories(traces, f"{name}: episode 0, seed {spec.seed}"))
+        figs[f"traj:trajectories {name}"] = rel
+    return ex, figs
 
 
-def examples_job(spec: SweepSpec, steps: pd.DataFrame, out: Path, colours: Mapping[str, str]
-                 ) -> tuple[Examples, dict[str, str]]:
-    """:func:`run_examples` as a job for a worker process: (its Examples, its ``figs``
-    entries).  ``steps`` needs only episode 0's rows."""
-    figs: dict[str, str] = {}
-    return run_examples(spec, steps, out, colours, figs), figs
+def merge_examples(parts: Sequence[tuple[Examples, dict[str, str]]]
+                   ) -> tuple[Examples, dict[str, str]]:
+    """The results of :func:`examples_job` for every part, in the parts' order, as one."""
+    ex, figs = Examples(), {}
+    for e, f in parts:
+        ex.figures.update(e.figures)
+        ex.checked += e.checked
+        ex.skipped += e.skipped
+        figs.update(f)
+    return ex, figs
 
 
 def _bound_curves(spec: SweepSpec, frames: Mapping[str, pd.DataFrame], scenario: str
@@ -111,32 +125,16 @@ def _bound_curves(spec: SweepSpec, frames: Mapping[str, pd.DataFrame], scenario:
 
 
 def figure_jobs(spec: SweepSpec, tables: ReportTables) -> list[tuple[str, ...]]:
-    """The report's figures as independent jobs, in the report's order: one per scenario
-    (``("scenario", name)``: its discovery, convergence, Kaplan-Meier and calibration figures)
-    and one per rules-on / rules-off pair (``("rules", off, on)``)."""
+    """The report's figures from its tables as independent jobs (:func:`draw_job`), in the
+    report's order: one per scenario (``("scenario", name)``: its discovery, convergence,
+    Kaplan-Meier and calibration figures) and one per rules-on / rules-off pair
+    (``("rules", off, on)``).
+
+    The discovery, rules and Kaplan-Meier figures are small multiples: a panel per contestant
+    and count, the bounds drawn as grey bands in every panel of their count."""
     jobs: list[tuple[str, ...]] = [("scenario", name) for name in spec.scenarios]
     jobs += [("rules", off, on) for off, on in tables.rules_pairs]
     return jobs
-
-
-def draw_figures(spec: SweepSpec, tables: ReportTables, out: Path, colours: Mapping[str, str],
-                 figs: dict[str, str], pool: Any = None) -> None:
-    """Draw the discovery, convergence, rules, Kaplan-Meier and calibration figures into
-    ``out/figures`` (keys into ``figs``: ``"disc:..."``, ``"conv:..."``, ``"rules:..."``,
-    ``"km:<scenario>"``, ``"cal:<scenario>"`` -> relative path).
-
-    The discovery, rules and Kaplan-Meier figures are small multiples: a panel per contestant
-    and count, the bounds drawn as grey bands in every panel of their count.  ``pool``: an
-    executor to draw the jobs (:func:`figure_jobs`) in, or None to draw them here; the files
-    and ``figs`` (in the jobs' order) are the same either way."""
-    jobs = figure_jobs(spec, tables)
-    if pool is None:
-        done = [draw_job(spec, tables, out, colours, job) for job in jobs]
-    else:
-        futures = [pool.submit(draw_job, spec, tables, out, colours, job) for job in jobs]
-        done = [f.result() for f in futures]
-    for got in done:
-        figs.update(got)
 
 
 def draw_job(spec: SweepSpec, tables: ReportTables, out: Path, colours: Mapping[str, str],
