@@ -59,7 +59,7 @@ def bayes_rows_nb(post, pred, cells, reads, rows, nrows, powers, excl, det, miss
                     nt += 1
     if excl > 0:  # sequential, in m * ny + n order (sensing.exclusive_update)
         seen = np.empty(nrows * ff, dtype=np.int64)
-        ns = 0
+        ns = np.int64(0)  # typed, not a literal (as in step_nb)
         for z in range(nrows):
             i = rows[z]
             for f in range(ff):

@@ -85,7 +85,7 @@ def np_sum_nb(a):
     sum over the whole array; tested against ``ndarray.sum``)."""
     if a.shape[0] == 0:
         return 0.0
-    return _pairwise_nb(a, 0, a.shape[0])
+    return _pairwise_nb(a, np.int64(0), a.shape[0])
 
 
 @njit(cache=True)
@@ -93,5 +93,5 @@ def np_sum_prefix_nb(a, n):
     """``a[:n].sum()`` of a float64 buffer (NumPy's pairwise order; 0.0 for n = 0)."""
     if n == 0:
         return 0.0
-    return _pairwise_nb(a, 0, n)
+    return _pairwise_nb(a, np.int64(0), n)
 

@@ -523,7 +523,7 @@ def bayes_update_nb(post, cells, reads, powers, det, miss, excl):
                     miss[k, lin] += 1
     if excl > 0:  # tpm.update = "exclusive": sequential, in m * ny + n order (sensing.py)
         seen = np.empty(n * ff, dtype=np.int64)  # the read cells, sorted: no pass over the map
-        ns = 0
+        ns = np.int64(0)  # typed, not a literal: one exclusive_cells_nb specialisation
         for i in range(n):
             for f in range(ff):
                 if cells[i, f, 0] >= 0:

@@ -290,7 +290,7 @@ def construct_ants_nb(ctx, cfg, maps, tau, i, u, acts, pos, hid, cells, vis, kbu
     o_len = opos.shape[1]
     sep2 = ctx.sep2
     comm2 = ctx.comm2
-    n_oth = 0
+    n_oth = np.int64(0)
     for j in range(oon.shape[0]):
         if oon[j]:
             n_oth += 1
@@ -301,8 +301,8 @@ def construct_ants_nb(ctx, cfg, maps, tau, i, u, acts, pos, hid, cells, vis, kbu
         code = 0  # the ant's moves so far, in base K (while they are a kept prefix)
         rev = 0.0
         turn = 0.0
-        nov = 0
-        nsep = 0
+        nov = np.int64(0)  # typed, not a literal: one plan_utility specialisation
+        nsep = np.int64(0)
         wthr = 0.0  # eq 20's sum (wsum is the roulette's)
         for h in range(h_len):
             wsum = 0.0
@@ -510,7 +510,7 @@ def aco_search_nb(ctx, cfg, maps, tau, warm, unif):
     m = cfg.ants
     acts, pos, hid, occ = init_incumbents_nb(ctx, warm)
     inc_j = np.full(n, -np.inf)
-    vis = utility_scratch(ctx)
+    vis = utility_scratch(ctx, ctx.horizon)
     seen = np.zeros(ctx.nx * ctx.ny, dtype=np.int64)
     buf = np.empty(max(1, ctx.foot_size), dtype=np.int64)
     kbuf = np.empty((3, ctx.n_actions))
@@ -551,7 +551,7 @@ def aco_search_nb(ctx, cfg, maps, tau, warm, unif):
                 inc_j[i] = rescore_nb(ctx, i, acts, pos, hid, occ, oon[i], vis, buf, one_j, one_t)
                 scored[i] = tick
             else:  # the others' plans are those it was scored against: the same number
-                occ_add_nb(ctx, occ, pos, hid, i, -1, buf)
+                occ_add_nb(ctx, occ, pos, hid, i, np.int64(-1), buf)
             evals += 1
             tok = t * n + i + 1
             # fused: each ant's plan scored as it is built.  One call with the runtime flag:
@@ -579,7 +579,7 @@ def aco_search_nb(ctx, cfg, maps, tau, warm, unif):
                 tick += 1
                 changed[i] = tick
                 scored[i] = tick
-            occ_add_nb(ctx, occ, pos, hid, i, 1, buf)
+            occ_add_nb(ctx, occ, pos, hid, i, np.int64(1), buf)
             for h in range(h_len):
                 inc_cells[h] = cell_at(pos[i, h, 0], pos[i, h, 1], ctx.cell, ctx.nx, ctx.ny)
             update_pheromone_nb(

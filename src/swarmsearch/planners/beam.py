@@ -313,7 +313,7 @@ def beam_search_nb(ctx, cap, budget, warm):
     """
     n, h_len = warm.shape
     acts, pos, hid, occ = init_incumbents_nb(ctx, warm)
-    vis = utility_scratch(ctx)
+    vis = utility_scratch(ctx, ctx.horizon)
     buf = np.empty(max(1, ctx.foot_size), dtype=np.int64)
     one_j = np.empty(1)
     one_t = np.empty((1, 4))
@@ -343,7 +343,7 @@ def beam_search_nb(ctx, cap, budget, warm):
             tot += bj
         else:
             tot += inc_j
-        occ_add_nb(ctx, occ, pos, hid, i, 1, buf)
+        occ_add_nb(ctx, occ, pos, hid, i, np.int64(1), buf)
     conv = np.full(1, tot / max(1, n_alive))
     util, terms = final_pass_nb(ctx, acts, pos, hid, occ, vis, buf)
     evals += n_alive

@@ -112,7 +112,7 @@ def abc_search_nb(ctx, cfg, warm_u, init_u, emp_u, emp_z, onl_u, onl_z, scout_u,
     dim = 2 * h_len
     sn = cfg.sources
     acts, pos, hid, occ = init_incumbents_nb(ctx, warm)
-    vis = utility_scratch(ctx)
+    vis = utility_scratch(ctx, ctx.horizon)
     buf = np.empty(max(1, ctx.foot_size), dtype=np.int64)
     one_j = np.empty(1)
     one_t = np.empty((1, 4))
@@ -145,7 +145,7 @@ def abc_search_nb(ctx, cfg, warm_u, init_u, emp_u, emp_z, onl_u, onl_z, scout_u,
             for d in range(dim):
                 x[i, s, d] = warm_u[i, d] if s == 0 else init_u[i, s, d]
         motion_actions_nb(ctx, i, x[i], c_in)
-        occ_add_nb(ctx, occ, pos, hid, i, -1, buf)
+        occ_add_nb(ctx, occ, pos, hid, i, np.int64(-1), buf)
         decode_many_nb(ctx, i, c_in, c_acts, c_pos, c_hid)
         utility_many_nb(
             ctx, i, c_pos, c_hid, c_acts, occ, pos, oon[i], vis, buf, cj, ct
@@ -164,7 +164,7 @@ def abc_search_nb(ctx, cfg, warm_u, init_u, emp_u, emp_z, onl_u, onl_z, scout_u,
         tick += 1
         changed[i] = tick
         scored[i] = tick
-        occ_add_nb(ctx, occ, pos, hid, i, 1, buf)
+        occ_add_nb(ctx, occ, pos, hid, i, np.int64(1), buf)
     for t in range(cfg.iters):
         for i in range(n):
             if not ctx.alive[i]:
@@ -173,7 +173,7 @@ def abc_search_nb(ctx, cfg, warm_u, init_u, emp_u, emp_z, onl_u, onl_z, scout_u,
                 gj[i] = rescore_nb(ctx, i, acts, pos, hid, occ, oon[i], vis, buf, one_j, one_t)
                 scored[i] = tick
             else:  # the others' plans are those it was scored against: the same number
-                occ_add_nb(ctx, occ, pos, hid, i, -1, buf)
+                occ_add_nb(ctx, occ, pos, hid, i, np.int64(-1), buf)
             evals += 1
             oon_i = oon[i]
             for phase in range(2):
@@ -263,7 +263,7 @@ def abc_search_nb(ctx, cfg, warm_u, init_u, emp_u, emp_z, onl_u, onl_z, scout_u,
                     tick += 1
                     changed[i] = tick
                     scored[i] = tick
-            occ_add_nb(ctx, occ, pos, hid, i, 1, buf)
+            occ_add_nb(ctx, occ, pos, hid, i, np.int64(1), buf)
         tot = 0.0
         for i in range(n):
             if ctx.alive[i]:

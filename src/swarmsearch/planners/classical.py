@@ -306,7 +306,7 @@ def greedy_scores_nb(ctx, i, every, occ, pos, hid):
     """Greedy's scoring of UAV i in one compiled call: take its incumbent out of the occupancy,
     decode and score every continuation against the others' plans; an infeasible first move
     scores -inf (unless none is feasible).  Returns (actions, positions, headings, utility)."""
-    occ_update_nb(ctx, occ, pos, hid, i, -1)
+    occ_update_nb(ctx, occ, pos, hid, i, np.int64(-1))
     a, p, hh = decode_batch_nb(ctx, i, every)
     j, _ = utility_batch_nb(ctx, i, p, hh, a, occ, pos, others_mask_nb(ctx, i))
     feas = ctx.feasible0[i]
@@ -323,7 +323,7 @@ def greedy_commit_nb(ctx, occ, acts, pos, hid, i, a, p, hh):
     acts[i] = a
     pos[i] = p
     hid[i] = hh
-    occ_update_nb(ctx, occ, pos, hid, i, 1)
+    occ_update_nb(ctx, occ, pos, hid, i, np.int64(1))
 
 
 def continuations(k: int, h: int, straight: int) -> np.ndarray:
@@ -401,7 +401,7 @@ def myopic_gains_nb(value, claimed, cells, carries, pd, feasible):
         for c in range(value.shape[0]):
             if not carries[c]:
                 continue
-            n = 0
+            n = np.int64(0)  # typed, not a literal: one np_sum_prefix_nb specialisation
             for j in range(f_n):
                 x = cells[a, j, 0]
                 if x >= 0:

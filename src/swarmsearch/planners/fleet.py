@@ -81,7 +81,7 @@ def init_incumbents_nb(ctx, warm):
             pos[i, h, 1] = ctx.xy0[i, 1]
         if ctx.alive[i]:
             decode_many_nb(ctx, i, warm[i : i + 1], acts[i : i + 1], pos[i : i + 1], hid[i : i + 1])
-            occ_update_nb(ctx, occ, pos, hid, i, 1)
+            occ_update_nb(ctx, occ, pos, hid, i, np.int64(1))
     return acts, pos, hid, occ
 
 
@@ -124,7 +124,7 @@ def is_stale(changed, scored, i):
 def rescore_nb(ctx, i, acts, pos, hid, occ, oon, vis, buf, one_j, one_t):
     """Take UAV i's incumbent out of ``occ`` and score it against the others ``oon`` [N] (the
     caller re-adds it)."""
-    occ_add_nb(ctx, occ, pos, hid, i, -1, buf)
+    occ_add_nb(ctx, occ, pos, hid, i, np.int64(-1), buf)
     utility_many_nb(
         ctx, i, pos[i : i + 1], hid[i : i + 1], acts[i : i + 1], occ, pos, oon, vis, buf, one_j,
         one_t,
@@ -146,7 +146,7 @@ def final_pass_nb(ctx, acts, pos, hid, occ, vis, buf):
             continue
         util[i] = rescore_nb(ctx, i, acts, pos, hid, occ, oon[i], vis, buf, one_j, one_t)
         terms[i, :] = one_t[0]
-        occ_add_nb(ctx, occ, pos, hid, i, 1, buf)
+        occ_add_nb(ctx, occ, pos, hid, i, np.int64(1), buf)
     return util, terms
 
 
@@ -154,7 +154,7 @@ def final_pass_nb(ctx, acts, pos, hid, occ, vis, buf):
 def score_warm_nb(ctx, warm, final):
     """No optimisation (budget too small): decode the warm start, score it if ``final``."""
     acts, pos, hid, occ = init_incumbents_nb(ctx, warm)
-    vis = utility_scratch(ctx)
+    vis = utility_scratch(ctx, ctx.horizon)
     buf = np.empty(max(1, ctx.foot_size), dtype=np.int64)
     if final:
         util, terms = final_pass_nb(ctx, acts, pos, hid, occ, vis, buf)

@@ -557,19 +557,19 @@ def tail_nb(ctx, i, val, pd, miss_pow, occ_n, keep, lam, tail_sum, r_tail, ktab,
     for c in range(ncell):
         gk[c] = g[c] * kp[c]
     if tail_sum:
-        sm = smooth_l1_nb(gk.reshape(nx, ny), r_tail, False)
+        sm = smooth_l1_nb(gk.reshape(nx, ny), r_tail, np.bool_(False))
         tail = np.empty(ncell)
         f = sm.reshape(-1)
         for c in range(ncell):
             tail[c] = lam * f[c]
         return tail, kp, ktab, lam
-    near = smooth_l1_nb(gk.reshape(nx, ny), r_near, False)
-    far = smooth_l1_nb(near, r_far, True).reshape(-1)
+    near = smooth_l1_nb(gk.reshape(nx, ny), r_near, np.bool_(False))
+    far = smooth_l1_nb(near, r_far, np.bool_(True)).reshape(-1)
     out = np.empty(ncell)
     for c in range(ncell):
         out[c] = lam * far[c]
     if local_w > 0.0:
-        loc = smooth_l1_nb(g.reshape(nx, ny), r_local, True).reshape(-1)
+        loc = smooth_l1_nb(g.reshape(nx, ny), r_local, np.bool_(True)).reshape(-1)
         for c in range(ncell):
             out[c] = out[c] + local_w * loc[c]
     return out, np.zeros(ncell), np.ones(nx + ny), 0.0
@@ -618,7 +618,7 @@ def fleet_plan_nb(ctx, plans, alive, h, width, passes, warm, straight, val, use_
             if not np.isfinite(sc):
                 nc = 0
         ncells[i] = nc
-        add_looks_nb(ctx, occ_n, occ_t, i, cells[i], times[i], nc, 1)
+        add_looks_nb(ctx, occ_n, occ_t, i, cells[i], times[i], nc, np.int64(1))
     scored = 0
     out = np.empty(h, dtype=np.int64)
     choice = np.empty(h, dtype=np.int64)
@@ -627,7 +627,7 @@ def fleet_plan_nb(ctx, plans, alive, h, width, passes, warm, straight, val, use_
         for i in range(n):
             if not alive[i]:
                 continue
-            add_looks_nb(ctx, occ_n, occ_t, i, cells[i], times[i], ncells[i], -1)
+            add_looks_nb(ctx, occ_n, occ_t, i, cells[i], times[i], ncells[i], np.int64(-1))
             if use_w:
                 for k in range(ncls):
                     for c in range(ncell):
@@ -658,7 +658,7 @@ def fleet_plan_nb(ctx, plans, alive, h, width, passes, warm, straight, val, use_
             plans[i, :] = choice
             ncells[i] = nc
             best_scores[i] = s_best
-            add_looks_nb(ctx, occ_n, occ_t, i, cells[i], times[i], nc, 1)
+            add_looks_nb(ctx, occ_n, occ_t, i, cells[i], times[i], nc, np.int64(1))
     return scored, work
 
 

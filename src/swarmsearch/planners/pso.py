@@ -105,7 +105,7 @@ def pso_search_nb(ctx, cfg, warm_u, init_u, r1, r2, warm):
     s_n = cfg.particles
     dim = 2 * h_len
     acts, pos, hid, occ = init_incumbents_nb(ctx, warm)
-    vis = utility_scratch(ctx)
+    vis = utility_scratch(ctx, ctx.horizon)
     buf = np.empty(max(1, ctx.foot_size), dtype=np.int64)
     one_j = np.empty(1)
     one_t = np.empty((1, 4))
@@ -136,7 +136,7 @@ def pso_search_nb(ctx, cfg, warm_u, init_u, r1, r2, warm):
             for d in range(dim):
                 x[i, s, d] = warm_u[i, d] if s == 0 else init_u[i, s, d]
         motion_actions_nb(ctx, i, x[i], c_in)
-        occ_add_nb(ctx, occ, pos, hid, i, -1, buf)
+        occ_add_nb(ctx, occ, pos, hid, i, np.int64(-1), buf)
         decode_many_nb(ctx, i, c_in, c_acts, c_pos, c_hid)
         utility_many_nb(
             ctx, i, c_pos, c_hid, c_acts, occ, pos, oon[i], vis, buf, cj, ct
@@ -156,7 +156,7 @@ def pso_search_nb(ctx, cfg, warm_u, init_u, r1, r2, warm):
         tick += 1
         changed[i] = tick
         scored[i] = tick
-        occ_add_nb(ctx, occ, pos, hid, i, 1, buf)
+        occ_add_nb(ctx, occ, pos, hid, i, np.int64(1), buf)
     w = cfg.w
     for t in range(cfg.iters):
         for i in range(n):
@@ -166,7 +166,7 @@ def pso_search_nb(ctx, cfg, warm_u, init_u, r1, r2, warm):
                 gj[i] = rescore_nb(ctx, i, acts, pos, hid, occ, oon[i], vis, buf, one_j, one_t)
                 scored[i] = tick
             else:  # the others' plans are those it was scored against: the same number
-                occ_add_nb(ctx, occ, pos, hid, i, -1, buf)
+                occ_add_nb(ctx, occ, pos, hid, i, np.int64(-1), buf)
             evals += 1
             for s in range(s_n):
                 for d in range(dim):
@@ -200,7 +200,7 @@ def pso_search_nb(ctx, cfg, warm_u, init_u, r1, r2, warm):
                 tick += 1
                 changed[i] = tick
                 scored[i] = tick
-            occ_add_nb(ctx, occ, pos, hid, i, 1, buf)
+            occ_add_nb(ctx, occ, pos, hid, i, np.int64(1), buf)
         w = w * cfg.w_damp
         tot = 0.0
         for i in range(n):

@@ -252,7 +252,7 @@ def utility_many_nb(ctx, i, pos, hid, acts, occ, opos, oon, vis, buf, out_j, out
     sep2 = ctx.sep2
     comm2 = ctx.comm2
     ncell = nx * ny
-    n_oth = 0
+    n_oth = np.int64(0)  # typed, not literals (also nov, nsep): one plan_utility specialisation
     for j in range(oon.shape[0]):
         if oon[j]:
             n_oth += 1
@@ -314,8 +314,8 @@ def utility_many_nb(ctx, i, pos, hid, acts, occ, opos, oon, vis, buf, out_j, out
             turn += turn_abs[acts[q, h]]
         # C_c, eq 19: cells the others also plan to visit (declare: coordination is in J_p);
         # separation / comm range (eq 15).  W_c, eq 20: threat disks of radius kappa·R_T
-        nov = 0
-        nsep = 0
+        nov = np.int64(0)
+        nsep = np.int64(0)
         wsum = 0.0
         for h in range(h_len):
             x = pos[q, h, 0]

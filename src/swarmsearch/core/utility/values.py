@@ -254,7 +254,7 @@ def blend_heuristic_nb(vrow, nx, ny, r, floor, share):
     top = vrow.max()
     v = vrow / top if top > 0 else vrow
     if share > 0.0:
-        sm = smooth_norm_nb(vrow.reshape(nx, ny), r, False).reshape(-1)
+        sm = smooth_norm_nb(vrow.reshape(nx, ny), r, np.bool_(False)).reshape(-1)
     else:
         sm = np.zeros_like(v)
     out = np.empty_like(v)
