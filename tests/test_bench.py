@@ -133,3 +133,37 @@ def test_bench_comms_section_and_the_memory_per_uav_map():
     assert row["uavs"] == 2 and row["own_us_per_step"] > 0 and row["shared_us_per_step"] > 0
     assert row["map_bytes_per_uav"] == rep["map_bytes_per_uav"]
     assert "KiB" in format_comms(rep)
+
+
+def test_cold_reproduction_runs_the_tiny_reproduction_twice_on_one_new_cache(monkeypatch):
+    """The plumbing of ``bench --cold``'s whole-package cold start (the command itself takes
+    minutes: its figures are in docs/performance.md): a fresh process of the CLI with the
+    reproduction's tiny form, cold then warm on one new cache, each into its own directory."""
+    import os
+    import subprocess
+
+    from swarmsearch import bench
+
+    calls = []
+
+    def fake_run(cmd, env, **kw):
+        calls.append((cmd, env["NUMBA_CACHE_DIR"]))
+        assert kw.get("check") is True
+
+    monkeypatch.setattr(subprocess, "run", fake_run)
+    monkeypatch.setenv("NUMBA_CACHE_DIR", "/the/users/cache")
+    got = bench.bench_cold_reproduce()
+    assert [c[0][3:11] for c in calls] == [["reproduce", "--runs", "2", "--s3-runs", "2",
+                                            "--steps", "5", "--quiet"]] * 2
+    (cold, cache1), (warm, cache2) = calls
+    assert cache1 == cache2 != "/the/users/cache" and not os.path.exists(cache1)  # removed
+    assert cold[-2] == warm[-2] == "--out" and cold[-1] != warm[-1]
+    assert set(got) == {"cold_reproduce_s", "warm_reproduce_s", "compile_reproduce_s"}
+    assert got["compile_reproduce_s"] == round(got["cold_reproduce_s"] - got["warm_reproduce_s"],
+                                               1)
+    text = bench.format_report({"machine": {"cpu": "x", "cores": 2, "python": "3", "numpy": "2",
+                                            "numba": "0"}, "results": [],
+                                "cold_start": {"cold_import_s": 1.0, "cold_first_step_s": 20.0,
+                                               "warm_import_s": 1.0, "warm_first_step_s": 0.1,
+                                               **got}})
+    assert "cold reproduction (`swarmsearch reproduce --runs 2 --s3-runs 2 --steps 5" in text

@@ -14,7 +14,8 @@ actions drawn beforehand, infeasible ones repaired by the step), the compiled st
 NumPy reference on the same episodes; the PettingZoo and Gymnasium environments' step rates
 (:func:`bench_env`); the cost per step as the grid grows from 40² to 320² cells and the fleet
 from 1 to 64 UAVs (:func:`bench_scaling`); and, on request, the cold start: a fresh process
-with an empty numba cache compiling the simulator's kernels (:func:`bench_cold_start`).
+with an empty numba cache compiling the simulator's kernels (:func:`bench_cold_start`), and the
+tiny reproduction that compiles every kernel, cold and warm (:func:`bench_cold_reproduce`).
 The vectorised env (:func:`bench_vector`, ``--vector``): agent-steps per second of
 :class:`~swarmsearch.env.vector.VectorSearchEnv`, observations included, for the full and the
 compact observation as the number of envs grows, in one process and in two.
@@ -308,6 +309,30 @@ def bench_cold_start(scenario: str = "paper-s2") -> dict[str, float]:
     return out
 
 
+COLD_REPRODUCE: tuple[str, ...] = ("reproduce", "--runs", "2", "--s3-runs", "2", "--steps", "5",
+                                   "--quiet")
+"""The cold start's whole-package command: every planner and scenario of the reproduction (so
+every kernel it compiles), almost no episodes, and its report."""
+
+
+def bench_cold_reproduce() -> dict[str, float]:
+    """``swarmsearch reproduce`` (:data:`COLD_REPRODUCE`) in a fresh process with an empty numba
+    cache, then again on the cache it filled: the wall seconds of each, and their difference
+    (what compiling costs; the warm run is mostly the report)."""
+    code = "from swarmsearch.cli import main; main()"
+    out: dict[str, float] = {}
+    with tempfile.TemporaryDirectory() as cache, tempfile.TemporaryDirectory() as work:
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+        for label in ("cold", "warm"):
+            t0 = time.perf_counter()
+            subprocess.run([sys.executable, "-c", code, *COLD_REPRODUCE, "--out",
+                            os.path.join(work, label)], env=env, capture_output=True, text=True,
+                           check=True)
+            out[f"{label}_reproduce_s"] = round(time.perf_counter() - t0, 1)
+    out["compile_reproduce_s"] = round(out["cold_reproduce_s"] - out["warm_reproduce_s"], 1)
+    return out
+
+
 def run_bench(
     planners: Sequence[str] = BENCH_DEFAULT,
     scenario: str = "paper-s2",
@@ -332,7 +357,7 @@ def run_bench(
     if scaling:
         rep["scaling"] = bench_scaling(scenario)
     if cold:
-        rep["cold_start"] = bench_cold_start(scenario)
+        rep["cold_start"] = {**bench_cold_start(scenario), **bench_cold_reproduce()}
     return rep
 
 
@@ -391,6 +416,12 @@ def format_report(rep: dict[str, Any]) -> str:
             f"{cold['cold_first_step_s']:.1f} s; warm: {cold['warm_import_s']:.1f} s, "
             f"{cold['warm_first_step_s']:.2f} s"
         )
+        if "cold_reproduce_s" in cold:
+            lines.append(
+                f"cold reproduction (`swarmsearch {' '.join(COLD_REPRODUCE)}`, empty numba "
+                f"cache): {cold['cold_reproduce_s']:.1f} s; warm: {cold['warm_reproduce_s']:.1f}"
+                f" s (compiling {cold['compile_reproduce_s']:.1f} s)"
+            )
     return "\n".join(lines)
 
 

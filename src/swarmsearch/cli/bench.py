@@ -63,7 +63,9 @@ from ..planners import resolve
 @click.option(
     "--cold",
     is_flag=True,
-    help="also time a fresh process compiling the simulator with an empty numba cache (~20 s)",
+    help="also time, with an empty numba cache, a fresh process's first simulator step and the "
+    "tiny reproduction that compiles every kernel (`reproduce --runs 2 --s3-runs 2 --steps 5`), "
+    "then both warm (~3 min)",
 
 )
 @click.option(
