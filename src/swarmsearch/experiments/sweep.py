@@ -150,10 +150,10 @@ empty cache, docs/performance.md); other planners follow in the order the sweep 
 
 
 def warm_payloads(payloads: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
-    """Compile-only tasks for a local pool on an empty numba cache: the simulator's step first,
-    then one task per family of planners (:data:`WARM_FAMILIES`, most costly first), each one
-    decision of its planners on the first scenario the sweep gives them
-    (:func:`~swarmsearch.runner.warm_kernels`).
+    """Compile-only tasks for a pool of workers (local, or Dask's) that share an empty numba
+    cache: the simulator's step first, then one task per family of planners
+    (:data:`WARM_FAMILIES`, most costly first), each one decision of its planners on the first
+    scenario the sweep gives them (:func:`~swarmsearch.runner.warm_kernels`).
 
     Workers that start a sweep on the same planner compile the same kernels at the same time,
     each for itself; these tasks have them compile different ones, which the others then load
@@ -417,12 +417,14 @@ class DaskBackend:
 
     name = "dask"
 
-    def __init__(self, address: str, connect_timeout: float = 20.0, wait_workers: float = 60.0):
+    def __init__(self, address: str, connect_timeout: float = 20.0, wait_workers: float = 60.0,
+                 warm: bool = True):
         self.address = address
         self.connect_timeout = connect_timeout
         self.wait_workers = wait_workers
         self.client: Any = None
         self.slots = 1
+        self.warm = warm
 
     def __enter__(self) -> DaskBackend:
         try:
@@ -463,8 +465,11 @@ class DaskBackend:
 
         if not payloads:
             return
-        futs = self.client.map(run_task, list(payloads), pure=False)
-        stems = {f.key: p["stem"] for f, p in zip(futs, payloads, strict=True)}
+        # the compile-only tasks first (:func:`warm_payloads`): the workers of one machine share
+        # its numba cache; a worker of another machine gains less but loses only milliseconds
+        todo = [*(warm_payloads(payloads) if self.warm and self.slots > 1 else []), *payloads]
+        futs = self.client.map(run_task, todo, pure=False)
+        stems = {f.key: p["stem"] for f, p in zip(futs, todo, strict=True)}
         seen: set[str] = set()
         try:
             for fut in as_completed(futs, loop=self.client.loop):
@@ -477,6 +482,8 @@ class DaskBackend:
                         f"task {stems[fut.key]} failed: {type(exc).__name__}: {exc}"
                     ) from exc
                 fut.release()
+                if res.get("warm"):
+                    continue
                 if res["stem"] not in seen:
                     seen.add(res["stem"])
                     yield res
