@@ -183,32 +183,27 @@ def kernel_time() -> Iterator[_KernelTimer]:
         yield timer
 
 
-def warm_kernels(scenario: Scenario, planner: str | None = None, seed: int = 0) -> float:
+def warm_kernels(scenario: Scenario, planner: str | None = None, seed: int = 0) -> None:
     """Compile (or load from numba's disk cache) the kernels an episode of ``scenario`` needs
     first, without flying it: with ``planner`` None the simulator's step and the belief's score;
     else one decision of ``planner`` (episode 0 of root seed ``seed``), not flown.
 
     Changes nothing but this process's compiled kernels and the disk cache, so what any
     episode computes afterwards is the same.  A sweep's workers warm different parts at once
-    (:class:`~swarmsearch.experiments.sweep.ProcessPoolBackend`), so that on an empty cache
+    (:func:`~swarmsearch.experiments.sweep.warm_payloads`), so that on an empty cache
     each kernel is compiled by one of them and loaded by the others.
-
-    Returns:
-        the seconds spent holding numba's compiler lock (compiling or loading).
     """
     sim = Simulator(scenario, seed, 0, record=False, steps=2)
-    with kernel_time() as kt:
-        if planner is None:
-            sim.step(np.full(sim.model.n_uavs, sim.model.straight_action, dtype=np.int64))
-            belief_log_score(sim.tpm, sim.targets_cells(), sim.targets.cls)
-        else:
-            pl = build_planner(scenario, planner, seed, 0, None, sim)
-            fleet = own_planners(sim, pl)
-            if fleet:
-                decide_own(sim, fleet, 0)
-            else:
-                pl.plan(sim.observe(with_truth=pl.needs_truth))
-    return kt.ms / 1e3
+    if planner is None:
+        sim.step(np.full(sim.model.n_uavs, sim.model.straight_action, dtype=np.int64))
+        belief_log_score(sim.tpm, sim.targets_cells(), sim.targets.cls)
+        return
+    pl = build_planner(scenario, planner, seed, 0, None, sim)
+    fleet = own_planners(sim, pl)
+    if fleet:
+        decide_own(sim, fleet, 0)
+    else:
+        pl.plan(sim.observe(with_truth=pl.needs_truth))
 
 
 def run_episode(

@@ -183,15 +183,14 @@ def warm_payloads(payloads: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]
 def _run_warm(payload: Mapping[str, Any]) -> dict[str, Any]:
     """A task of :func:`warm_payloads`.  A part that fails is skipped: the sweep's own task of
     that planner reports the failure with its episode."""
-    seconds = 0.0
     for item in payload["warm"]:
         try:
             sc = scenario_from_dict(item["scenario"], source=item["scenario_name"])
             planner = None if item["planner"] is None else resolve_task_planner(item)
-            seconds += warm_kernels(sc, planner, int(payload["seed"]))
+            warm_kernels(sc, planner, int(payload["seed"]))
         except Exception:  # only a head start: the real task reports it
             continue
-    return {"stem": payload["stem"], "warm": True, "compile_s": seconds}
+    return {"stem": payload["stem"], "warm": True}
 
 
 @contextlib.contextmanager
@@ -338,10 +337,9 @@ class ProcessPoolBackend:
 
     name = "process pool"
 
-    def __init__(self, workers: int, warm: bool = True):
+    def __init__(self, workers: int):
         self.slots = max(1, int(workers))
         self.restarts = 0
-        self.warm = warm
 
     def __enter__(self) -> ProcessPoolBackend:
         return self
@@ -350,11 +348,7 @@ class ProcessPoolBackend:
         return None
 
     def run(self, payloads: Sequence[Mapping[str, Any]]) -> Iterator[dict[str, Any]]:
-        """The results of ``payloads`` as they finish; first, with ``warm`` and more than one
-        worker, the compile-only tasks of :func:`warm_payloads` (their results are not
-        yielded)."""
-        warm = warm_payloads(payloads) if self.warm and self.slots > 1 else []
-        pending = {p["stem"]: p for p in [*warm, *payloads]}
+        pending = {p["stem"]: p for p in payloads}
         attempts = dict.fromkeys(pending, 0)
         ctx = mp.get_context("spawn")
         while pending:
@@ -384,18 +378,16 @@ class ProcessPoolBackend:
                             ) from exc
                         if stem in pending:
                             del pending[stem]
-                            if not res.get("warm"):
-                                yield res
+                            yield res
                 if broken:
                     for fut in waiting:  # results that arrived before the pool broke
                         if fut.done() and not fut.cancelled() and fut.exception() is None:
                             stem = futs[fut]
                             if stem in pending:
                                 del pending[stem]
-                                if not fut.result().get("warm"):
-                                    yield fut.result()
+                                yield fut.result()
                     for stem in [t for t in pending if "warm" in pending[t]]:
-                        del pending[stem]  # only a head start: not run again
+                        del pending[stem]  # warm_payloads': only a head start, not run again
                     if not pending:
                         break
                     self.restarts += 1
@@ -417,14 +409,12 @@ class DaskBackend:
 
     name = "dask"
 
-    def __init__(self, address: str, connect_timeout: float = 20.0, wait_workers: float = 60.0,
-                 warm: bool = True):
+    def __init__(self, address: str, connect_timeout: float = 20.0, wait_workers: float = 60.0):
         self.address = address
         self.connect_timeout = connect_timeout
         self.wait_workers = wait_workers
         self.client: Any = None
         self.slots = 1
-        self.warm = warm
 
     def __enter__(self) -> DaskBackend:
         try:
@@ -465,11 +455,8 @@ class DaskBackend:
 
         if not payloads:
             return
-        # the compile-only tasks first (:func:`warm_payloads`): the workers of one machine share
-        # its numba cache; a worker of another machine gains less but loses only milliseconds
-        todo = [*(warm_payloads(payloads) if self.warm and self.slots > 1 else []), *payloads]
-        futs = self.client.map(run_task, todo, pure=False)
-        stems = {f.key: p["stem"] for f, p in zip(futs, todo, strict=True)}
+        futs = self.client.map(run_task, list(payloads), pure=False)
+        stems = {f.key: p["stem"] for f, p in zip(futs, payloads, strict=True)}
         seen: set[str] = set()
         try:
             for fut in as_completed(futs, loop=self.client.loop):
@@ -482,8 +469,6 @@ class DaskBackend:
                         f"task {stems[fut.key]} failed: {type(exc).__name__}: {exc}"
                     ) from exc
                 fut.release()
-                if res.get("warm"):
-                    continue
                 if res["stem"] not in seen:
                     seen.add(res["stem"])
                     yield res
@@ -525,6 +510,7 @@ def run_sweep(
     task_size: int | None = None,
     on_start: Callable[[int, int], None] | None = None,
     on_task: Callable[[int], None] | None = None,
+    warm: bool = True,
 ) -> SweepOutcome:
     """Compute every episode the store is missing and commit it, task by task.
 
@@ -535,6 +521,9 @@ def run_sweep(
         task_size: episodes per task; default :func:`auto_task_size`.
         on_start: called with (episodes to compute, episodes already stored).
         on_task: called with the number of episodes of each committed task (progress bars).
+        warm: on a backend of more than one slot, run :func:`warm_payloads` first (the
+            workers of one machine share its numba cache; a worker of another machine gains
+            less and loses only milliseconds).
     """
     status = store.status()
     todo = {k: v for k, v in status.missing.items() if v}
@@ -544,9 +533,13 @@ def run_sweep(
     if on_start is not None:
         on_start(n_todo, status.n_done)
     payloads = [task_payload(store.spec, t) for t in tasks]
+    if warm and backend.slots > 1:  # compile-only tasks first; their results are not committed
+        payloads = [*warm_payloads(payloads), *payloads]
     by_stem = {t.stem: t for t in tasks}
     done = 0
     for res in backend.run(payloads):
+        if res.get("warm"):
+            continue
         task = by_stem[res["stem"]]
         store.commit(task.stem, result_tables(res))
         done += len(task.episodes)

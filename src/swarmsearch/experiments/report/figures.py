@@ -43,7 +43,7 @@ def example_parts(spec: SweepSpec) -> list[str | None]:
 
 
 def examples_job(spec: SweepSpec, steps: pd.DataFrame, out: Path, colours: Mapping[str, str],
-                 part: str | None = None) -> tuple[Examples, dict[str, str]]:
+                 part: str | None) -> tuple[Examples, dict[str, str]]:
     """One part of :func:`example_parts`, in a worker process or here: (its Examples, its
     ``figs`` entries).  ``steps`` needs only episode 0's rows."""
     from ...core.sim import Simulator
@@ -105,7 +105,6 @@ def merge_examples(parts: Sequence[tuple[Examples, dict[str, str]]]
     """The results of :func:`examples_job` for every part, in the parts' order, as one."""
     ex, figs = Examples(), {}
     for e, f in parts:
-        ex.figures.update(e.figures)
         ex.checked += e.checked
         ex.skipped += e.skipped
         figs.update(f)
