@@ -18,6 +18,7 @@ from swarmsearch.planners.motion import (
     motion_actions_nb,
     motion_actions_np,
     random_motion,
+    random_motion_np,
     warm_motion,
 )
 
@@ -61,6 +62,26 @@ def test_random_motion_walks_turn_gradually():
     flat = random_motion(rng.random((200, 6)))
     turn_u = np.abs((np.diff(np.arctan2(flat[:, 1::2], flat[:, 0::2]), axis=1) + np.pi) % 6.2832)
     assert np.median(turn_u) > math.radians(45.0)
+
+
+def test_random_motion_by_hand_and_as_its_numpy_reference():
+    """Headings 2π·u, or a walk from the first by turn_sd·z (the first step's z unused):
+    u = (1/4, 1/2), z = (9, 1), sd 0.1 gives north then north turned 0.1 rad left; uniform
+    headings give north then west.  The compiled kernel and the NumPy reference agree bit for
+    bit on random shapes."""
+    u = np.array([[0.25, 0.5]])
+    z = np.array([[9.0, 1.0]])
+    walk = random_motion(u, z, 0.1)
+    np.testing.assert_allclose(walk, [[0.0, 1.0, -math.sin(0.1), math.cos(0.1)]], atol=1e-15)
+    np.testing.assert_allclose(random_motion(u, z, 0.0), [[0.0, 1.0, -1.0, 0.0]], atol=1e-15)
+    np.testing.assert_allclose(random_motion(u), [[0.0, 1.0, -1.0, 0.0]], atol=1e-15)
+    rng = np.random.default_rng(5)
+    for shape in [(3, 4, 6), (2, 1), (7, 5), (1, 2, 3, 1)]:
+        uu, zz = rng.random(shape), rng.standard_normal(shape)
+        for args in ((uu, zz, 0.3), (uu, None, 0.3), (uu, zz, 0.0), (uu,)):
+            got, want = random_motion(*args), random_motion_np(*args)
+            assert got.shape == want.shape == shape[:-1] + (2 * shape[-1],)
+            np.testing.assert_array_equal(got, want)
 
 
 def test_populations_grow_with_the_budget():

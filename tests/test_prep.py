@@ -152,10 +152,11 @@ def test_typed_config_keeps_types_apart():
 
 
 @pytest.mark.parametrize("use_max", [False, True])
-@pytest.mark.parametrize("shape", [(7, 5), (1, 4), (6, 1)])
+@pytest.mark.parametrize("shape", [(7, 5), (1, 4), (6, 1), (8, 9), (13, 40)])
 def test_smooth_without_transposes_is_the_filter_of_the_transposed_rows(use_max, shape):
-    """smooth_l1_nb runs down the columns in place of filtering the transpose's rows: the same
-    numbers, bit for bit."""
+    """smooth_l1_nb runs down the columns in place of filtering the transpose's rows, and along
+    y four rows' recursions interleaved (and the rest one by one): the same numbers, bit for
+    bit."""
     from swarmsearch.core.utility import smooth_l1_nb, smooth_rows_nb
 
     v = np.random.default_rng(5).random(shape)

@@ -69,7 +69,46 @@ def random_motion(u: np.ndarray, z: np.ndarray | None = None, turn_sd: float = 0
     the authors' random octants).  Otherwise a correlated random walk: the first heading is
     uniform and each later one turns by z·turn_sd (radians) from the one before (z [..., H]
     standard normals), so a random plan goes somewhere instead of milling about its start.
+
+    Compiled (:func:`random_motion_nb`); :func:`random_motion_np` is the NumPy reference, the
+    same numbers.
     """
+    u = np.asarray(u, dtype=float)
+    h = u.shape[-1]
+    walk = turn_sd > 0.0 and z is not None and h > 1
+    u2 = np.ascontiguousarray(u.reshape(-1, h))
+    z2 = np.ascontiguousarray(np.asarray(z, dtype=float).reshape(-1, h)) if walk else u2
+    return random_motion_nb(u2, z2, float(turn_sd), walk).reshape(u.shape[:-1] + (2 * h,))
+
+
+@njit(cache=True)
+def random_motion_nb(u, z, turn_sd, walk):
+    """:func:`random_motion` of the rows of u [R, H] (and z [R, H] when ``walk``): the NumPy
+    reference's operations in its order (2π·u, the turns added up from the second step as
+    ``cumsum`` adds them, then added to the first heading; cos and sin), so the same bits."""
+    rows, h = u.shape
+    tau = 2.0 * math.pi
+    out = np.empty((rows, 2 * h))
+    for r in range(rows):
+        a0 = tau * u[r, 0]
+        cs = 0.0
+        for t in range(h):
+            if walk:
+                if t == 1:
+                    cs = turn_sd * z[r, 1]
+                elif t > 1:
+                    cs = cs + turn_sd * z[r, t]
+                ang = a0 + cs
+            else:
+                ang = tau * u[r, t]
+            out[r, 2 * t] = math.cos(ang)
+            out[r, 2 * t + 1] = math.sin(ang)
+    return out
+
+
+def random_motion_np(u: np.ndarray, z: np.ndarray | None = None,
+                     turn_sd: float = 0.0) -> np.ndarray:
+    """NumPy reference of :func:`random_motion`."""
     ang = 2.0 * np.pi * u
     if turn_sd > 0.0 and z is not None and u.shape[-1] > 1:
         ang = ang[..., :1] + np.concatenate(

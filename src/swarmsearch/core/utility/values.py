@@ -200,31 +200,78 @@ def smooth_rows_nb(v, r, use_max):
     return out
 
 
+@njit(cache=True, inline="always")
+def _rec(x, a, r, use_max):
+    """One step of the L1 filter's recursion: max(x, r·a) or x + r·a."""
+    return max(x, r * a) if use_max else x + r * a
+
+
+@njit(cache=True, inline="always")
+def _two_way(f, a, x, use_max):
+    """The forward value f and the backward a of an element x combined: max, or f + a − x."""
+    return max(f, a) if use_max else f + a - x
+
+
 @njit(cache=True)
-def smooth_l1_into_nb(v, r, use_max, out, tmp):
-    """:func:`smooth_l1_nb` into ``out`` [nx, ny] with the scratch ``tmp`` [nx, ny] (and no
-    other allocation): :func:`smooth_rows_nb` along y into ``tmp``, then the same recursion
-    down each column of ``tmp`` into ``out`` — the operations of filtering the transpose's
-    rows, in the same order, without the two transposed copies."""
+def smooth_l1_into_nb(v, r, use_max, out, tmp, acc):
+    """:func:`smooth_l1_nb` into ``out`` [nx, ny] with the scratch ``tmp`` [nx, ny] and ``acc``
+    [ny] (and no other allocation): :func:`smooth_rows_nb` along y into ``tmp``, then the same
+    recursion down each column of ``tmp`` into ``out`` — the operations of filtering the
+    transpose's rows, each element's in the same order, so the same bits.
+
+    Each recursion is a chain (an element waits for the one before), so independent chains run
+    side by side: along y four rows at a time, down the columns a whole row of columns at a
+    time (contiguous, so it vectorises).  One chain at a time, 4·nx·ny dependent steps took
+    2.5× as long on 40 × 40 (issue 25)."""
     nx, ny = v.shape
-    for m in range(nx):
-        acc = 0.0
-        for n in range(ny):
-            acc = max(v[m, n], r * acc) if use_max else v[m, n] + r * acc
-            out[m, n] = acc  # the forward pass, for now
-        acc = 0.0
-        for n in range(ny - 1, -1, -1):
-            acc = max(v[m, n], r * acc) if use_max else v[m, n] + r * acc
-            tmp[m, n] = max(out[m, n], acc) if use_max else out[m, n] + acc - v[m, n]
+    m = 0
+    while m < nx:
+        if m + 4 <= nx:  # four rows' chains interleaved
+            a0 = a1 = a2 = a3 = 0.0
+            for n in range(ny):
+                a0 = _rec(v[m, n], a0, r, use_max)
+                a1 = _rec(v[m + 1, n], a1, r, use_max)
+                a2 = _rec(v[m + 2, n], a2, r, use_max)
+                a3 = _rec(v[m + 3, n], a3, r, use_max)
+                out[m, n] = a0  # the forward pass, for now
+                out[m + 1, n] = a1
+                out[m + 2, n] = a2
+                out[m + 3, n] = a3
+            a0 = a1 = a2 = a3 = 0.0
+            for n in range(ny - 1, -1, -1):
+                a0 = _rec(v[m, n], a0, r, use_max)
+                a1 = _rec(v[m + 1, n], a1, r, use_max)
+                a2 = _rec(v[m + 2, n], a2, r, use_max)
+                a3 = _rec(v[m + 3, n], a3, r, use_max)
+                tmp[m, n] = _two_way(out[m, n], a0, v[m, n], use_max)
+                tmp[m + 1, n] = _two_way(out[m + 1, n], a1, v[m + 1, n], use_max)
+                tmp[m + 2, n] = _two_way(out[m + 2, n], a2, v[m + 2, n], use_max)
+                tmp[m + 3, n] = _two_way(out[m + 3, n], a3, v[m + 3, n], use_max)
+            m += 4
+        else:
+            a0 = 0.0
+            for n in range(ny):
+                a0 = _rec(v[m, n], a0, r, use_max)
+                out[m, n] = a0
+            a0 = 0.0
+            for n in range(ny - 1, -1, -1):
+                a0 = _rec(v[m, n], a0, r, use_max)
+                tmp[m, n] = _two_way(out[m, n], a0, v[m, n], use_max)
+            m += 1
     for n in range(ny):
-        acc = 0.0
-        for m in range(nx):
-            acc = max(tmp[m, n], r * acc) if use_max else tmp[m, n] + r * acc
-            out[m, n] = acc
-        acc = 0.0
-        for m in range(nx - 1, -1, -1):
-            acc = max(tmp[m, n], r * acc) if use_max else tmp[m, n] + r * acc
-            out[m, n] = max(out[m, n], acc) if use_max else out[m, n] + acc - tmp[m, n]
+        acc[n] = 0.0
+    for m in range(nx):
+        for n in range(ny):
+            a = _rec(tmp[m, n], acc[n], r, use_max)
+            acc[n] = a
+            out[m, n] = a
+    for n in range(ny):
+        acc[n] = 0.0
+    for m in range(nx - 1, -1, -1):
+        for n in range(ny):
+            a = _rec(tmp[m, n], acc[n], r, use_max)
+            acc[n] = a
+            out[m, n] = _two_way(out[m, n], a, tmp[m, n], use_max)
     return out
 
 
@@ -232,7 +279,8 @@ def smooth_l1_into_nb(v, r, use_max, out, tmp):
 def smooth_l1_nb(v, r, use_max):
     """:func:`smooth_value`'s two-pass filter: along y, then along x."""
     nx, ny = v.shape
-    return smooth_l1_into_nb(v, r, use_max, np.empty((nx, ny)), np.empty((nx, ny)))
+    return smooth_l1_into_nb(v, r, use_max, np.empty((nx, ny)), np.empty((nx, ny)),
+                             np.empty(ny))
 
 
 @njit(cache=True)
