@@ -148,6 +148,21 @@ def test_cell_of():
     ]
 
 
+def test_member_cells_floor_and_clip_to_the_grid():
+    """A member's cell is floor(xy / cell), clipped into the grid: on a 40 × 40 grid of 0.5 km,
+    (7.2, 5.0) is cell (14, 10), (20.0, 19.99) on the far edge (40 → 39, 39), and a position a
+    hair outside the near edge clips to 0 (the targets never leave the area; the clip guards
+    the edge)."""
+    from types import SimpleNamespace
+
+    from swarmsearch.core.targets import member_cells
+
+    ts = SimpleNamespace(xy=np.array([[7.2, 5.0], [20.0, 19.99], [-1e-9, 0.26]]))
+    ij = member_cells(ts, 0.5, 40, 40)
+    assert ij.dtype == np.int64 and ij.tolist() == [[14, 10], [39, 39], [0, 0]]
+    assert member_cells(ts, 0.5, 10, 50).tolist() == [[9, 10], [9, 39], [0, 0]]
+
+
 def test_gaussian_blob_mass():
     m = SearchModel.from_scenario(load_scenario("paper-s1"))
     b = gaussian_blob(m, np.array([10.0, 10.0]), 0.9, 1.0)

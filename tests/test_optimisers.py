@@ -81,7 +81,13 @@ def test_random_motion_by_hand_and_as_its_numpy_reference():
         for args in ((uu, zz, 0.3), (uu, None, 0.3), (uu, zz, 0.0), (uu,)):
             got, want = random_motion(*args), random_motion_np(*args)
             assert got.shape == want.shape == shape[:-1] + (2 * shape[-1],)
-            np.testing.assert_array_equal(got, want)
+            ang = np.arctan2(want[..., 1::2], want[..., 0::2]).ravel()
+            libm = (np.array_equal(np.cos(ang), [math.cos(a) for a in ang])
+                    and np.array_equal(np.sin(ang), [math.sin(a) for a in ang]))
+            if libm:
+                np.testing.assert_array_equal(got, want)
+            else:
+                np.testing.assert_array_max_ulp(got, want, maxulp=1)
 
 
 def test_populations_grow_with_the_budget():

@@ -288,3 +288,31 @@ def test_cluster_glue_equals_the_numpy_expressions():
         owned_peaks_nb(owner, peaks),
         np.where(owner[:, None] >= 0, peaks[np.maximum(owner, 0)], np.nan),
     )
+
+
+def test_heading_tables_by_hand_and_as_their_numpy_reference():
+    """Heading 0, three turns of ±90° max, horizon 1: J = (1 + 1)·2 = 4 half-turns of 45° each
+    side, so the table runs -180°..180° in 45° steps; the compiled tables equal the NumPy
+    reference's bit for bit where NumPy's cos and sin are the C library's, else to an ulp."""
+    from swarmsearch.core.utility.context import heading_tables, heading_tables_np
+
+    cos_t, sin_t, joff = heading_tables(np.array([0.0]), math.pi / 2, 3, 1)
+    assert joff == 4
+    r = math.sqrt(0.5)
+    np.testing.assert_allclose(cos_t[0], [-1, -r, 0, r, 1, r, 0, -r, -1], atol=1e-15)
+    np.testing.assert_allclose(sin_t[0], [0, -r, -1, -r, 0, r, 1, r, 0], atol=1e-15)
+    rng = np.random.default_rng(2)
+    for _ in range(50):
+        h = rng.uniform(-math.pi, math.pi, int(rng.integers(1, 7)))
+        args = (h, float(rng.uniform(0.1, math.pi)), int(rng.integers(2, 10)),
+                int(rng.integers(1, 12)))
+        (c1, s1, j1), (c2, s2, j2) = heading_tables(*args), heading_tables_np(*args)
+        assert j1 == j2 and c1.shape == c2.shape == (h.shape[0], 2 * j1 + 1)
+        ang = np.arctan2(s2, c2).ravel()
+        libm = (np.array_equal(np.cos(ang), [math.cos(a) for a in ang])
+                and np.array_equal(np.sin(ang), [math.sin(a) for a in ang]))
+        for got, want in ((c1, c2), (s1, s2)):
+            if libm:
+                np.testing.assert_array_equal(got, want)
+            else:
+                np.testing.assert_array_max_ulp(got, want, maxulp=1)

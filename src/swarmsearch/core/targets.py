@@ -121,8 +121,13 @@ def move_targets(ts: TargetState, dt_h: float, width_km: float, height_km: float
 
 
 def member_cells(ts: TargetState, cell_km: float, nx: int, ny: int) -> np.ndarray:
-    """[K, 2] the cell of each member (members never leave the area; the clip guards the edge)."""
-    return np.clip(np.floor(ts.xy / cell_km).astype(np.int64), 0, [nx - 1, ny - 1])
+    """[K, 2] the cell of each member (members never leave the area; the clip guards the edge).
+    The clip as np.maximum and np.minimum in place: the same integers, without np.clip's
+    conversions of its bounds (~4 µs of every step's log score)."""
+    ij = np.floor(ts.xy / cell_km).astype(np.int64)
+    np.maximum(ij, 0, out=ij)
+    np.minimum(ij, (nx - 1, ny - 1), out=ij)
+    return ij
 
 
 def occupancy(ts: TargetState, cell_km: float, nx: int, ny: int) -> tuple[np.ndarray, np.ndarray]:

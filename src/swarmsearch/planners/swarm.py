@@ -128,9 +128,13 @@ class SwarmPlanner(Planner):
         alive = np.asarray(obs.uav_alive, dtype=bool)
         xy0 = np.asarray(obs.uav_xy, dtype=float)
         paths = np.concatenate([xy0[:, None, :], res.pos], axis=1)
-        paths[~alive] = xy0[~alive][:, None, :]
-        acts = np.where(alive, res.plan[:, 0], m.straight_action)
-        util = float(res.utility[alive].mean()) if res.evaluations and alive.any() else None
+        if alive.all():  # the common case, without the masks (the same arrays and numbers)
+            acts = res.plan[:, 0].copy()
+            util = float(res.utility.mean()) if res.evaluations else None
+        else:
+            paths[~alive] = xy0[~alive][:, None, :]
+            acts = np.where(alive, res.plan[:, 0], m.straight_action)
+            util = float(res.utility[alive].mean()) if res.evaluations and alive.any() else None
         return Decision(
             actions=acts,
             paths=paths,

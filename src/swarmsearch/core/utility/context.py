@@ -8,6 +8,7 @@ import math
 from typing import NamedTuple
 
 import numpy as np
+from numba import njit
 
 from ...config import UtilitySpec
 from .. import kinematics as kin
@@ -94,8 +95,36 @@ class Context(NamedTuple):
 def heading_tables(
     heading: np.ndarray, max_turn: float, n_actions: int, horizon: int
 ) -> tuple[np.ndarray, np.ndarray, int]:
-    """cos/sin of every heading reachable within the horizon: ([N, 2J+1], [N, 2J+1], J)."""
+    """cos/sin of every heading reachable within the horizon: ([N, 2J+1], [N, 2J+1], J).
+
+    Compiled (:func:`heading_tables_nb`); :func:`heading_tables_np` is the NumPy reference."""
     joff = (horizon + 1) * (n_actions - 1)  # one spare turn each side for the safety circles
+    half = max_turn / (n_actions - 1)
+    cos_t, sin_t = heading_tables_nb(np.ascontiguousarray(heading, dtype=float), joff, half)
+    return cos_t, sin_t, joff
+
+
+@njit(cache=True)
+def heading_tables_nb(heading, joff, half):
+    """The tables of :func:`heading_tables`: heading + (j − J)·half for j in 0..2J, the
+    reference's operations in its order (the integer offset to float, times half, added)."""
+    n = heading.shape[0]
+    w = 2 * joff + 1
+    cos_t = np.empty((n, w))
+    sin_t = np.empty((n, w))
+    for i in range(n):
+        for j in range(w):
+            a = heading[i] + float(j - joff) * half
+            cos_t[i, j] = math.cos(a)
+            sin_t[i, j] = math.sin(a)
+    return cos_t, sin_t
+
+
+def heading_tables_np(
+    heading: np.ndarray, max_turn: float, n_actions: int, horizon: int
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """NumPy reference of :func:`heading_tables`."""
+    joff = (horizon + 1) * (n_actions - 1)
     half = max_turn / (n_actions - 1)
     ang = heading[:, None] + (np.arange(2 * joff + 1) - joff)[None, :] * half
     return np.cos(ang), np.sin(ang), joff
