@@ -166,6 +166,71 @@ def test_beam_is_exact_at_the_exhaustive_width_without_dedup(w_dec):
         assert (stamp == 0).all()
 
 
+def _beam_reference(ctx, h_len, width, args, dedup):
+    """The beam written plainly: every partial plan scored by score_plan_nb, each level's
+    children (beam order, then action order) kept one per end state (cell, heading index; the
+    first best) when ``dedup``, then the first ``width`` of a stable sort by descending score."""
+    from swarmsearch.core.utility import cell_of
+
+    buf = np.empty(1, np.int64)
+    cells = np.empty(h_len, np.int64)
+    times = np.empty(h_len, np.int64)
+    beam = [((), float(ctx.xy0[0, 0]), float(ctx.xy0[0, 1]), int(ctx.joff))]
+    best = (-np.inf, ())
+    for lev in range(h_len):
+        kids = []
+        for acts, x, y, hid in beam:
+            for k in range(ctx.n_actions):
+                a = (*acts, k)
+                s = score_plan_nb(ctx, 0, np.array(a), lev + 1, *args, buf, cells, times)[0]
+                if not np.isfinite(s):
+                    continue
+                nh = hid + int(ctx.hu[k])
+                nx_ = x + ctx.step_a[0, k] * ctx.cos_t[0, nh]
+                ny_ = y + ctx.step_a[0, k] * ctx.sin_t[0, nh]
+                ce = cell_of(nx_, ny_, ctx.cell, ctx.cell_inv, ctx.nx, ctx.ny)
+                kids.append((s, a, nx_, ny_, nh, (ce, nh)))
+        if not kids:
+            break
+        if dedup:
+            first: dict = {}
+            for q, kid in enumerate(kids):
+                if kid[5] not in first or kid[0] > kids[first[kid[5]]][0]:
+                    first[kid[5]] = q
+            kids = [kid for q, kid in enumerate(kids) if first[kid[5]] == q]
+        kids = sorted(kids, key=lambda kid: -kid[0])[:width]  # stable: ties keep their order
+        beam = [(a, x, y, nh) for _, a, x, y, nh, _ in kids]
+        best = (kids[0][0], kids[0][1])
+    return best
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_beam_keeps_what_the_plain_beam_keeps(seed):
+    """The compiled beam against :func:`_beam_reference` with and without the end-state dedup,
+    at widths that prune: the same best score and plan (children in one cell share their
+    parent's looks and score, so the kernel scores one and copies it to its siblings)."""
+    _, _, ctx, val, dpow = small(seed, n_uavs=2, horizon=5)
+    occ_n, occ_t = empty_record(1, 64)
+    rng = np.random.default_rng(10 + seed)
+    add_looks_nb(ctx, occ_n, occ_t, 1, rng.integers(0, 64, 6), rng.integers(0, 5, 6), 6, 1)
+    tail = rng.random(64) * 0.3
+    kp = (rng.random(64) < 0.7).astype(float)
+    ktab = np.exp(-np.arange(16) * 0.5 / 2.0)
+    thr = np.zeros(64, bool)
+    thr[rng.integers(0, 64, 5)] = True
+    stamp = np.zeros((64 + 1) * (2 * ctx.joff + 1) + 2 * ctx.joff + 1, np.int64)
+    out = np.empty(5, np.int64)
+    dtab = np.zeros((1, 1, 1))
+    args = (val, dpow, occ_t, tail, kp, ktab, 2.0, 0.9, thr, 0.05, dtab, 0.0)
+    for width in (2, 4, 9):
+        for dedup in (True, False):
+            s, _ = beam_uav_nb(ctx, 0, 5, width, *args, dedup, stamp, out)
+            s_ref, plan_ref = _beam_reference(ctx, 5, width, args, dedup)
+            assert s == s_ref, (width, dedup)
+            assert tuple(out.tolist()) == plan_ref, (width, dedup)
+    assert (stamp == 0).all()
+
+
 def test_clusters_are_found_and_shared_out():
     g = np.zeros((40, 40))
     g[10, 10] = g[30, 30] = 1.0

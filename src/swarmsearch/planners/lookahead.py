@@ -331,7 +331,10 @@ def beam_uav_nb(ctx, i, h_len, width, val, dpow, occ_t, tail, kp, ktab, self_w, 
     look and :func:`own_tail_acc` for the own tail (inlined: no calls, no reference counts).
     ``row``: the cells' rows as a table (:func:`fleet_plan_nb` makes it once), or None.  ``stamp``
     [(ncell + 1)·(2·joff + 1)] int64 scratch of zeros for the end-state dedup (a level writes
-    each end state's best child + 1 and clears them again, so it is left zero).
+    each end state's best child + 1 and clears them again, so it is left zero).  With the cell
+    footprint, a child that ends in the same cell as an earlier sibling has that sibling's looks
+    and score (they depend on the parent and the cell only), so they are copied, not recomputed
+    (about one child in six on the paper's scenarios, where a step is one cell).
     Returns (score, children scored).
     """
     kk = ctx.n_actions
@@ -378,6 +381,7 @@ def beam_uav_nb(ctx, i, h_len, width, val, dpow, occ_t, tail, kp, ktab, self_w, 
     c_s = np.empty(m_max)
     c_key = np.empty(m_max, dtype=np.int64)
     c_nf = np.empty(m_max, dtype=np.int64)
+    c_ce = np.empty(m_max, dtype=np.int64)  # each child's end cell
     c_cells = np.empty((m_max, fs), dtype=np.int64)
     c_gain = np.empty((m_max, fs))
     keep = np.empty(m_max, dtype=np.int64)
@@ -403,6 +407,7 @@ def beam_uav_nb(ctx, i, h_len, width, val, dpow, occ_t, tail, kp, ktab, self_w, 
         m = 0
         for b in range(n_b):
             pnc = bnc[cur, b]
+            m_b = m  # this parent's first child
             for k in range(kk):
                 nh = bh[cur, b] + hu[k]
                 x = bx[cur, b] + sa[k] * cos_r[nh]
@@ -421,6 +426,29 @@ def beam_uav_nb(ctx, i, h_len, width, val, dpow, occ_t, tail, kp, ktab, self_w, 
                                                  rc, -1.0, x0, x1, y0, y1):
                                 continue
                 ce = cell_of(x, y, cell, inv, nx, ny)
+                if not swath:  # a sibling in the same cell has this child's looks and score
+                    twin = -1
+                    for q in range(m_b, m):
+                        if c_ce[q] == ce:
+                            twin = q
+                            break
+                    if twin >= 0:
+                        nf = c_nf[twin]
+                        for f in range(nf):
+                            c_cells[m, f] = c_cells[twin, f]
+                            c_gain[m, f] = c_gain[twin, f]
+                        c_par[m] = b
+                        c_act[m] = k
+                        c_x[m] = x
+                        c_y[m] = y
+                        c_h[m] = nh
+                        c_v[m] = c_v[twin]
+                        c_s[m] = c_s[twin]
+                        c_key[m] = (ce + 1) * nst + nh
+                        c_nf[m] = nf
+                        c_ce[m] = ce
+                        m += 1
+                        continue
                 if swath:
                     nf = swath_cells(x, y, cos_r[nh], sin_r[nh], cell, nx, ny, foot_r, hs, buf)
                 else:
@@ -461,6 +489,7 @@ def beam_uav_nb(ctx, i, h_len, width, val, dpow, occ_t, tail, kp, ktab, self_w, 
                 c_s[m] = cv + g_tail * tl
                 c_key[m] = (ce + 1) * nst + nh
                 c_nf[m] = nf
+                c_ce[m] = ce
                 m += 1
         scored += m
         if m == 0:
