@@ -334,7 +334,7 @@ def beam_uav_nb(ctx, i, h_len, width, val, dpow, occ_t, tail, kp, ktab, self_w, 
     each end state's best child + 1 and clears them again, so it is left zero).  With the cell
     footprint, a child that ends in the same cell as an earlier sibling has that sibling's looks
     and score (they depend on the parent and the cell only), so they are copied, not recomputed
-    (about one child in six on the paper's scenarios, where a step is one cell).
+    (13 % of the children from the poses of a paper-s2 episode, where a step is one cell).
     Returns (score, children scored).
     """
     kk = ctx.n_actions
