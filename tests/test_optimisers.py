@@ -90,6 +90,77 @@ def test_random_motion_by_hand_and_as_its_numpy_reference():
                 np.testing.assert_array_max_ulp(got, want, maxulp=1)
 
 
+def test_turn_thresholds_by_hand():
+    """The heading changes where the nearest action changes: ±22.5° for 3 turns of ±45°,
+    ±11.25° and ±33.75° for 5; none (decode by atan2) once one reaches 90°."""
+    from swarmsearch.core.utility.context import turn_thresholds
+
+    def deg(t):
+        return np.degrees(np.arctan2(t[:, 1], t[:, 0]))
+
+    np.testing.assert_allclose(deg(turn_thresholds(math.radians(45.0), 3)), [-22.5, 22.5])
+    np.testing.assert_allclose(deg(turn_thresholds(math.radians(45.0), 5)),
+                               [-33.75, -11.25, 11.25, 33.75])
+    assert turn_thresholds(math.pi, 3).shape == (0, 2)  # ±90°: the sign test cannot order them
+    assert turn_thresholds(0.0, 3).shape == (0, 2)
+    assert turn_thresholds(math.radians(45.0), 1).shape == (0, 2)
+
+
+def test_turn_action_by_hand():
+    """Heading changes of 30° and 10° left, 100° right and 170° left with thresholds ±22.5°:
+    actions 2, 1, 0 and 2; a vector on a threshold, at 90° or a zero vector: -1 (atan2
+    decides)."""
+    from swarmsearch.core.utility.context import turn_thresholds
+    from swarmsearch.planners.motion import turn_action
+
+    thr = turn_thresholds(math.radians(45.0), 3)
+
+    def act(deg):
+        a = math.radians(deg)
+        return turn_action(math.sin(a), math.cos(a), thr, 3)  # cross, dot in the UAV's frame
+
+    assert (act(30.0), act(10.0), act(-100.0), act(170.0), act(-170.0)) == (2, 1, 0, 2, 0)
+    assert act(22.5) == -1 and act(-22.5) == -1 and act(90.0) == -1 and act(180.0) == -1
+    assert turn_action(0.0, 0.0, thr, 3) == -1
+
+
+@pytest.mark.parametrize("kind", ["turns", "wide", "grid8"])
+def test_motion_actions_without_atan2_are_the_written_formula(kind):
+    """motion_actions_nb decides by cross products where it can: the same actions as the arc
+    tangent formula (the context without thresholds) on random vectors, rounded vectors and
+    vectors a hair from each threshold, ±90° and ±180°; and as the NumPy reference."""
+    if kind == "wide":
+        model, ctx = wide_context(6)  # 9 turns of ±180° max: thresholds past 90°, none kept
+        assert ctx.turn_thr.shape == (0, 2)
+    else:
+        model = build_model(10, 10, 2, cell_km=1.0, turn_choices=5 if kind == "turns" else 3,
+                            margin_km=3.0, **({"motion": "grid8", "allow_stay": True}
+                                              if kind == "grid8" else {}))
+        obs = build_observation(model, np.zeros((1, 10, 10)), np.array([[5.0, 5.0], [4, 6.0]]),
+                                [0.3, 2.0])
+        ctx = build_context(model, obs, UtilitySpec(), 6)
+    slow = ctx._replace(turn_thr=np.zeros((0, 2)))
+    rng = np.random.default_rng(7)
+    thr = np.arctan2(ctx.turn_thr[:, 1], ctx.turn_thr[:, 0]) if ctx.turn_thr.size else []
+    edges = np.array([*thr, math.pi / 2, -math.pi / 2, math.pi, 0.0])
+    for trial in range(60):
+        x = rng.uniform(-1, 1, (16, 12))
+        if trial % 3 == 1:  # a hair from an edge, in the frame of the first step's heading
+            ang = rng.choice(edges, (16, 6)) + rng.choice([0.0, 1e-13, -1e-13, 1e-8, -1e-8],
+                                                          (16, 6))
+            ang = ang + np.arctan2(ctx.sin_t[0, ctx.joff], ctx.cos_t[0, ctx.joff])
+            x[:, 0::2], x[:, 1::2] = np.cos(ang), np.sin(ang)
+        elif trial % 3 == 2:
+            x = np.round(x, 1)
+        a = np.empty((16, 6), np.int64)
+        b = np.empty((16, 6), np.int64)
+        motion_actions_nb(ctx, 0, x, a)
+        motion_actions_nb(slow, 0, x, b)
+        np.testing.assert_array_equal(a, b)
+        if trial % 3 != 1:  # off the edges, where an ulp of NumPy's own arctan2 cannot matter
+            np.testing.assert_array_equal(a, motion_actions_np(ctx, 0, x))
+
+
 def test_populations_grow_with_the_budget():
     assert auto_size(600, 4) == 12
     assert auto_size(10_000, 1) == 100

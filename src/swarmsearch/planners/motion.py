@@ -133,6 +133,41 @@ def with_stays(ctx: Context, u: np.ndarray, rng: np.random.Generator) -> np.ndar
     return u
 
 
+TURN_MARGIN = 1e-9
+""":func:`turn_action` decides only when the heading change is farther than this (relative to
+the vector's size) from every threshold; the floating-point path is off by ~1e-15."""
+
+
+@njit(cache=True, inline="always")
+def turn_action(cr, dt, thr, kk):
+    """The action :func:`~swarmsearch.core.paths.to_action_nb` gives the heading change
+    d = atan2(cr, dt), without the arc tangent, or -1 when d is within :data:`TURN_MARGIN` of a
+    threshold (``thr`` [K-1, 2], :func:`~swarmsearch.core.utility.context.turn_thresholds`, all
+    inside ±90°), of ±90° or of ±180° (then the caller computes it).
+
+    In the front half-plane (dt > 0) d > θ_j exactly when cos θ_j·cr − sin θ_j·dt > 0 (both
+    angles in (−90°, 90°)), and the action is the number of thresholds below d; behind
+    (dt < 0) d is beyond every threshold, so the action is the last (cr > 0) or the first."""
+    eps = TURN_MARGIN * (abs(cr) + abs(dt))
+    if not eps > 0.0:  # a zero vector (or NaN): atan2 decides
+        return -1
+    if dt > eps:
+        a = 0
+        for j in range(kk - 1):
+            t = thr[j, 0] * cr - thr[j, 1] * dt
+            if abs(t) <= eps:
+                return -1
+            if t > 0.0:
+                a += 1
+        return a
+    if dt < -eps:
+        if cr > eps:
+            return kk - 1
+        if cr < -eps:
+            return 0
+    return -1
+
+
 @njit_norc  # allocates nothing: no reference counts
 def motion_actions_nb(ctx, i, x, out):
     """Requested actions out [P, H] of the motion vectors x [P, 2H] of UAV i (see the module
@@ -143,6 +178,8 @@ def motion_actions_nb(ctx, i, x, out):
     cos_r = ctx.cos_t[i]
     sin_r = ctx.sin_t[i]
     mt = ctx.max_turn
+    thr = ctx.turn_thr
+    fast = thr.shape[0] == kk - 1 and kk >= 2
     for q in range(n_p):
         hidx = ctx.joff
         for h in range(h_len):
@@ -150,9 +187,13 @@ def motion_actions_nb(ctx, i, x, out):
             my = x[q, 2 * h + 1]
             c = cos_r[hidx]
             s = sin_r[hidx]
-            d = math.atan2(c * my - s * mx, mx * c + my * s)
-            u = min(max(d / mt, -1.0), 1.0) if mt > 0.0 else 0.0
-            a = to_action_nb(u, kk)
+            cr = c * my - s * mx
+            dt = mx * c + my * s
+            a = turn_action(cr, dt, thr, kk) if fast else -1
+            if a < 0:  # too near a threshold to call, or no thresholds: the written formula
+                d = math.atan2(cr, dt)
+                u = min(max(d / mt, -1.0), 1.0) if mt > 0.0 else 0.0
+                a = to_action_nb(u, kk)
             if ctx.stay_action >= 0:  # -180° is the reverse move K-1; a short vector stays
                 if a == ctx.stay_action:
                     a = kk - 1

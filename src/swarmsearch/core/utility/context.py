@@ -46,6 +46,7 @@ class Context(NamedTuple):
     stay_action: int  # the grid's stay action (kinematics.STAY_ACTION), -1 without one
     turn_abs: np.ndarray  # [K] |turn| rad
     max_turn: float
+    turn_thr: np.ndarray  # [K-1, 2] cos, sin of the heading changes between actions (or [0, 2])
     kmax: int  # half-units of the largest turn (K - 1)
     step: np.ndarray  # [N] km per step
     step_a: np.ndarray  # [N, K] km each action moves: step, 0 for a grid's stay (action_tables)
@@ -128,6 +129,21 @@ def heading_tables_np(
     half = max_turn / (n_actions - 1)
     ang = heading[:, None] + (np.arange(2 * joff + 1) - joff)[None, :] * half
     return np.cos(ang), np.sin(ang), joff
+
+
+def turn_thresholds(max_turn: float, n_actions: int) -> np.ndarray:
+    """[K-1, 2] the cos and sin of θ_j = max_turn·((2j − 1)/(K − 1) − 1), j = 1..K−1: the heading
+    changes at which :func:`~swarmsearch.core.paths.to_action_nb` of d / max_turn moves from
+    action j − 1 to j, so that the action nearest a change d is the number of θ_j below it.
+    Empty ([0, 2]: decode with ``atan2``) unless every |θ_j| is below 90°, where the sign of a
+    cross product orders two angles of the front half-plane (:func:`~swarmsearch.planners.motion.
+    motion_actions_nb`)."""
+    if n_actions < 2 or not max_turn > 0.0:
+        return np.zeros((0, 2))
+    th = max_turn * ((2.0 * np.arange(1, n_actions) - 1.0) / (n_actions - 1) - 1.0)
+    if np.abs(th).max() >= math.pi / 2 - 1e-6:
+        return np.zeros((0, 2))
+    return np.ascontiguousarray(np.stack([np.cos(th), np.sin(th)], axis=1))
 
 
 def exact_inverse(cell: float) -> float:
@@ -403,6 +419,7 @@ def _static_fields(
         stay_action=kin.STAY_ACTION if tb.stay else -1,
         turn_abs=tb.turn_abs,
         max_turn=float(model.max_turn_rad),
+        turn_thr=turn_thresholds(float(model.max_turn_rad), k),
         kmax=k - 1,
         step=tb.step,
         step_a=tb.step_a,
