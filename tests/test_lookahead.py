@@ -128,20 +128,26 @@ def test_own_tail_is_the_kernel_sum_of_the_plans_looks():
         assert abs(own_tail_acc(1.0, c2, g2, 0, 1, 9, 8, ktab, row) - 1.2) < 1e-15  # adds on
 
 
+def beam_case(seed: int, draws: int):
+    """A 5-step beam problem on :func:`small`'s map: the others' looks, a tail, the own-tail
+    shares and kernel, threatened cells (random from ``draws``), the dedup stamp and the plan."""
+    _, _, ctx, val, dpow = small(seed, n_uavs=2, horizon=5)
+    occ_n, occ_t = empty_record(1, 64)
+    rng = np.random.default_rng(draws)
+    add_looks_nb(ctx, occ_n, occ_t, 1, rng.integers(0, 64, 6), rng.integers(0, 5, 6), 6, 1)
+    tail = rng.random(64) * 0.3
+    kp = (rng.random(64) < 0.7).astype(float)
+    ktab = np.exp(-np.arange(16) * 0.5 / 2.0)
+    thr = np.zeros(64, bool)
+    thr[rng.integers(0, 64, 5)] = True
+    stamp = np.zeros((64 + 1) * (2 * ctx.joff + 1) + 2 * ctx.joff + 1, np.int64)
+    return ctx, val, dpow, occ_t, tail, kp, ktab, thr, stamp, np.empty(5, np.int64)
+
+
 @pytest.mark.parametrize("w_dec", [0.0, 2.0])
 def test_beam_is_exact_at_the_exhaustive_width_without_dedup(w_dec):
     for seed in range(4):
-        _, _, ctx, val, dpow = small(seed, n_uavs=2, horizon=5)
-        occ_n, occ_t = empty_record(1, 64)
-        rng = np.random.default_rng(seed)
-        add_looks_nb(ctx, occ_n, occ_t, 1, rng.integers(0, 64, 6), rng.integers(0, 5, 6), 6, 1)
-        tail = rng.random(64) * 0.3
-        kp = (rng.random(64) < 0.7).astype(float)
-        ktab = np.exp(-np.arange(16) * 0.5 / 2.0)
-        thr = np.zeros(64, bool)
-        thr[rng.integers(0, 64, 5)] = True
-        stamp = np.zeros((64 + 1) * (2 * ctx.joff + 1) + 2 * ctx.joff + 1, np.int64)
-        out = np.empty(5, np.int64)
+        ctx, val, dpow, occ_t, tail, kp, ktab, thr, stamp, out = beam_case(seed, seed)
         dtab = declare_marginals(val, np.ones_like(val, bool), np.array([0.8]), np.array([0.05]),
                                  0.9, 4, 1.0)
         args = (val, dpow, occ_t, tail, kp, ktab, 0.5, 0.9, thr, 0.05, dtab, w_dec)
@@ -209,17 +215,7 @@ def test_beam_keeps_what_the_plain_beam_keeps(seed):
     """The compiled beam against :func:`_beam_reference` with and without the end-state dedup,
     at widths that prune: the same best score and plan (children in one cell share their
     parent's looks and score, so the kernel scores one and copies it to its siblings)."""
-    _, _, ctx, val, dpow = small(seed, n_uavs=2, horizon=5)
-    occ_n, occ_t = empty_record(1, 64)
-    rng = np.random.default_rng(10 + seed)
-    add_looks_nb(ctx, occ_n, occ_t, 1, rng.integers(0, 64, 6), rng.integers(0, 5, 6), 6, 1)
-    tail = rng.random(64) * 0.3
-    kp = (rng.random(64) < 0.7).astype(float)
-    ktab = np.exp(-np.arange(16) * 0.5 / 2.0)
-    thr = np.zeros(64, bool)
-    thr[rng.integers(0, 64, 5)] = True
-    stamp = np.zeros((64 + 1) * (2 * ctx.joff + 1) + 2 * ctx.joff + 1, np.int64)
-    out = np.empty(5, np.int64)
+    ctx, val, dpow, occ_t, tail, kp, ktab, thr, stamp, out = beam_case(seed, 10 + seed)
     dtab = np.zeros((1, 1, 1))
     args = (val, dpow, occ_t, tail, kp, ktab, 2.0, 0.9, thr, 0.05, dtab, 0.0)
     for width in (2, 4, 9):
