@@ -222,7 +222,7 @@ def smooth_l1_into_nb(v, r, use_max, out, tmp, acc):
     Each recursion is a chain (an element waits for the one before), so independent chains run
     side by side: along y four rows at a time, down the columns a whole row of columns at a
     time (contiguous, so it vectorises).  One chain at a time, 4·nx·ny dependent steps took
-    2.5× as long on 40 × 40 (issue 25)."""
+    2.3× as long on 40 × 40 (issue 25)."""
     nx, ny = v.shape
     m = 0
     while m < nx:
