@@ -70,11 +70,16 @@ def test_the_actor_is_the_checkpoint_and_exports_back():
     venv.close()
 
 
-def test_ppo_warms_the_critic_is_deterministic_and_resumes_to_the_same_bits(tmp_path):
+def test_ppo_warms_the_critic_is_deterministic_and_resumes_to_the_same_bits(tmp_path,
+                                                                         monkeypatch):
+    import tempfile
+
     from swarmsearch.train import train_ppo
 
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))  # where SB3 would leave a folder
     cfg = _cfg()
     row = train_ppo(cfg, tmp_path / "a")
+    assert not list(tmp_path.glob("SB3-*"))  # no logger folder left in the temp dir
     assert row["chunk"] == 1 and row["agent_steps"] == 64
     net = load_checkpoint(IMITATION)  # the default --init
     warm = load_checkpoint(tmp_path / "a" / "checkpoints" / "chunk-000.npz")

@@ -344,6 +344,7 @@ def train_ppo(cfg: PPOConfig, out: str | Path, *,
     try:
         from sb3_contrib import MaskablePPO
         from stable_baselines3.common.callbacks import BaseCallback
+        from stable_baselines3.common.logger import Logger
     except ImportError as exc:
         raise TrainError(f"--algo ppo needs the train extra (missing: {exc.name}): pip install "
                          "'swarmsearch[train]'") from None
@@ -406,6 +407,8 @@ def train_ppo(cfg: PPOConfig, out: str | Path, *,
             "net_arch": {"pi": hidden, "vf": hidden}, "activation_fn": torch.nn.ReLU,
             "ortho_init": False}, **kw)
         load_actor(model.policy, net0)
+    # no logger outputs: without one, SB3 makes an empty SB3-<time> folder in the temp dir
+    model.set_logger(Logger(None, []))
 
     seen: list[dict[str, Any]] = []
 
