@@ -426,67 +426,60 @@ def beam_uav_nb(ctx, i, h_len, width, val, dpow, occ_t, tail, kp, ktab, self_w, 
                                                  rc, -1.0, x0, x1, y0, y1):
                                 continue
                 ce = cell_of(x, y, cell, inv, nx, ny)
-                if not swath:  # a sibling in the same cell has this child's looks and score
-                    twin = -1
+                twin = -1  # a sibling in the same cell has this child's looks and score
+                if not swath:
                     for q in range(m_b, m):
                         if c_ce[q] == ce:
                             twin = q
                             break
-                    if twin >= 0:
-                        nf = c_nf[twin]
-                        for f in range(nf):
-                            c_cells[m, f] = c_cells[twin, f]
-                            c_gain[m, f] = c_gain[twin, f]
-                        c_par[m] = b
-                        c_act[m] = k
-                        c_x[m] = x
-                        c_y[m] = y
-                        c_h[m] = nh
-                        c_v[m] = c_v[twin]
-                        c_s[m] = c_s[twin]
-                        c_key[m] = (ce + 1) * nst + nh
-                        c_nf[m] = nf
-                        c_ce[m] = ce
-                        m += 1
-                        continue
-                if swath:
-                    nf = swath_cells(x, y, cos_r[nh], sin_r[nh], cell, nx, ny, foot_r, hs, buf)
+                if twin >= 0:
+                    nf = c_nf[twin]
+                    for f in range(nf):
+                        c_cells[m, f] = c_cells[twin, f]
+                        c_gain[m, f] = c_gain[twin, f]
+                    cv = c_v[twin]
+                    cs = c_s[twin]
                 else:
-                    nf = 0
+                    if swath:
+                        nf = swath_cells(x, y, cos_r[nh], sin_r[nh], cell, nx, ny, foot_r, hs,
+                                         buf)
+                    else:
+                        nf = 0
+                        if ce >= 0:
+                            buf[0] = ce
+                            nf = 1
+                    g = 0.0
+                    for f in range(nf):
+                        c = buf[f]
+                        ns = 0
+                        for e in range(pnc):
+                            if bcells[cur, b, e] == c:
+                                ns += 1
+                        gf, gd = look_value(val, dpow, dtab, occ_t, carr, c, ns, lev, decl)
+                        g += gf
+                        if decl:
+                            g += w_dec * gd
+                        c_cells[m, f] = c
+                        c_gain[m, f] = gf * kp[c]
+                    if ce >= 0 and thrcell[ce]:
+                        g -= thr_pen
+                    cv = bv[cur, b] + gl * g
+                    tl = 0.0
                     if ce >= 0:
-                        buf[0] = ce
-                        nf = 1
-                g = 0.0
-                for f in range(nf):
-                    c = buf[f]
-                    ns = 0
-                    for e in range(pnc):
-                        if bcells[cur, b, e] == c:
-                            ns += 1
-                    gf, gd = look_value(val, dpow, dtab, occ_t, carr, c, ns, lev, decl)
-                    g += gf
-                    if decl:
-                        g += w_dec * gd
-                    c_cells[m, f] = c
-                    c_gain[m, f] = gf * kp[c]
-                if ce >= 0 and thrcell[ce]:
-                    g -= thr_pen
-                cv = bv[cur, b] + gl * g
-                tl = 0.0
-                if ce >= 0:
-                    tl = tail[ce]
-                    if self_w > 0.0:  # the parent's looks, then this move's
-                        own = own_tail_acc(0.0, bcells2, bgain2, cur * width + b, pnc, ce, ny,
-                                           ktab, row)
-                        own = own_tail_acc(own, c_cells, c_gain, m, nf, ce, ny, ktab, row)
-                        tl -= self_w * own
+                        tl = tail[ce]
+                        if self_w > 0.0:  # the parent's looks, then this move's
+                            own = own_tail_acc(0.0, bcells2, bgain2, cur * width + b, pnc, ce,
+                                               ny, ktab, row)
+                            own = own_tail_acc(own, c_cells, c_gain, m, nf, ce, ny, ktab, row)
+                            tl -= self_w * own
+                    cs = cv + g_tail * tl
                 c_par[m] = b
                 c_act[m] = k
                 c_x[m] = x
                 c_y[m] = y
                 c_h[m] = nh
                 c_v[m] = cv
-                c_s[m] = cv + g_tail * tl
+                c_s[m] = cs
                 c_key[m] = (ce + 1) * nst + nh
                 c_nf[m] = nf
                 c_ce[m] = ce
